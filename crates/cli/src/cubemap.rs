@@ -1,0 +1,128 @@
+//! `pano e2c` and `pano c2e`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail, ensure};
+use clap::{Args, ValueEnum};
+use pano_data::io::{read_rgb, write_rgb};
+use pano_geometry::{Face, Image, Interp, SampleMap, dice_to_strip, strip_to_dice};
+
+/// How the cube faces are laid out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
+pub enum Layout {
+    /// One row of six faces F R B L U D (`n × 6n`), the network's cube input.
+    #[default]
+    Strip,
+    /// The unfolded cross (`3n × 4n`): U above F, then L F R B, then D below F.
+    Dice,
+    /// Six files `F.png R.png B.png L.png U.png D.png` in the folder OUT.
+    Faces,
+}
+
+/// Arguments of `pano e2c`.
+#[derive(Args, Debug)]
+pub struct E2cArgs {
+    /// Equirectangular panorama (PNG, JPEG or EXR; width 2 × height expected).
+    input: PathBuf,
+    /// Output image (`.png`, `.jpg` or `.exr`), or a folder with `--layout faces`.
+    output: PathBuf,
+    /// Face size in pixels [default: height / 2].
+    #[arg(long)]
+    face_size: Option<usize>,
+    /// Output layout.
+    #[arg(long, value_enum, default_value_t)]
+    layout: Layout,
+}
+
+/// Arguments of `pano c2e`.
+#[derive(Args, Debug)]
+pub struct C2eArgs {
+    /// Cubemap: a strip (`n × 6n`, faces F R B L U D) or a dice cross (`3n × 4n`).
+    input: PathBuf,
+    /// Output equirectangular image (`.png`, `.jpg` or `.exr`).
+    output: PathBuf,
+    /// Output height; the width is twice that [default: 2 × face size].
+    #[arg(long)]
+    height: Option<usize>,
+}
+
+const FACE_NAMES: [&str; 6] = ["F", "R", "B", "L", "U", "D"];
+
+/// Fail early, before any work, if the folder that will hold `path` does not exist.
+fn check_parent(path: &Path) -> Result<()> {
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    ensure!(
+        parent.is_dir(),
+        "output folder {} does not exist",
+        parent.display()
+    );
+    Ok(())
+}
+
+pub fn e2c(args: E2cArgs) -> Result<()> {
+    match args.layout {
+        Layout::Faces => ensure!(
+            args.output.is_dir(),
+            "output folder {} does not exist (with --layout faces, OUT is a folder)",
+            args.output.display()
+        ),
+        _ => check_parent(&args.output)?,
+    }
+    let erp = read_rgb(&args.input)?;
+    if erp.width != 2 * erp.height {
+        eprintln!(
+            "warning: {} is {}×{}, not 2:1; resampling it as a full sphere anyway",
+            args.input.display(),
+            erp.width,
+            erp.height
+        );
+    }
+    let n = args.face_size.unwrap_or(erp.height / 2);
+    ensure!(n > 0, "--face-size must be at least 1, got {n}");
+    let strip = SampleMap::e2c(erp.height, erp.width, n, Interp::Bilinear).apply(&erp);
+    match args.layout {
+        Layout::Strip => write_rgb(&args.output, &strip)?,
+        Layout::Dice => write_rgb(&args.output, &strip_to_dice(&strip))?,
+        Layout::Faces => {
+            for face in Face::ALL {
+                let path = args
+                    .output
+                    .join(format!("{}.png", FACE_NAMES[face.index()]));
+                write_rgb(&path, &strip.crop(0, face.index() * n, n, n))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Accept a strip (`n × 6n`) or a dice cross (`3n × 4n`) and return the strip.
+fn as_strip(cube: Image, path: &Path) -> Result<Image> {
+    let (h, w) = (cube.height, cube.width);
+    if w == 6 * h && h > 0 {
+        Ok(cube)
+    } else if 3 * w == 4 * h && w % 4 == 0 && h > 0 {
+        Ok(dice_to_strip(&cube))
+    } else {
+        bail!(
+            "{} is {w}×{h}: a cube strip must be 6× as wide as it is high (faces F R B L U D), \
+             a dice cross 4:3",
+            path.display()
+        )
+    }
+}
+
+pub fn c2e(args: C2eArgs) -> Result<()> {
+    check_parent(&args.output)?;
+    let strip = as_strip(read_rgb(&args.input)?, &args.input)?;
+    let n = strip.height;
+    let h = args.height.unwrap_or(2 * n);
+    ensure!(
+        h > 0 && h % 2 == 0,
+        "--height must be a positive even number, got {h}"
+    );
+    let erp = SampleMap::c2e(n, h, 2 * h, Interp::Bilinear).apply(&strip);
+    write_rgb(&args.output, &erp).with_context(|| format!("writing {}", args.output.display()))
+}
