@@ -1,1 +1,3 @@
-//! All cross-crate tests, one binary.
+//! All cross-crate tests, one binary (`cargo test --release --workspace` runs it with the rest).
+
+mod tidy;

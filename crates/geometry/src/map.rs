@@ -160,19 +160,22 @@ impl SampleMap {
             (self.src_height, self.src_width),
             "image size does not match the map's source size"
         );
-        let c = src.channels;
+        let (c, t) = (src.channels, self.taps);
         let mut out = Image::zeros(self.dst_height, self.dst_width, c);
-        let row_len = self.dst_width * c;
+        let row_len = (self.dst_width * c).max(1);
         out.data
-            .par_chunks_mut(row_len.max(1))
+            .par_chunks_mut(row_len)
             .enumerate()
             .for_each(|(row, dst)| {
-                for col in 0..self.dst_width {
-                    let p = row * self.dst_width + col;
-                    let taps = p * self.taps..(p + 1) * self.taps;
-                    let px = &mut dst[col * c..(col + 1) * c];
-                    for (&i, &w) in self.index[taps.clone()].iter().zip(&self.weight[taps]) {
-                        let s = &src.data[i as usize * c..(i as usize + 1) * c];
+                let taps = row * self.dst_width * t..(row + 1) * self.dst_width * t;
+                let (index, weight) = (&self.index[taps.clone()], &self.weight[taps]);
+                for ((px, ii), ww) in dst
+                    .chunks_exact_mut(c)
+                    .zip(index.chunks_exact(t))
+                    .zip(weight.chunks_exact(t))
+                {
+                    for (&i, &w) in ii.iter().zip(ww) {
+                        let s = &src.data[i as usize * c..][..c];
                         for (d, v) in px.iter_mut().zip(s) {
                             *d += w * v;
                         }

@@ -15,7 +15,7 @@ use crate::map::{Interp, SampleMap};
 pub struct Resampler {
     /// Flat source pixel of each tap, `[dst_h · dst_w · taps]`.
     index: Tensor<1, Int>,
-    /// Tap weights, `[1, 1, dst_h · dst_w, taps]`.
+    /// Tap weights, `[1, dst_h · dst_w, taps, 1]`.
     weight: Tensor<4>,
     src_height: usize,
     src_width: usize,
@@ -32,7 +32,7 @@ impl Resampler {
         Self {
             index: Tensor::from_data(TensorData::new(index, [n * map.taps]), device),
             weight: Tensor::from_data(
-                TensorData::new(map.weight.clone(), [1, 1, n, map.taps]),
+                TensorData::new(map.weight.clone(), [1, n, map.taps, 1]),
                 device,
             ),
             src_height: map.src_height,
@@ -84,12 +84,16 @@ impl Resampler {
             self.src_width
         );
         let n = self.dst_height * self.dst_width;
+        // Pixels-major, so each tap gathers `c` contiguous values.
         let gathered = x
             .reshape([b, c, h * w])
-            .select(2, self.index.clone()) // [b, c, n·taps]
-            .reshape([b, c, n, self.taps]);
+            .swap_dims(1, 2) // [b, h·w, c]
+            .select(1, self.index.clone()) // [b, n·taps, c]
+            .reshape([b, n, self.taps, c]);
         (gathered * self.weight.clone())
-            .sum_dim(3) // [b, c, n, 1]
+            .sum_dim(2) // [b, n, 1, c]
+            .reshape([b, n, c])
+            .swap_dims(1, 2)
             .reshape([b, c, self.dst_height, self.dst_width])
     }
 }
