@@ -1,0 +1,105 @@
+//! The reverse Huber (BerHu) loss, exactly as the reference's `losses.py: BerhuLoss(0.2)` (spec §3).
+
+use burn::prelude::*;
+
+/// The BerHu threshold as a fraction of the batch's largest absolute error.
+pub const BERHU_THRESHOLD: f32 = 0.2;
+
+/// BerHu over the valid pixels of a batch: with `d = |gt − pred|` and `δ = 0.2 · max d` over the
+/// batch (detached), each pixel costs `d` if `d < δ`, `(d² + δ²)/(2δ)` if `d > δ`, and 0 if
+/// `d == δ` (the reference's two `F.threshold` calls); the loss is the mean over valid pixels.
+/// A pixel is valid where `mask` is 1 and `gt > 0`.
+///
+/// Returns `None` when the batch has no valid pixel: there is nothing to learn from it and the
+/// caller skips the step (the reference would crash on `max` of an empty tensor).
+///
+/// # Shapes
+/// - `pred`, `gt`, `mask`: `[batch, 1, height, width]` (mask 1.0 valid, 0.0 invalid)
+/// - output: `[1]`
+pub fn berhu(pred: Tensor<4>, gt: Tensor<4>, mask: Tensor<4>) -> Option<Tensor<1>> {
+    let valid = gt.clone().greater_elem(0.0).float() * mask;
+    let count = valid.clone().sum().into_scalar::<f32>();
+    if count == 0.0 {
+        return None;
+    }
+    let diff = (gt - pred).abs() * valid; // 0 on invalid pixels
+    // δ is a constant of the step (numpy in the reference), so read it to the host.
+    let delta = BERHU_THRESHOLD * diff.clone().max().into_scalar::<f32>();
+    let l2 = (diff.clone().powi_scalar(2) + delta * delta) / (2.0 * delta).max(f32::MIN_POSITIVE);
+    let cost = diff
+        .clone()
+        .mask_where(diff.clone().greater_elem(delta), l2)
+        .mask_fill(diff.equal_elem(delta), 0.0);
+    Some(cost.sum() / count)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(values: &[f32], device: &Device) -> Tensor<4> {
+        Tensor::from_data(
+            TensorData::new(values.to_vec(), [1, 1, 1, values.len()]),
+            device,
+        )
+    }
+
+    /// Spec §8: gt = [1, 2, 3, 0, 5], pred = [1.1, 2, 4, 9, 4.8] → 0.725, gradient
+    /// [0.25, 0, 1.25, 0, −0.25].
+    #[test]
+    fn matches_spec_vector_value_and_gradient() {
+        let device = Device::flex().autodiff();
+        let pred = row(&[1.1, 2.0, 4.0, 9.0, 4.8], &device).require_grad();
+        let gt = row(&[1.0, 2.0, 3.0, 0.0, 5.0], &device);
+        let mask = gt.clone().greater_elem(0.0).float();
+        let loss = berhu(pred.clone(), gt, mask).expect("four valid pixels");
+        let value = loss.clone().into_scalar::<f32>();
+        assert!((value - 0.725).abs() < 1e-6, "loss {value}");
+        let grads = loss.backward();
+        let grad = pred
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for (g, e) in grad.iter().zip([0.25, 0.0, 1.25, 0.0, -0.25]) {
+            assert!((g - e).abs() < 1e-6, "gradient {grad:?}");
+        }
+    }
+
+    #[test]
+    fn all_invalid_batch_gives_no_loss() {
+        let device = Device::flex();
+        let gt = row(&[0.0, 12.0, 3.0], &device);
+        let mask = row(&[1.0, 0.0, 0.0], &device); // gt = 0 where the mask is set
+        assert!(berhu(row(&[1.0, 1.0, 1.0], &device), gt, mask).is_none());
+    }
+
+    #[test]
+    fn one_valid_pixel_lies_in_the_l2_zone() {
+        // d = δ/0.2 = 5δ > δ: the L2 zone, (d² + δ²)/(2δ) with d = 2, δ = 0.4 → 5.2.
+        let device = Device::flex();
+        let gt = row(&[3.0, 0.0], &device);
+        let mask = row(&[1.0, 1.0], &device);
+        let loss = berhu(row(&[1.0, 7.0], &device), gt, mask)
+            .unwrap()
+            .into_scalar::<f32>();
+        assert!((loss - 5.2).abs() < 1e-5, "loss {loss}");
+    }
+
+    #[test]
+    fn a_perfect_prediction_costs_zero_and_is_finite() {
+        let device = Device::flex().autodiff();
+        let gt = row(&[1.0, 2.0], &device);
+        let pred = gt.clone().require_grad();
+        let loss = berhu(pred.clone(), gt.clone(), gt.ones_like()).unwrap();
+        assert_eq!(loss.clone().into_scalar::<f32>(), 0.0);
+        let grad = pred
+            .grad(&loss.backward())
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert!(grad.iter().all(|g| g.is_finite()), "{grad:?}");
+    }
+}
