@@ -1,6 +1,10 @@
 //! Training and evaluation of panorama depth networks: the BerHu loss, the reference's nine depth
-//! metrics, and (as they land) the optimiser, the loops and resumable run directories.
+//! metrics, Adam, the training and evaluation loops, and resumable run directories.
 
+pub mod checkpoint;
+mod error;
 pub mod loss;
 pub mod metrics;
 pub mod plot;
+
+pub use error::{Result, TrainError};

@@ -1,0 +1,217 @@
+//! Run directories and checkpoints. Every file is written to a temporary name and renamed, and a
+//! checkpoint is a folder renamed into place only when complete, so an interruption (or a full
+//! disk) never leaves a broken checkpoint behind: at worst the last one is missing.
+//!
+//! ```text
+//! RUN_DIR/
+//!   config.json               the experiment, written first
+//!   steps.csv  epochs.csv     per-step loss, per-epoch validation metrics
+//!   loss.png                  refreshed every epoch
+//!   samples/epoch-NNNN-*.png  validation predictions
+//!   checkpoints/epoch-NNNN/   model.bpk (Burn record), optim.bpk (Adam state), state.json
+//!   checkpoints/latest        name of the newest complete checkpoint
+//!   best/                     model.bpk + net.json of the best validation AbsRel (for eval/predict)
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use burn::store::ModuleRecord;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError, io_error};
+
+/// Where a run stands; saved with every checkpoint.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Epochs completed.
+    pub epoch: usize,
+    /// Optimizer steps taken.
+    pub step: u64,
+    /// Best validation AbsRel so far and the epoch it was reached at.
+    pub best: Option<(f64, usize)>,
+}
+
+/// Write `bytes` to `path` atomically: a temporary file in the same folder, synced, then renamed.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    let mut file = std::fs::File::create(&tmp).map_err(io_error(&tmp))?;
+    file.write_all(bytes)
+        .and_then(|()| file.sync_all())
+        .map_err(io_error(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_error(path))
+}
+
+/// Serialise a module's parameters (and BatchNorm statistics) to bytes. Takes the `valid()` copy:
+/// right after a training step the live module's running statistics are one step stale
+/// (burn-notes §2).
+pub fn module_bytes<M: Module>(model: &M) -> Result<Vec<u8>> {
+    let bytes = model
+        .valid()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| TrainError::Checkpoint {
+            path: PathBuf::from("<model>"),
+            reason: e.to_string(),
+        })?;
+    Ok(bytes.to_vec())
+}
+
+/// Load a module's parameters from a Burn record file, refusing a damaged file or one of another
+/// architecture with an error naming the file.
+pub fn load_module<M: Module>(model: M, path: &Path) -> Result<M> {
+    let bytes = std::fs::read(path).map_err(io_error(path))?;
+    let bad = |e: burn::store::RecordError| TrainError::Checkpoint {
+        path: path.into(),
+        reason: e.to_string(),
+    };
+    let record =
+        ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(bad)?;
+    model.try_load_record(record).map_err(bad)
+}
+
+/// The checkpoints folder of a run.
+pub fn checkpoints_dir(run: &Path) -> PathBuf {
+    run.join("checkpoints")
+}
+
+/// Save a complete checkpoint after `state.epoch` epochs and point `latest` at it.
+pub fn save_checkpoint<M: Module>(
+    run: &Path,
+    model: &M,
+    optim: &ModuleOptimizer,
+    state: &TrainState,
+) -> Result<PathBuf> {
+    let dir = checkpoints_dir(run);
+    std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+    let name = format!("epoch-{:04}", state.epoch);
+    let tmp = dir.join(format!(".{name}.tmp"));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io_error(&tmp))?;
+    }
+    std::fs::create_dir(&tmp).map_err(io_error(&tmp))?;
+    write_atomic(&tmp.join("model.bpk"), &module_bytes(model)?)?;
+    let optim_bytes = optim.into_bytes().map_err(|e| TrainError::Checkpoint {
+        path: tmp.join("optim.bpk"),
+        reason: e.to_string(),
+    })?;
+    write_atomic(&tmp.join("optim.bpk"), &optim_bytes)?;
+    let json = serde_json::to_vec_pretty(state).expect("TrainState serialises");
+    write_atomic(&tmp.join("state.json"), &json)?;
+    let done = dir.join(&name);
+    if done.exists() {
+        std::fs::remove_dir_all(&done).map_err(io_error(&done))?;
+    }
+    std::fs::rename(&tmp, &done).map_err(io_error(&done))?;
+    write_atomic(&dir.join("latest"), name.as_bytes())?;
+    Ok(done)
+}
+
+/// The newest complete checkpoint of a run, if any.
+pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
+    let latest = checkpoints_dir(run).join("latest");
+    if !latest.exists() {
+        return Ok(None);
+    }
+    let name = std::fs::read_to_string(&latest).map_err(io_error(&latest))?;
+    let dir = checkpoints_dir(run).join(name.trim());
+    if !dir.is_dir() {
+        return Err(TrainError::Checkpoint {
+            path: latest,
+            reason: format!("names {} which does not exist", dir.display()),
+        });
+    }
+    Ok(Some(dir))
+}
+
+/// Load a checkpoint folder written by [`save_checkpoint`] into `model` and `optim`.
+pub fn load_checkpoint<M: Module>(
+    dir: &Path,
+    model: M,
+    optim: ModuleOptimizer,
+) -> Result<(M, ModuleOptimizer, TrainState)> {
+    let model = load_module(model, &dir.join("model.bpk"))?;
+    let optim_path = dir.join("optim.bpk");
+    let bytes = std::fs::read(&optim_path).map_err(io_error(&optim_path))?;
+    let optim = optim
+        .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+        .map_err(|e| TrainError::Checkpoint {
+            path: optim_path.clone(),
+            reason: e.to_string(),
+        })?;
+    let state_path = dir.join("state.json");
+    let text = std::fs::read_to_string(&state_path).map_err(io_error(&state_path))?;
+    let state = serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+        path: state_path.clone(),
+        reason: e.to_string(),
+    })?;
+    Ok((model, optim, state))
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::nn::{Linear, LinearConfig};
+    use burn::prelude::*;
+
+    use super::*;
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("pano-ckpt-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn checkpoint_round_trip_and_truncated_file_is_refused() {
+        let device = Device::flex();
+        let dir = temp_dir("rt");
+        let model: Linear = LinearConfig::new(3, 2).init(&device);
+        let optim = burn::optim::AdamConfig::new().init();
+        let state = TrainState {
+            epoch: 3,
+            step: 42,
+            best: Some((0.5, 2)),
+        };
+        let saved = save_checkpoint(&dir, &model, &optim, &state).unwrap();
+        assert_eq!(latest_checkpoint(&dir).unwrap(), Some(saved.clone()));
+        let fresh: Linear = LinearConfig::new(3, 2).init(&device);
+        let (loaded, _, back) =
+            load_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()).unwrap();
+        assert_eq!(back, state);
+        let w = |m: &Linear| m.weight.val().into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(w(&loaded), w(&model));
+
+        let file = saved.join("model.bpk");
+        let bytes = std::fs::read(&file).unwrap();
+        std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+        let fresh: Linear = LinearConfig::new(3, 2).init(&device);
+        let Err(err) = load_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()) else {
+            panic!("a truncated checkpoint loaded");
+        };
+        assert!(matches!(err, TrainError::Checkpoint { .. }), "{err}");
+        assert!(err.to_string().contains("model.bpk"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn checkpoint_of_another_shape_is_refused() {
+        let device = Device::flex();
+        let dir = temp_dir("shape");
+        let model: Linear = LinearConfig::new(3, 2).init(&device);
+        let saved = save_checkpoint(
+            &dir,
+            &model,
+            &burn::optim::AdamConfig::new().init(),
+            &TrainState::default(),
+        )
+        .unwrap();
+        let other: Linear = LinearConfig::new(4, 2).init(&device);
+        let err = load_module(other, &saved.join("model.bpk")).unwrap_err();
+        assert!(err.to_string().contains("model.bpk"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
