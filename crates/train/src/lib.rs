@@ -5,6 +5,8 @@ pub mod checkpoint;
 mod error;
 pub mod loss;
 pub mod metrics;
+pub mod optim;
 pub mod plot;
+pub mod progress;
 
 pub use error::{Result, TrainError};

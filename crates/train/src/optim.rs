@@ -1,0 +1,138 @@
+//! The optimiser: Adam as the reference uses it (lr 1e-4, betas 0.9/0.999, eps 1e-8 — not Burn's
+//! default 1e-5 — no weight decay, no schedule; spec §6), with options for the rest.
+
+use burn::optim::{AdamConfig, ModuleOptimizer, decay::WeightDecayConfig};
+use serde::{Deserialize, Serialize};
+
+/// Adam settings and the learning-rate schedule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimConfig {
+    /// Learning rate (the reference's `--learning_rate`).
+    pub lr: f64,
+    /// Adam β₁.
+    pub beta1: f32,
+    /// Adam β₂.
+    pub beta2: f32,
+    /// Adam ε (PyTorch's 1e-8; Burn's default would be 1e-5).
+    pub eps: f32,
+    /// L2 weight decay added to the gradient (PyTorch `Adam(weight_decay=…)`); 0 = none.
+    pub weight_decay: f32,
+    /// How the learning rate changes over epochs.
+    pub schedule: Schedule,
+}
+
+impl Default for OptimConfig {
+    fn default() -> Self {
+        Self {
+            lr: 1e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+            schedule: Schedule::Constant,
+        }
+    }
+}
+
+/// A learning-rate schedule over epochs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Schedule {
+    /// The reference: the same rate throughout.
+    Constant,
+    /// Multiply by `gamma` every `every` epochs.
+    Step {
+        /// Epochs between decays.
+        every: usize,
+        /// Factor applied at each decay.
+        gamma: f64,
+    },
+    /// Cosine from `lr` at the first epoch down to `min_lr` at the last.
+    Cosine {
+        /// The rate at the last epoch.
+        min_lr: f64,
+    },
+}
+
+impl OptimConfig {
+    /// A fresh Adam with these settings.
+    pub fn init(&self) -> ModuleOptimizer {
+        let decay = (self.weight_decay > 0.0).then(|| WeightDecayConfig::new(self.weight_decay));
+        AdamConfig::new()
+            .with_beta_1(self.beta1)
+            .with_beta_2(self.beta2)
+            .with_epsilon(self.eps)
+            .with_weight_decay(decay)
+            .init()
+    }
+
+    /// The learning rate for epoch `epoch` (1-based) of `epochs`.
+    pub fn lr_at(&self, epoch: usize, epochs: usize) -> f64 {
+        match self.schedule {
+            Schedule::Constant => self.lr,
+            Schedule::Step { every, gamma } => {
+                self.lr * gamma.powi(((epoch - 1) / every.max(1)) as i32)
+            }
+            Schedule::Cosine { min_lr } => {
+                let t = if epochs > 1 {
+                    (epoch - 1) as f64 / (epochs - 1) as f64
+                } else {
+                    0.0
+                };
+                min_lr + 0.5 * (self.lr - min_lr) * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_references() {
+        let c = OptimConfig::default();
+        assert_eq!(
+            (c.lr, c.beta1, c.beta2, c.eps, c.weight_decay),
+            (1e-4, 0.9, 0.999, 1e-8, 0.0)
+        );
+        assert_eq!(c.lr_at(30, 30), 1e-4);
+    }
+
+    #[test]
+    fn schedules() {
+        let step = OptimConfig {
+            schedule: Schedule::Step {
+                every: 10,
+                gamma: 0.5,
+            },
+            ..Default::default()
+        };
+        assert_eq!(step.lr_at(10, 30), 1e-4);
+        assert_eq!(step.lr_at(11, 30), 0.5e-4);
+        let cos = OptimConfig {
+            schedule: Schedule::Cosine { min_lr: 0.0 },
+            ..Default::default()
+        };
+        assert!((cos.lr_at(1, 5) - 1e-4).abs() < 1e-12 && cos.lr_at(5, 5).abs() < 1e-12);
+        assert!((cos.lr_at(3, 5) - 0.5e-4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unknown_keys_are_refused() {
+        let err =
+            serde_json::from_str::<OptimConfig>(r#"{"lr": 1e-3, "momentum": 0.9}"#).unwrap_err();
+        assert!(err.to_string().contains("momentum"), "{err}");
+        let c: OptimConfig =
+            serde_json::from_str(r#"{"schedule": {"kind": "step", "every": 5, "gamma": 0.1}}"#)
+                .unwrap();
+        assert_eq!(
+            c.schedule,
+            Schedule::Step {
+                every: 5,
+                gamma: 0.1
+            }
+        );
+    }
+}
