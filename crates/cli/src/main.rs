@@ -3,6 +3,10 @@
 
 mod backend;
 mod cubemap;
+mod data;
+mod info;
+mod predict;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -20,6 +24,16 @@ enum Command {
     E2c(cubemap::E2cArgs),
     /// Convert a cubemap (strip or dice) back to an equirectangular panorama.
     C2e(cubemap::C2eArgs),
+    /// Dataset tools: check a copy of a dataset, preview what the loader produces.
+    Data(data::DataArgs),
+    /// Describe a network: its architecture and trainable-parameter count (spec §1.6).
+    Info(info::InfoArgs),
+    /// Predict depth of panoramas with a checkpoint (ours or a reference `model.pth`).
+    Predict(predict::PredictArgs),
+    /// Train a network (default: UniFuse R18 on the embedded synthetic rooms, CPU, minutes).
+    Train(Box<train::TrainArgs>),
+    /// Evaluate a checkpoint or run: the nine metrics, per image, as the reference's evaluate.py.
+    Eval(Box<train::EvalArgs>),
 }
 
 fn main() {
@@ -27,6 +41,11 @@ fn main() {
     let result = match cli.command {
         Command::E2c(args) => cubemap::e2c(args),
         Command::C2e(args) => cubemap::c2e(args),
+        Command::Info(args) => info::run(args),
+        Command::Predict(args) => predict::run(args),
+        Command::Train(args) => train::run_train(*args),
+        Command::Eval(args) => train::run_eval(*args),
+        Command::Data(args) => data::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

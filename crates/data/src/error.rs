@@ -1,4 +1,5 @@
-//! The data crate's error type: every variant names the file it is about.
+//! The data crate's error type: every variant names the file it is about (and, for a sample of
+//! a split list, the list and its line: [`DataError::Sample`]).
 
 use std::path::PathBuf;
 
@@ -21,6 +22,25 @@ pub enum DataError {
         /// The decoder's message.
         cause: image::ImageError,
     },
+    /// The file exists but is not a decodable OpenEXR image.
+    #[error("{path}: cannot decode EXR: {cause}")]
+    Exr {
+        /// The file.
+        path: PathBuf,
+        /// The decoder's message.
+        cause: exr::error::Error,
+    },
+    /// The image decodes but is not in the format the dataset declares (e.g. an 8-bit PNG
+    /// where a 16-bit depth map is expected: a wrong depth scale waiting to happen).
+    #[error("{path}: expected {expected}, found {found}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What the dataset declares.
+        expected: String,
+        /// What the file holds.
+        found: String,
+    },
     /// The image could not be encoded to the requested format.
     #[error("{path}: cannot write image: {cause}")]
     Encode {
@@ -29,4 +49,59 @@ pub enum DataError {
         /// The encoder's message.
         cause: image::ImageError,
     },
+    /// A depth map whose size differs from its RGB image, or an image that is not 2:1.
+    #[error("{path}: {message}")]
+    Size {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with both sizes.
+        message: String,
+    },
+    /// A depth map with no valid pixel (`0 < d ≤ 10`, not NaN): nothing to learn from.
+    #[error("{path}: no valid depth (no pixel with 0 < d <= 10 m); is the depth scale right?")]
+    NoValidDepth {
+        /// The depth file.
+        path: PathBuf,
+    },
+    /// A split-list line that is not `<rgb_relpath> <depth_relpath>` (or, for 3D60, whose
+    /// names do not carry the rotation).
+    #[error("{path} line {line}: {message}: {text:?}")]
+    SplitLine {
+        /// The split list.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// The line as read.
+        text: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A sample of a split list failed: the list, the line, and the file-level error.
+    #[error("{list} line {line}: {source}")]
+    Sample {
+        /// The split list.
+        list: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What went wrong with that line's files.
+        source: Box<DataError>,
+    },
+    /// Options that cannot work together (no data path for a file dataset, a bad size, ...).
+    #[error("{0}")]
+    Config(String),
+}
+
+impl DataError {
+    /// The file-level error, looking through [`DataError::Sample`].
+    pub fn root(&self) -> &DataError {
+        match self {
+            DataError::Sample { source, .. } => source.root(),
+            other => other,
+        }
+    }
+
+    /// Whether the root cause is a file that does not exist.
+    pub fn is_missing_file(&self) -> bool {
+        matches!(self.root(), DataError::Io { cause, .. } if cause.kind() == std::io::ErrorKind::NotFound)
+    }
 }

@@ -1,8 +1,14 @@
-//! Reading and writing images as [`Image`]s: PNG, JPEG (8 or 16 bit) and EXR (float).
+//! Reading and writing images as [`Image`]s: PNG, JPEG (8 or 16 bit) and EXR (float), and the
+//! three depth formats of the datasets ([`DepthFormat`], spec §5).
 
 use std::path::Path;
 
-use image::{DynamicImage, ImageError, ImageReader, Rgb32FImage, RgbImage};
+use exr::prelude::{
+    AnyChannel, AnyChannels, FlatSamples, ReadChannels, ReadLayers, SmallVec, WritableImage,
+};
+use image::{
+    ColorType, DynamicImage, ImageBuffer, ImageError, ImageReader, Luma, Rgb32FImage, RgbImage,
+};
 use pano_geometry::Image;
 
 use crate::DataError;
@@ -20,7 +26,10 @@ fn decode(path: &Path) -> Result<DynamicImage, DataError> {
         .with_guessed_format()
         .map_err(|e| io_error(path, e))?;
     reader.decode().map_err(|source| match source {
-        ImageError::IoError(e) => io_error(path, e),
+        // A truncated file is corrupt, not unreadable.
+        ImageError::IoError(e) if e.kind() != std::io::ErrorKind::UnexpectedEof => {
+            io_error(path, e)
+        }
         cause => DataError::Decode {
             path: path.to_path_buf(),
             cause,
@@ -64,6 +73,181 @@ pub fn write_rgb(path: &Path, img: &Image) -> Result<(), DataError> {
     }
 }
 
+/// How a dataset stores depth on disk, and how the stored value becomes metres (spec §5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DepthFormat {
+    /// A 16-bit single-channel PNG: metres = value / `per_metre` (Matterport3D 4000,
+    /// Stanford2D3D 512).
+    U16Png {
+        /// Stored units per metre.
+        per_metre: f32,
+    },
+    /// A float OpenEXR in metres (3D60). A single channel is taken as it is; a file with `Y`
+    /// takes `Y`; an RGB file is converted to grey as OpenCV's `IMREAD_ANYDEPTH` does
+    /// (0.299 R + 0.587 G + 0.114 B, which is the value itself when the channels are equal).
+    Exr,
+    /// An 8-bit 3-channel PNG (PanoSUNCG): metres = mean of the three channels × `max_metres`
+    /// / 255.
+    Rgb8Png {
+        /// Metres at value 255.
+        max_metres: f32,
+    },
+}
+
+impl DepthFormat {
+    /// A short description, as used in error messages.
+    pub fn describe(&self) -> &'static str {
+        match self {
+            DepthFormat::U16Png { .. } => "a 16-bit single-channel PNG",
+            DepthFormat::Exr => "a float OpenEXR",
+            DepthFormat::Rgb8Png { .. } => "an 8-bit 3-channel PNG",
+        }
+    }
+}
+
+fn color_name(c: ColorType) -> String {
+    format!("{c:?}")
+}
+
+/// Read a depth map in `format` as a single-channel [`Image`] in metres (not clamped: the
+/// dataset's clamp comes later). 0 stays 0 (missing); NaN stays NaN.
+pub fn read_depth(path: &Path, format: DepthFormat) -> Result<Image, DataError> {
+    let wrong = |found: String| DataError::Format {
+        path: path.to_path_buf(),
+        expected: format.describe().to_string(),
+        found,
+    };
+    match format {
+        DepthFormat::U16Png { per_metre } => {
+            let img = decode(path)?;
+            let ColorType::L16 = img.color() else {
+                return Err(wrong(color_name(img.color())));
+            };
+            let buf = img.into_luma16();
+            let (w, h) = buf.dimensions();
+            let data = buf
+                .into_raw()
+                .into_iter()
+                .map(|v| v as f32 / per_metre)
+                .collect();
+            Ok(Image::new(h as usize, w as usize, 1, data))
+        }
+        DepthFormat::Rgb8Png { max_metres } => {
+            let img = decode(path)?;
+            let ColorType::Rgb8 = img.color() else {
+                return Err(wrong(color_name(img.color())));
+            };
+            let buf = img.into_rgb8();
+            let (w, h) = buf.dimensions();
+            let scale = max_metres / 255.0;
+            let data = buf
+                .into_raw()
+                .chunks_exact(3)
+                .map(|p| (p[0] as f32 + p[1] as f32 + p[2] as f32) / 3.0 * scale)
+                .collect();
+            Ok(Image::new(h as usize, w as usize, 1, data))
+        }
+        DepthFormat::Exr => read_exr_grey(path),
+    }
+}
+
+fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|cause| match cause {
+            exr::error::Error::Io(e) => io_error(path, e),
+            cause => DataError::Exr {
+                path: path.to_path_buf(),
+                cause,
+            },
+        })?;
+    let layer = image.layer_data;
+    let (w, h) = (layer.size.width(), layer.size.height());
+    let channels = &layer.channel_data.list;
+    let find = |name: &str| channels.iter().find(|c| c.name.eq(name));
+    let values = |c: &AnyChannel<FlatSamples>| c.sample_data.values_as_f32().collect::<Vec<f32>>();
+    let data = if channels.len() == 1 {
+        values(&channels[0])
+    } else if let Some(y) = find("Y") {
+        values(y)
+    } else if let (Some(r), Some(g), Some(b)) = (find("R"), find("G"), find("B")) {
+        let (r, g, b) = (values(r), values(g), values(b));
+        (0..w * h)
+            .map(|i| 0.299 * r[i] + 0.587 * g[i] + 0.114 * b[i])
+            .collect()
+    } else {
+        let names: Vec<String> = channels.iter().map(|c| c.name.to_string()).collect();
+        return Err(DataError::Format {
+            path: path.to_path_buf(),
+            expected: "an EXR with one channel, Y, or R G B".into(),
+            found: format!("channels {names:?}"),
+        });
+    };
+    if data.len() != w * h {
+        return Err(DataError::Format {
+            path: path.to_path_buf(),
+            expected: "one sample per pixel".into(),
+            found: "subsampled channels".into(),
+        });
+    }
+    Ok(Image::new(h, w, 1, data))
+}
+
+/// Write a single-channel depth map (metres) in `format`, the inverse of [`read_depth`] up to
+/// the format's quantisation (values are rounded and clipped to the stored range). EXR files get
+/// one float channel `Y`. Used by tests, benchmarks and users converting their data.
+pub fn write_depth(path: &Path, depth: &Image, format: DepthFormat) -> Result<(), DataError> {
+    assert_eq!(
+        depth.channels, 1,
+        "write_depth takes a single-channel image"
+    );
+    let (w, h) = (depth.width as u32, depth.height as u32);
+    let encode = |cause| DataError::Encode {
+        path: path.to_path_buf(),
+        cause,
+    };
+    match format {
+        DepthFormat::U16Png { per_metre } => {
+            let raw: Vec<u16> = depth
+                .data
+                .iter()
+                .map(|&d| (d * per_metre).round().clamp(0.0, 65535.0) as u16)
+                .collect();
+            let buf: ImageBuffer<Luma<u16>, Vec<u16>> =
+                ImageBuffer::from_raw(w, h, raw).expect("buffer length matches the image");
+            buf.save(path).map_err(encode)
+        }
+        DepthFormat::Rgb8Png { max_metres } => {
+            let raw: Vec<u8> = depth
+                .data
+                .iter()
+                .flat_map(|&d| [(d / max_metres * 255.0).round().clamp(0.0, 255.0) as u8; 3])
+                .collect();
+            let buf = RgbImage::from_raw(w, h, raw).expect("buffer length matches the image");
+            buf.save(path).map_err(encode)
+        }
+        DepthFormat::Exr => {
+            let channel = AnyChannel::new("Y", FlatSamples::F32(depth.data.clone()));
+            let channels = AnyChannels::sort(SmallVec::from_vec(vec![channel]));
+            exr::prelude::Image::from_channels((depth.width, depth.height), channels)
+                .write()
+                .to_file(path)
+                .map_err(|cause| match cause {
+                    exr::error::Error::Io(e) => io_error(path, e),
+                    cause => DataError::Exr {
+                        path: path.to_path_buf(),
+                        cause,
+                    },
+                })
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,6 +270,126 @@ mod tests {
         std::fs::write(dir.join("bad.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
         let bad = read_rgb(&dir.join("bad.png")).unwrap_err();
         assert!(matches!(bad, DataError::Decode { .. }), "{bad}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod depth_tests {
+    use super::*;
+
+    fn temp_dir(tag: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("pano-depth-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// Matterport3D: uint16 4000 → 1 m, 65535 → 16.38375 m; Stanford: 512 → 1 m.
+    #[test]
+    fn u16_png_values_become_metres() {
+        let dir = temp_dir("u16");
+        let raw: Vec<u16> = vec![0, 1, 4000, 10000, 40000, 65535];
+        let buf: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(3, 2, raw).unwrap();
+        let path = dir.join("d.png");
+        buf.save(&path).unwrap();
+        let m = read_depth(&path, DepthFormat::U16Png { per_metre: 4000.0 }).unwrap();
+        assert_eq!((m.height, m.width, m.channels), (2, 3, 1));
+        assert_eq!(m.data, vec![0.0, 0.00025, 1.0, 2.5, 10.0, 16.38375]);
+        let s = read_depth(&path, DepthFormat::U16Png { per_metre: 512.0 }).unwrap();
+        assert_eq!(s.data[2], 4000.0 / 512.0);
+        assert_eq!(s.data[5], 65535.0 / 512.0); // Stanford's "missing": 127.998 m
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// An 8-bit PNG where 16 bit is declared is a format error naming the file, not a silent
+    /// depth scale 257× off.
+    #[test]
+    fn eight_bit_png_for_u16_depth_is_a_format_error() {
+        let dir = temp_dir("u8");
+        let path = dir.join("d.png");
+        RgbImage::from_raw(2, 1, vec![1, 2, 3, 4, 5, 6])
+            .unwrap()
+            .save(&path)
+            .unwrap();
+        let err = read_depth(&path, DepthFormat::U16Png { per_metre: 4000.0 }).unwrap_err();
+        assert!(matches!(err, DataError::Format { .. }), "{err}");
+        assert!(
+            err.to_string().contains("d.png") && err.to_string().contains("16-bit"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// PanoSUNCG: mean over the three channels × 10/255.
+    #[test]
+    fn rgb8_png_is_channel_mean_times_ten_over_255() {
+        let dir = temp_dir("rgb8");
+        let path = dir.join("d.png");
+        RgbImage::from_raw(2, 1, vec![255, 255, 255, 10, 20, 60])
+            .unwrap()
+            .save(&path)
+            .unwrap();
+        let d = read_depth(&path, DepthFormat::Rgb8Png { max_metres: 10.0 }).unwrap();
+        assert!((d.data[0] - 10.0).abs() < 1e-5);
+        assert!(
+            (d.data[1] - 30.0 * 10.0 / 255.0).abs() < 1e-5,
+            "{}",
+            d.data[1]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// EXR: a single float channel is metres as stored; an RGB EXR is OpenCV's grey.
+    #[test]
+    fn exr_depth_single_channel_and_rgb() {
+        let dir = temp_dir("exr");
+        let depth = Image::new(2, 2, 1, vec![0.0, 1.25, 9.5, f32::NAN]);
+        let path = dir.join("d.exr");
+        write_depth(&path, &depth, DepthFormat::Exr).unwrap();
+        let back = read_depth(&path, DepthFormat::Exr).unwrap();
+        assert_eq!(back.data[..3], depth.data[..3]);
+        assert!(back.data[3].is_nan());
+        let rgb = Image::new(1, 2, 3, vec![2.0, 2.0, 2.0, 1.0, 0.0, 0.0]);
+        let path = dir.join("rgb.exr");
+        write_rgb(&path, &rgb).unwrap();
+        let back = read_depth(&path, DepthFormat::Exr).unwrap();
+        assert!((back.data[0] - 2.0).abs() < 1e-6 && (back.data[1] - 0.299).abs() < 1e-6);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Truncated or corrupt PNG / JPEG / EXR files: a decode error naming the file.
+    #[test]
+    fn corrupt_files_give_decode_errors_naming_the_file() {
+        let dir = temp_dir("corrupt");
+        let img = Image::new(8, 16, 3, (0..384).map(|k| (k % 7) as f32 / 7.0).collect());
+        for ext in ["png", "jpg"] {
+            let good = dir.join(format!("good.{ext}"));
+            write_rgb(&good, &img).unwrap();
+            let bytes = std::fs::read(&good).unwrap();
+            let bad = dir.join(format!("truncated.{ext}"));
+            std::fs::write(&bad, &bytes[..bytes.len() / 2]).unwrap();
+            let err = read_rgb(&bad).unwrap_err();
+            assert!(matches!(err, DataError::Decode { .. }), "{ext}: {err}");
+            assert!(
+                err.to_string().contains(&format!("truncated.{ext}")),
+                "{err}"
+            );
+        }
+        let good = dir.join("good.exr");
+        write_depth(&good, &Image::zeros(8, 16, 1), DepthFormat::Exr).unwrap();
+        let bytes = std::fs::read(&good).unwrap();
+        let bad = dir.join("truncated.exr");
+        std::fs::write(&bad, &bytes[..bytes.len() / 2]).unwrap();
+        let err = read_depth(&bad, DepthFormat::Exr).unwrap_err();
+        assert!(matches!(err, DataError::Exr { .. }), "{err}");
+        assert!(err.to_string().contains("truncated.exr"), "{err}");
+        std::fs::write(&bad, b"not an exr at all").unwrap();
+        assert!(matches!(
+            read_depth(&bad, DepthFormat::Exr),
+            Err(DataError::Exr { .. })
+        ));
+        let missing = read_depth(&dir.join("none.exr"), DepthFormat::Exr).unwrap_err();
+        assert!(missing.is_missing_file(), "{missing}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,9 +1,61 @@
-//! Panorama data: image and depth IO, the dataset loaders, augmentation and batching.
+//! Panorama data: image and depth IO, the four datasets of the reference plus an embedded
+//! synthetic one, augmentation, batching and a parallel loader (spec §5).
 //!
 //! This crate is one of the two places that do IO (the other is the `pano` binary): every
 //! failure is a [`DataError`] that names the file (and the split line, where there is one).
+//!
+//! # Pipeline
+//!
+//! ```text
+//! open(kind, data_path, split, h, w, opts) -> Dataset          one shared pipeline; a dataset
+//!   Dataset::load(i): decode (io) -> size checks -> resize       differs only in its DatasetSpec
+//!                     (resize) -> clamp -> valid? -> rotation    (depth format, scale, clamp,
+//!                                                                 filter, yaw range, 3D60 names)
+//! Loader::new(dataset, LoaderConfig, &device)
+//!   Loader::epoch(e) -> Iterator<Result<Batch>>                   workers: load -> roll -> flip
+//!                                                                 -> jitter -> normalise;
+//!                                                                 consumer: tensors + E2C cube
+//! ```
+//!
+//! ```no_run
+//! use burn::prelude::Device;
+//! use pano_data::{DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel, open};
+//!
+//! let ds = open(DatasetKind::Synthetic, None, SplitSel::synthetic(Split::Train), 64, 128,
+//!               &OpenOptions::default())?;
+//! let loader = Loader::new(ds, LoaderConfig::train(4, 42), &Device::flex());
+//! for batch in loader.epoch(0) {
+//!     let batch = batch?;            // rgb, equi, cube, depth, mask
+//!     let [b, _, h, w] = batch.equi.dims();
+//! #   let _ = (b, h, w);
+//! }
+//! # Ok::<(), pano_data::DataError>(())
+//! ```
 
+mod augment;
+pub mod check;
+pub mod colormap;
+mod dataset;
 mod error;
 pub mod io;
+mod loader;
+pub mod resize;
+mod rng;
+pub mod split;
+pub mod synthetic;
 
+pub use augment::{Augment, Draw, JITTER_FACTOR, JITTER_HUE, Jitter, JitterOp, flip, roll};
+pub use colormap::colorize;
+pub use dataset::{
+    Clamp, Dataset, DatasetKind, DatasetSpec, MAX_DEPTH, OpenOptions, Sample, Split, SplitSel,
+    SyntheticSplits, YawRange, is_valid_depth, open,
+};
 pub use error::DataError;
+pub use loader::{
+    Batch, CubeOn, Epoch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, Prepared, is_cpu,
+    prepare_sample,
+};
+pub use rng::Rng;
+
+#[cfg(test)]
+mod tests;

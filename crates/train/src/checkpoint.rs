@@ -78,12 +78,14 @@ pub fn checkpoints_dir(run: &Path) -> PathBuf {
     run.join("checkpoints")
 }
 
-/// Save a complete checkpoint after `state.epoch` epochs and point `latest` at it.
+/// Save a complete checkpoint after `state.epoch` epochs, point `latest` at it, then delete all
+/// but the newest `keep` checkpoints (a UniFuse R18 checkpoint with Adam's state is ~360 MB).
 pub fn save_checkpoint<M: Module>(
     run: &Path,
     model: &M,
     optim: &ModuleOptimizer,
     state: &TrainState,
+    keep: usize,
 ) -> Result<PathBuf> {
     let dir = checkpoints_dir(run);
     std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
@@ -107,6 +109,20 @@ pub fn save_checkpoint<M: Module>(
     }
     std::fs::rename(&tmp, &done).map_err(io_error(&done))?;
     write_atomic(&dir.join("latest"), name.as_bytes())?;
+    let mut old: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(io_error(&dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_dir()
+                && p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with("epoch-"))
+        })
+        .collect();
+    old.sort();
+    for stale in old.iter().rev().skip(keep.max(1)) {
+        std::fs::remove_dir_all(stale).map_err(io_error(stale))?;
+    }
     Ok(done)
 }
 
@@ -176,12 +192,21 @@ mod tests {
             step: 42,
             best: Some((0.5, 2)),
         };
-        let saved = save_checkpoint(&dir, &model, &optim, &state).unwrap();
-        assert_eq!(latest_checkpoint(&dir).unwrap(), Some(saved.clone()));
+        let saved = save_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
+        for epoch in 4..6 {
+            let later = TrainState {
+                epoch,
+                ..state.clone()
+            };
+            save_checkpoint(&dir, &model, &optim, &later, 2).unwrap();
+        }
+        assert!(!saved.exists(), "only the newest two checkpoints are kept");
+        let saved = latest_checkpoint(&dir).unwrap().unwrap();
+        assert!(saved.ends_with("epoch-0005") && dir.join("checkpoints/epoch-0004").exists());
         let fresh: Linear = LinearConfig::new(3, 2).init(&device);
         let (loaded, _, back) =
             load_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()).unwrap();
-        assert_eq!(back, state);
+        assert_eq!(back, TrainState { epoch: 5, ..state });
         let w = |m: &Linear| m.weight.val().into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(w(&loaded), w(&model));
 
@@ -207,6 +232,7 @@ mod tests {
             &model,
             &burn::optim::AdamConfig::new().init(),
             &TrainState::default(),
+            1,
         )
         .unwrap();
         let other: Linear = LinearConfig::new(4, 2).init(&device);

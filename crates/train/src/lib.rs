@@ -2,11 +2,14 @@
 //! metrics, Adam, the training and evaluation loops, and resumable run directories.
 
 pub mod checkpoint;
+pub mod config;
 mod error;
 pub mod loss;
 pub mod metrics;
 pub mod optim;
 pub mod plot;
 pub mod progress;
+pub mod run;
+pub mod samples;
 
 pub use error::{Result, TrainError};

@@ -17,12 +17,16 @@ pub const BERHU_THRESHOLD: f32 = 0.2;
 /// - `pred`, `gt`, `mask`: `[batch, 1, height, width]` (mask 1.0 valid, 0.0 invalid)
 /// - output: `[1]`
 pub fn berhu(pred: Tensor<4>, gt: Tensor<4>, mask: Tensor<4>) -> Option<Tensor<1>> {
-    let valid = gt.clone().greater_elem(0.0).float() * mask;
-    let count = valid.clone().sum().into_scalar::<f32>();
+    // `gt > 0` is false for NaN; invalid pixels are filled, not multiplied (NaN · 0 = NaN).
+    let valid = gt
+        .clone()
+        .greater_elem(0.0)
+        .bool_and(mask.greater_elem(0.5));
+    let count = valid.clone().float().sum().into_scalar::<f32>();
     if count == 0.0 {
         return None;
     }
-    let diff = (gt - pred).abs() * valid; // 0 on invalid pixels
+    let diff = (gt - pred).abs().mask_fill(valid.bool_not(), 0.0); // 0 on invalid pixels
     // δ is a constant of the step (numpy in the reference), so read it to the host.
     let delta = BERHU_THRESHOLD * diff.clone().max().into_scalar::<f32>();
     let l2 = (diff.clone().powi_scalar(2) + delta * delta) / (2.0 * delta).max(f32::MIN_POSITIVE);
@@ -85,6 +89,24 @@ mod tests {
             .unwrap()
             .into_scalar::<f32>();
         assert!((loss - 5.2).abs() < 1e-5, "loss {loss}");
+    }
+
+    #[test]
+    fn nan_ground_truth_outside_the_mask_does_not_poison_the_loss() {
+        let device = Device::flex().autodiff();
+        let pred = row(&[1.5, 2.0], &device).require_grad();
+        let gt = row(&[1.0, f32::NAN], &device);
+        let mask = row(&[1.0, 0.0], &device);
+        let loss = berhu(pred.clone(), gt, mask).unwrap();
+        // One valid pixel, d = 0.5 > δ = 0.1: (d² + δ²)/(2δ) = 1.3, gradient d/δ = 5.
+        assert!((loss.clone().into_scalar::<f32>() - 1.3).abs() < 1e-5);
+        let grad = pred
+            .grad(&loss.backward())
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert!((grad[0] - 5.0).abs() < 1e-4 && grad[1] == 0.0, "{grad:?}");
     }
 
     #[test]

@@ -88,12 +88,7 @@ impl DepthMetrics {
             .zip(pred)
             .zip(mask)
             .filter(|(_, m)| **m > 0.5)
-            .map(|((&g, &p), _)| {
-                (
-                    (g as f64).clamp(MIN_DEPTH, MAX_DEPTH),
-                    (p as f64).max(MIN_DEPTH),
-                )
-            })
+            .map(|((&g, &p), _)| (clamp_depth(g as f64).min(MAX_DEPTH), clamp_depth(p as f64)))
             .unzip();
         if g.is_empty() {
             return None;
@@ -118,6 +113,11 @@ impl DepthMetrics {
             a3: mean(&|g, p| f64::from(ratio(g, p) < 1.25f64.powi(3))),
         })
     }
+}
+
+/// The reference's `x[x < 0.1] = 0.1`: unlike `max`, a NaN stays NaN (and shows in the metrics).
+fn clamp_depth(x: f64) -> f64 {
+    if x < MIN_DEPTH { MIN_DEPTH } else { x }
 }
 
 /// `torch.median`: the lower of the two middle values for an even count.
@@ -227,6 +227,12 @@ mod tests {
         let unaligned =
             DepthMetrics::of_image(&gt, &[2.0, 4.0, 6.0, 8.0], &[1.0; 4], false).unwrap();
         close(unaligned.abs_rel, 1.0);
+    }
+
+    #[test]
+    fn a_nan_prediction_shows_as_nan() {
+        let m = DepthMetrics::of_image(&[1.0, 2.0], &[f32::NAN, 2.0], &[1.0, 1.0], false).unwrap();
+        assert!(m.abs_rel.is_nan() && m.rmse.is_nan());
     }
 
     #[test]

@@ -1,0 +1,377 @@
+//! `pano train` and `pano eval`: the paper's recipes are embedded (copied from `configs/`), so
+//! both run anywhere with no file; every option of the reference's `train.py` and `evaluate.py`
+//! has a flag here (README, "Reference options").
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use pano_data::{DatasetKind, Split};
+use pano_model::weights::load_checkpoint as load_net;
+use pano_model::{Backbone, FusionKind, NetKind};
+use pano_train::config::ExperimentConfig;
+use pano_train::metrics::DepthMetrics;
+use pano_train::run::{checkpoint_path, evaluate, loader, train};
+use pano_train::samples::{batch_image, triptych, write_ply};
+
+use crate::backend::Backend;
+
+/// The embedded recipes: `configs/<name>.json`.
+const RECIPES: [(&str, &str); 9] = [
+    ("synthetic", include_str!("../../../configs/synthetic.json")),
+    (
+        "unifuse_r18_matterport3d",
+        include_str!("../../../configs/unifuse_r18_matterport3d.json"),
+    ),
+    (
+        "unifuse_r18_stanford2d3d",
+        include_str!("../../../configs/unifuse_r18_stanford2d3d.json"),
+    ),
+    (
+        "unifuse_r18_3d60",
+        include_str!("../../../configs/unifuse_r18_3d60.json"),
+    ),
+    (
+        "unifuse_r18_panosuncg",
+        include_str!("../../../configs/unifuse_r18_panosuncg.json"),
+    ),
+    (
+        "equi_r18_matterport3d",
+        include_str!("../../../configs/equi_r18_matterport3d.json"),
+    ),
+    (
+        "equi_r18_stanford2d3d",
+        include_str!("../../../configs/equi_r18_stanford2d3d.json"),
+    ),
+    (
+        "equi_r18_3d60",
+        include_str!("../../../configs/equi_r18_3d60.json"),
+    ),
+    (
+        "equi_r18_panosuncg",
+        include_str!("../../../configs/equi_r18_panosuncg.json"),
+    ),
+];
+
+/// Where `cargo xtask train` puts a run when `--run-dir` is not given: `runs/<dataset>`.
+fn default_run_dir(dataset: DatasetKind) -> PathBuf {
+    Path::new("runs").join(dataset.name())
+}
+
+/// Data options shared by `train` and `eval`.
+#[derive(Args, Debug)]
+pub struct DataArgs {
+    /// Dataset (the reference's `--dataset`) [default: synthetic, or the config's].
+    #[arg(long, value_enum)]
+    dataset: Option<DatasetKind>,
+    /// The dataset's root folder (`--data_path`).
+    #[arg(long)]
+    data_path: Option<PathBuf>,
+    /// Folder of the reference's split lists `<dataset>_{train,val,test}.txt`.
+    #[arg(long)]
+    splits: Option<PathBuf>,
+    /// Loader threads (`--num_workers`).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Samples per batch (`--batch_size`).
+    #[arg(long)]
+    batch_size: Option<usize>,
+    /// Skip unreadable samples (reported per epoch) instead of stopping at the first.
+    #[arg(long)]
+    skip_bad: bool,
+    /// Compute backend.
+    #[arg(long, value_enum, default_value_t)]
+    backend: Backend,
+}
+
+impl DataArgs {
+    fn apply(&self, cfg: &mut ExperimentConfig) {
+        if let Some(d) = self.dataset {
+            cfg.data.dataset = d;
+        }
+        if let Some(p) = &self.data_path {
+            cfg.data.data_path = Some(p.clone());
+        }
+        if let Some(p) = &self.splits {
+            cfg.data.splits = Some(p.clone());
+        }
+        if let Some(w) = self.workers {
+            cfg.data.workers = w;
+        }
+        if let Some(b) = self.batch_size {
+            cfg.batch_size = b;
+        }
+        cfg.data.skip_bad |= self.skip_bad;
+    }
+}
+
+/// Arguments of `pano train`.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    /// Experiment config (JSON, see configs/) [default: the embedded recipe of --dataset and --net].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Run directory [default: runs/<dataset>].
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Continue the run in --run-dir from its newest checkpoint (`--load_weights_dir`).
+    #[arg(long)]
+    resume: bool,
+    /// Network (`--net`).
+    #[arg(long)]
+    net: Option<NetKind>,
+    /// Encoder (`--num_layers`: resnet18, resnet34, resnet50, resnet101, resnet152, mobilenetv2).
+    #[arg(long)]
+    backbone: Option<Backbone>,
+    /// Fusion (`--fusion`: cee, cat, biproj).
+    #[arg(long)]
+    fusion: Option<FusionKind>,
+    /// Turn SE off in CEE fusion (the reference's CLI default; the paper and its checkpoints use SE).
+    #[arg(long)]
+    no_se: bool,
+    /// Input height; the width is twice that (`--height`, `--width`).
+    #[arg(long)]
+    height: Option<usize>,
+    /// Epochs (`--num_epochs`).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Learning rate (`--learning_rate`).
+    #[arg(long)]
+    lr: Option<f64>,
+    /// ImageNet weights for both encoders, torchvision .pth/.safetensors (`--imagenet_pretrained`).
+    #[arg(long)]
+    pretrained: Option<PathBuf>,
+    /// Checkpoint every N epochs (`--save_frequency`).
+    #[arg(long)]
+    save_every: Option<usize>,
+    /// Seed of weights, data order and augmentation.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// No colour jitter (`--disable_color_augmentation`).
+    #[arg(long)]
+    no_color: bool,
+    /// No left-right flip (`--disable_LR_filp_augmentation`).
+    #[arg(long)]
+    no_flip: bool,
+    /// No yaw rotation (`--disable_yaw_rotation_augmentation`).
+    #[arg(long)]
+    no_yaw: bool,
+}
+
+fn recipe(name: &str) -> Result<ExperimentConfig> {
+    let (_, text) = RECIPES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .with_context(|| format!("no embedded recipe `{name}`"))?;
+    Ok(serde_json::from_str(text).with_context(|| format!("embedded recipe {name}"))?)
+}
+
+fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
+    let mut cfg = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?
+        }
+        None => match args.data.dataset.unwrap_or(DatasetKind::Synthetic) {
+            DatasetKind::Synthetic => recipe("synthetic")?,
+            kind => {
+                let net = args.net.unwrap_or(NetKind::UniFuse).name().to_lowercase();
+                recipe(&format!("{net}_r18_{}", kind.name()))?
+            }
+        },
+    };
+    args.data.apply(&mut cfg);
+    let m = &mut cfg.model;
+    if let Some(n) = args.net {
+        m.net = n;
+    }
+    if let Some(b) = args.backbone {
+        m.backbone = b;
+    }
+    if let Some(f) = args.fusion {
+        m.fusion = f;
+    }
+    m.se &= !args.no_se;
+    if let Some(h) = args.height {
+        m.height = h;
+        m.width = 2 * h;
+    }
+    if let Some(e) = args.epochs {
+        cfg.epochs = e;
+    }
+    if let Some(lr) = args.lr {
+        cfg.optim.lr = lr;
+    }
+    if let Some(p) = &args.pretrained {
+        cfg.pretrained = Some(p.clone());
+    }
+    if let Some(s) = args.save_every {
+        cfg.save_every = s;
+    }
+    if let Some(s) = args.seed {
+        cfg.seed = s;
+    }
+    cfg.data.color &= !args.no_color;
+    cfg.data.flip &= !args.no_flip;
+    cfg.data.yaw &= !args.no_yaw;
+    cfg.validate("command line and config")?;
+    Ok(cfg)
+}
+
+pub fn run_train(args: TrainArgs) -> Result<()> {
+    let device = args.data.backend.device()?;
+    let cfg = train_config(&args)?;
+    let run = args
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| default_run_dir(cfg.data.dataset));
+    let start = std::time::Instant::now();
+    let summary = train(&cfg, &run, args.resume, &device)?;
+    if let Some(initial) = summary.initial {
+        eprintln!(
+            "validation AbsRel {:.4} before training, {:.4} after ({:.0}% of it)",
+            initial.abs_rel,
+            summary.last.abs_rel,
+            100.0 * summary.last.abs_rel / initial.abs_rel
+        );
+    }
+    eprintln!(
+        "best AbsRel {:.4} at epoch {}; run {} in {:.0} s",
+        summary.best.0,
+        summary.best.1,
+        run.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Arguments of `pano eval`.
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    /// A run directory (its best model) or a checkpoint file: ours (.bpk) or the reference's
+    /// model.pth (`--load_weights_dir`) [default: runs/<dataset>].
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Which split.
+    #[arg(long, value_enum, default_value = "test")]
+    split: Split,
+    /// Scale each prediction by median(gt)/median(pred) first (`--median_align`).
+    #[arg(long)]
+    median_align: bool,
+    /// Write RGB, ground truth and prediction pictures and PLY point clouds (`--save_samples`).
+    #[arg(long)]
+    save_samples: bool,
+    /// Output folder for metrics.json and samples [default: <run>/eval-<split>, or next to the
+    /// checkpoint].
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn run_eval(args: EvalArgs) -> Result<()> {
+    let device = args.data.backend.device()?;
+    let given = args
+        .checkpoint
+        .clone()
+        .unwrap_or_else(|| default_run_dir(args.data.dataset.unwrap_or(DatasetKind::Synthetic)));
+    if !given.exists() {
+        bail!(
+            "{} does not exist (train first: `cargo xtask train`, or pass --checkpoint)",
+            given.display()
+        );
+    }
+    let ckpt = checkpoint_path(&given);
+    let (net_cfg, net) = load_net(&ckpt, &device)?;
+    // The data settings: the run's, when evaluating a run directory; else the flags.
+    let run_config = given.join("config.json");
+    let mut cfg = if given.is_dir() && run_config.exists() {
+        ExperimentConfig::load(&run_config)?
+    } else {
+        let mut c = recipe("synthetic")?;
+        c.data.dataset = args
+            .data
+            .dataset
+            .context("--dataset is needed with a checkpoint file")?;
+        c
+    };
+    cfg.model = net_cfg;
+    cfg.batch_size = 8; // the reference's evaluate.py default
+    args.data.apply(&mut cfg);
+    cfg.validate("command line and config")?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let base = if given.is_dir() {
+            given.clone()
+        } else {
+            ckpt.parent().unwrap_or(Path::new(".")).to_path_buf()
+        };
+        base.join(format!("eval-{}", args.split.name()))
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let loader = loader(&cfg, args.split, &device)?;
+    let mut index = 0;
+    let mean = evaluate(&net, &loader, args.median_align, |_, batch, pred| {
+        if args.save_samples {
+            for i in 0..pred.dims()[0] {
+                let dir = out.join(format!("{index:04}"));
+                std::fs::create_dir_all(&dir).map_err(|cause| pano_train::TrainError::Io {
+                    path: dir.clone(),
+                    cause,
+                })?;
+                let (rgb, gt, mask, p) = (
+                    batch_image(&batch.rgb, i),
+                    batch_image(&batch.depth, i),
+                    batch_image(&batch.mask, i),
+                    batch_image(pred, i),
+                );
+                pano_data::io::write_rgb(&dir.join("rgb.png"), &rgb)?;
+                pano_data::io::write_rgb(&dir.join("depth.png"), &triptych(&rgb, &gt, &mask, &p))?;
+                let gt_valid = pano_geometry::Image::new(
+                    gt.height,
+                    gt.width,
+                    1,
+                    gt.data
+                        .iter()
+                        .zip(&mask.data)
+                        .map(|(&d, &m)| if m > 0.5 { d } else { 0.0 })
+                        .collect(),
+                );
+                write_ply(&dir.join("gt.ply"), &gt_valid, &rgb)?;
+                write_ply(&dir.join("pred.ply"), &p, &rgb)?;
+                index += 1;
+            }
+        }
+        Ok(())
+    })?;
+    let metrics = mean
+        .mean()
+        .context("no test image has a valid depth pixel")?;
+    print_table(&metrics, mean.images(), &ckpt, cfg.data.dataset, args.split);
+    let json = serde_json::json!({
+        "checkpoint": ckpt, "dataset": cfg.data.dataset.name(), "split": args.split.name(),
+        "images": mean.images(), "median_align": args.median_align, "metrics": metrics,
+    });
+    let path = out.join("metrics.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+#[allow(clippy::print_stdout)] // the metric table is the command's output
+fn print_table(m: &DepthMetrics, images: usize, ckpt: &Path, dataset: DatasetKind, split: Split) {
+    println!(
+        "{} on {} {} ({images} images, per-image mean)",
+        ckpt.display(),
+        dataset.name(),
+        split.name()
+    );
+    println!(
+        "{}",
+        DepthMetrics::NAMES.map(|n| format!("{n:>9}")).join("")
+    );
+    println!("{}", m.values().map(|v| format!("{v:>9.4}")).join(""));
+}

@@ -1,0 +1,124 @@
+//! Colour maps for depth pictures: [`colorize`] maps metres to Google's Turbo colours
+//! (Mikhailov 2019, with its published polynomial approximation), invalid pixels to black.
+//!
+//! Used by `pano data preview`, by prediction pictures and by training logs, so that every depth
+//! picture of the project reads the same way: near is blue, far is red.
+
+use pano_geometry::Image;
+
+/// Turbo colour of `x` in `[0, 1]` (clamped): dark blue at 0, green-yellow at 0.5, dark red at 1.
+/// Anton Mikhailov's degree-5 polynomial fit of the Turbo table (max error about 0.02).
+pub fn turbo(x: f32) -> [f32; 3] {
+    const R: [f32; 6] = [
+        0.135_721_38,
+        4.615_392_6,
+        -42.660_323,
+        132.131_08,
+        -152.942_4,
+        59.286_38,
+    ];
+    const G: [f32; 6] = [
+        0.091_402_61,
+        2.194_188_4,
+        4.842_966_6,
+        -14.185_033,
+        4.277_298_6,
+        2.829_566,
+    ];
+    const B: [f32; 6] = [
+        0.106_673_3,
+        12.641_946,
+        -60.582_05,
+        110.362_77,
+        -89.903_11,
+        27.348_25,
+    ];
+    let x = x.clamp(0.0, 1.0);
+    let poly = |c: &[f32; 6]| {
+        let v = c.iter().rev().fold(0.0f32, |acc, &k| acc * x + k);
+        v.clamp(0.0, 1.0)
+    };
+    [poly(&R), poly(&G), poly(&B)]
+}
+
+/// Whether a depth value is a measurement (finite and positive). Colour maps show the others
+/// as black; the training mask is stricter (`0 < d ≤ 10`).
+pub fn is_measured(d: f32) -> bool {
+    d.is_finite() && d > 0.0
+}
+
+/// Colour a single-channel depth image (metres): `min` maps to the blue end, `max` to the red
+/// end (values outside are clamped), and pixels that are not measured ([`is_measured`]) are
+/// black. Returns an RGB image in `[0, 1]` of the same size.
+///
+/// Panics if `depth` has more than one channel or `max <= min`.
+pub fn colorize(depth: &Image, min: f32, max: f32) -> Image {
+    assert_eq!(
+        depth.channels, 1,
+        "colorize takes a single-channel depth image"
+    );
+    assert!(max > min, "colorize needs max > min, got {min}..{max}");
+    let data = depth
+        .data
+        .iter()
+        .flat_map(|&d| {
+            if is_measured(d) {
+                turbo((d - min) / (max - min))
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect();
+    Image::new(depth.height, depth.width, 3, data)
+}
+
+/// The smallest and largest measured values of a depth image, or `None` if it has none (or
+/// all are equal), e.g. for [`colorize`]`(d, lo, hi)` with a per-image range.
+pub fn measured_range(depth: &Image) -> Option<(f32, f32)> {
+    let (lo, hi) = depth
+        .data
+        .iter()
+        .filter(|&&d| is_measured(d))
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &d| {
+            (lo.min(d), hi.max(d))
+        });
+    (hi > lo).then_some((lo, hi))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The ends are the polynomial's constant term and the sum of its coefficients (by hand:
+    /// red at 1 is 0.1357 + 4.6154 − 42.6603 + 132.1311 − 152.9424 + 59.2864 = 0.5659).
+    #[test]
+    fn turbo_ends_and_middle() {
+        let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 2e-3);
+        assert!(
+            close(turbo(0.0), [0.1357, 0.0914, 0.1067]),
+            "{:?}",
+            turbo(0.0)
+        );
+        assert!(close(turbo(1.0), [0.5659, 0.0504, 0.0]), "{:?}", turbo(1.0));
+        assert!(
+            close(turbo(0.5), [0.5885, 0.9819, 0.3132]),
+            "{:?}",
+            turbo(0.5)
+        );
+        assert_eq!(turbo(-3.0), turbo(0.0));
+        assert_eq!(turbo(7.0), turbo(1.0));
+    }
+
+    #[test]
+    fn colorize_maps_range_and_blacks_out_invalid() {
+        let d = Image::new(1, 5, 1, vec![1.0, 3.0, 0.0, f32::NAN, 9.0]);
+        let c = colorize(&d, 1.0, 3.0);
+        assert_eq!((c.height, c.width, c.channels), (1, 5, 3));
+        assert_eq!(c.data[0..3], turbo(0.0));
+        assert_eq!(c.data[3..6], turbo(1.0));
+        assert_eq!(c.data[6..12], [0.0; 6]);
+        assert_eq!(c.data[12..15], turbo(1.0)); // clamped
+        assert_eq!(measured_range(&d), Some((1.0, 9.0)));
+        assert_eq!(measured_range(&Image::zeros(2, 2, 1)), None);
+    }
+}

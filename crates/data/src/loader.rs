@@ -1,0 +1,528 @@
+//! Batches and the parallel loader.
+//!
+//! Worker threads decode and augment samples ahead of the consumer (a window of `prefetch`
+//! batches); results are put back in epoch order, so a batch depends only on
+//! `(seed, epoch)` and never on the worker count or on timing. Each sample's randomness comes
+//! from `(seed, epoch, position in the epoch)`.
+//!
+//! The cube strip is the E2C (spec §2.1, in float) of the same augmented, normalised ERP image.
+//! E2C is a convex combination of pixels, so it commutes with the per-channel normalisation.
+//! [`CubeOn::Device`] computes it on the batch's device with [`Resampler::e2c`], so a GPU run
+//! does no CPU resampling; [`CubeOn::Workers`] computes it on the CPU worker threads instead.
+//! [`CubeOn::Auto`] (the default) picks `Workers` on the CPU backends (flex, ndarray), where it
+//! measured about twice as fast as the tensor gather (which would also run on the training
+//! thread), and `Device` everywhere else.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+
+use burn::prelude::*;
+use pano_geometry::tensor::Resampler;
+use pano_geometry::{Image, Interp, SampleMap};
+
+use crate::DataError;
+use crate::augment::{Augment, Draw};
+use crate::dataset::{Dataset, is_valid_depth};
+use crate::rng::Rng;
+
+/// Keys the epoch's shuffle apart from the per-sample draws.
+const SHUFFLE_KEY: u64 = 0x5855_4646_4c45;
+
+/// ImageNet channel means (spec §5).
+pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+/// ImageNet channel standard deviations (spec §5).
+pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// One batch, every tensor on the loader's device.
+#[derive(Clone, Debug)]
+pub struct Batch {
+    /// `[b, 3, h, w]` un-jittered RGB in `[0, 1]` (after roll and flip), for pictures.
+    pub rgb: Tensor<4>,
+    /// `[b, 3, h, w]` ImageNet-normalised network input (jittered when augmenting).
+    pub equi: Tensor<4>,
+    /// `[b, 3, h/2, 3h]` cube strip F R B L U D of `equi` (normalised, float).
+    pub cube: Tensor<4>,
+    /// `[b, 1, h, w]` depth in metres (clamped values kept, spec §5).
+    pub depth: Tensor<4>,
+    /// `[b, 1, h, w]` 1.0 where `0 < d <= 10` (and not NaN), else 0.0.
+    pub mask: Tensor<4>,
+    /// The dataset index of each sample.
+    pub indices: Vec<usize>,
+}
+
+/// Where the cube strip is computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum CubeOn {
+    /// `Workers` on a CPU device, `Device` on any other.
+    #[default]
+    Auto,
+    /// On the batch's device, from the `equi` tensor (no CPU work).
+    Device,
+    /// On the CPU worker threads, per sample.
+    Workers,
+}
+
+impl CubeOn {
+    /// Resolve `Auto` for `device`.
+    pub fn resolve(self, device: &Device) -> CubeOn {
+        match self {
+            CubeOn::Auto if is_cpu(device) => CubeOn::Workers,
+            CubeOn::Auto => CubeOn::Device,
+            other => other,
+        }
+    }
+}
+
+/// Whether `device` (or the device an autodiff device wraps) is one of Burn's CPU backends.
+pub fn is_cpu(device: &Device) -> bool {
+    let inner = device.clone().without_autodiff();
+    let name = format!("{:?}", inner.as_dispatch());
+    name.starts_with("Flex") || name.starts_with("NdArray")
+}
+
+/// How the loader batches a dataset.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LoaderConfig {
+    /// Samples per batch.
+    pub batch_size: usize,
+    /// Shuffle the order each epoch (by `seed` and the epoch).
+    pub shuffle: bool,
+    /// Drop the last partial batch.
+    pub drop_last: bool,
+    /// Seed of the order and of every augmentation draw.
+    pub seed: u64,
+    /// Loader threads; 0 loads in the consumer's thread.
+    pub workers: usize,
+    /// Batches prepared ahead of the consumer.
+    pub prefetch: usize,
+    /// Which augmentations run.
+    pub augment: Augment,
+    /// Skip samples that fail to load (counted per epoch) instead of stopping with the error.
+    pub skip_bad: bool,
+    /// Where the cube strip is computed.
+    pub cube_on: CubeOn,
+}
+
+impl LoaderConfig {
+    /// Training: shuffled, last partial batch dropped, all augmentations, 4 workers.
+    pub fn train(batch_size: usize, seed: u64) -> Self {
+        Self {
+            batch_size,
+            shuffle: true,
+            drop_last: true,
+            seed,
+            workers: 4,
+            prefetch: 2,
+            augment: Augment::ALL,
+            skip_bad: false,
+            cube_on: CubeOn::Auto,
+        }
+    }
+
+    /// Evaluation: in order, every sample, no augmentation.
+    pub fn eval(batch_size: usize) -> Self {
+        Self {
+            shuffle: false,
+            drop_last: false,
+            augment: Augment::NONE,
+            ..Self::train(batch_size, 0)
+        }
+    }
+}
+
+/// One sample ready for batching, channel-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prepared {
+    /// Dataset index.
+    pub index: usize,
+    /// `3·h·w` un-jittered RGB in `[0, 1]`.
+    pub rgb: Vec<f32>,
+    /// `3·h·w` normalised network input.
+    pub equi: Vec<f32>,
+    /// `3·(h/2)·3h` normalised cube strip, with [`CubeOn::Workers`].
+    pub cube: Option<Vec<f32>>,
+    /// `h·w` metres.
+    pub depth: Vec<f32>,
+    /// `h·w` validity.
+    pub mask: Vec<f32>,
+}
+
+/// HWC → CHW.
+fn to_chw(img: &Image) -> Vec<f32> {
+    let c = img.channels;
+    let mut out = Vec::with_capacity(img.data.len());
+    for k in 0..c {
+        out.extend(img.data.iter().skip(k).step_by(c));
+    }
+    out
+}
+
+/// The ImageNet-normalised copy of a CHW RGB buffer.
+fn normalised(chw: &[f32]) -> Vec<f32> {
+    let n = chw.len() / 3;
+    let mut out = Vec::with_capacity(chw.len());
+    for (k, plane) in chw.chunks_exact(n).enumerate() {
+        let (m, inv) = (IMAGENET_MEAN[k], 1.0 / IMAGENET_STD[k]);
+        out.extend(plane.iter().map(|v| (v - m) * inv));
+    }
+    out
+}
+
+/// Apply an RGB resampling map to a CHW buffer (3 planes), giving CHW.
+fn apply_chw(map: &SampleMap, chw: &[f32]) -> Vec<f32> {
+    let n_src = map.src_height * map.src_width;
+    let n_dst = map.dst_height * map.dst_width;
+    let mut out = Vec::with_capacity(3 * n_dst);
+    for src in chw.chunks_exact(n_src) {
+        out.extend(
+            map.index
+                .chunks_exact(map.taps)
+                .zip(map.weight.chunks_exact(map.taps))
+                .map(|(i, w)| {
+                    i.iter()
+                        .zip(w)
+                        .map(|(&i, &w)| w * src[i as usize])
+                        .sum::<f32>()
+                }),
+        );
+    }
+    out
+}
+
+/// What every worker needs: the dataset and the epoch's settings.
+struct Job {
+    dataset: Arc<Dataset>,
+    seed: u64,
+    epoch: u64,
+    augment: Augment,
+    cube_map: Option<Arc<SampleMap>>,
+}
+
+impl Job {
+    fn prepare(&self, position: usize, index: usize) -> Result<Prepared, DataError> {
+        let mut rng = Rng::new(&[self.seed, self.epoch, position as u64]);
+        let draw = Draw::new(&mut rng, self.augment, self.dataset.yaw_max());
+        prepare_sample(&self.dataset, index, &draw, self.cube_map.as_deref())
+    }
+}
+
+/// Load sample `index` and apply `draw`: the per-sample pipeline of the loader, public so that
+/// tests and tools see exactly what training sees. `cube_map` (an E2C map of the dataset's
+/// size) adds the cube strip computed on the CPU.
+pub fn prepare_sample(
+    dataset: &Dataset,
+    index: usize,
+    draw: &Draw,
+    cube_map: Option<&SampleMap>,
+) -> Result<Prepared, DataError> {
+    let sample = dataset.load(index)?;
+    let rgb = draw.geometric(sample.rgb);
+    let depth = draw.geometric(sample.depth);
+    let rgb_chw = to_chw(&rgb);
+    let equi = match &draw.jitter {
+        None => normalised(&rgb_chw),
+        Some(j) => {
+            let mut input = rgb;
+            j.apply(&mut input);
+            normalised(&to_chw(&input))
+        }
+    };
+    let cube = cube_map.map(|m| apply_chw(m, &equi));
+    let mask = depth
+        .data
+        .iter()
+        .map(|&d| if is_valid_depth(d) { 1.0 } else { 0.0 })
+        .collect();
+    Ok(Prepared {
+        index,
+        rgb: rgb_chw,
+        equi,
+        cube,
+        depth: depth.data,
+        mask,
+    })
+}
+
+/// Batches a dataset on several threads; see the module docs.
+pub struct Loader {
+    dataset: Arc<Dataset>,
+    config: LoaderConfig,
+    device: Device,
+    e2c: Option<Resampler>,
+    cube_map: Option<Arc<SampleMap>>,
+}
+
+impl Loader {
+    /// A loader over `dataset` producing batches on `device`. Panics if `batch_size` is 0.
+    pub fn new(dataset: Dataset, config: LoaderConfig, device: &Device) -> Self {
+        assert!(config.batch_size > 0, "batch size must be at least 1");
+        let (h, w) = (dataset.height(), dataset.width());
+        let config = LoaderConfig {
+            cube_on: config.cube_on.resolve(device),
+            ..config
+        };
+        let (e2c, cube_map) = match config.cube_on {
+            CubeOn::Auto | CubeOn::Device => (
+                Some(Resampler::e2c(h, w, h / 2, Interp::Bilinear, device)),
+                None,
+            ),
+            CubeOn::Workers => (
+                None,
+                Some(Arc::new(SampleMap::e2c(h, w, h / 2, Interp::Bilinear))),
+            ),
+        };
+        Self {
+            dataset: Arc::new(dataset),
+            config,
+            device: device.clone(),
+            e2c,
+            cube_map,
+        }
+    }
+
+    /// Batches per epoch (assuming no sample is skipped).
+    pub fn len(&self) -> usize {
+        let (n, b) = (self.dataset.len(), self.config.batch_size);
+        if self.config.drop_last {
+            n / b
+        } else {
+            n.div_ceil(b)
+        }
+    }
+
+    /// Whether an epoch has no batch.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The dataset.
+    pub fn dataset(&self) -> &Dataset {
+        &self.dataset
+    }
+
+    /// The configuration (with [`CubeOn::Auto`] resolved).
+    pub fn config(&self) -> &LoaderConfig {
+        &self.config
+    }
+
+    /// The sample order of `epoch` (dataset indices).
+    pub fn order(&self, epoch: usize) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.dataset.len()).collect();
+        if self.config.shuffle {
+            Rng::new(&[SHUFFLE_KEY, self.config.seed, epoch as u64]).shuffle(&mut order);
+        }
+        order
+    }
+
+    /// The batches of `epoch`. Workers start at once and stop when the iterator is dropped.
+    /// Without `skip_bad`, the first failing sample ends the epoch with its error.
+    pub fn epoch(&self, epoch: usize) -> Epoch {
+        let order = self.order(epoch);
+        let total = order.len();
+        let job = Job {
+            dataset: self.dataset.clone(),
+            seed: self.config.seed,
+            epoch: epoch as u64,
+            augment: self.config.augment,
+            cube_map: self.cube_map.clone(),
+        };
+        let shared = Arc::new(Shared {
+            job,
+            order,
+            next_job: AtomicUsize::new(0),
+            consumed: Mutex::new(0),
+            cv: Condvar::new(),
+            stop: AtomicBool::new(false),
+            window: self.config.prefetch.max(1) * self.config.batch_size,
+        });
+        let (tx, rx) = channel();
+        let handles = (0..self.config.workers)
+            .map(|_| {
+                let (shared, tx) = (shared.clone(), tx.clone());
+                std::thread::spawn(move || worker(&shared, &tx))
+            })
+            .collect();
+        Epoch {
+            shared,
+            rx,
+            handles,
+            pending: BTreeMap::new(),
+            next: 0,
+            total,
+            inline: self.config.workers == 0,
+            config: self.config,
+            device: self.device.clone(),
+            e2c: self.e2c.clone(),
+            height: self.dataset.height(),
+            width: self.dataset.width(),
+            skipped: Vec::new(),
+            done: false,
+        }
+    }
+}
+
+struct Shared {
+    job: Job,
+    order: Vec<usize>,
+    next_job: AtomicUsize,
+    consumed: Mutex<usize>,
+    cv: Condvar,
+    stop: AtomicBool,
+    window: usize,
+}
+
+type Item = (usize, Result<Prepared, DataError>);
+
+fn worker(shared: &Shared, tx: &Sender<Item>) {
+    loop {
+        let pos = shared.next_job.fetch_add(1, Ordering::SeqCst);
+        if pos >= shared.order.len() {
+            return;
+        }
+        {
+            let mut consumed = shared.consumed.lock().expect("loader lock");
+            while pos >= *consumed + shared.window && !shared.stop.load(Ordering::SeqCst) {
+                consumed = shared.cv.wait(consumed).expect("loader lock");
+            }
+        }
+        if shared.stop.load(Ordering::SeqCst) {
+            return;
+        }
+        let result = shared.job.prepare(pos, shared.order[pos]);
+        if tx.send((pos, result)).is_err() {
+            return;
+        }
+    }
+}
+
+/// The batches of one epoch, in order ([`Loader::epoch`]).
+pub struct Epoch {
+    shared: Arc<Shared>,
+    rx: Receiver<Item>,
+    handles: Vec<JoinHandle<()>>,
+    pending: BTreeMap<usize, Result<Prepared, DataError>>,
+    next: usize,
+    total: usize,
+    inline: bool,
+    config: LoaderConfig,
+    device: Device,
+    e2c: Option<Resampler>,
+    height: usize,
+    width: usize,
+    skipped: Vec<DataError>,
+    done: bool,
+}
+
+impl Epoch {
+    /// How many samples were skipped so far (with `skip_bad`).
+    pub fn skipped(&self) -> usize {
+        self.skipped.len()
+    }
+
+    /// The errors of the skipped samples, in epoch order.
+    pub fn skipped_errors(&self) -> &[DataError] {
+        &self.skipped
+    }
+
+    fn take(&mut self, pos: usize) -> Result<Prepared, DataError> {
+        let result = if self.inline {
+            self.shared.job.prepare(pos, self.shared.order[pos])
+        } else {
+            loop {
+                if let Some(r) = self.pending.remove(&pos) {
+                    break r;
+                }
+                let (p, r) = self
+                    .rx
+                    .recv()
+                    .expect("a data worker thread panicked (see its message above)");
+                self.pending.insert(p, r);
+            }
+        };
+        *self.shared.consumed.lock().expect("loader lock") = pos + 1;
+        self.shared.cv.notify_all();
+        result
+    }
+
+    fn assemble(&self, items: Vec<Prepared>) -> Batch {
+        let (b, h, w) = (items.len(), self.height, self.width);
+        let cat = |f: &dyn Fn(&Prepared) -> &[f32]| -> Vec<f32> {
+            let mut v = Vec::with_capacity(b * f(&items[0]).len());
+            for it in &items {
+                v.extend_from_slice(f(it));
+            }
+            v
+        };
+        let tensor = |data: Vec<f32>, shape: [usize; 4]| {
+            Tensor::<4>::from_data(TensorData::new(data, shape), &self.device)
+        };
+        let equi = tensor(cat(&|p| &p.equi), [b, 3, h, w]);
+        let cube = match &self.e2c {
+            Some(e2c) => e2c.forward(equi.clone()),
+            None => tensor(
+                cat(&|p| p.cube.as_deref().expect("workers computed the cube")),
+                [b, 3, h / 2, 3 * h],
+            ),
+        };
+        Batch {
+            rgb: tensor(cat(&|p| &p.rgb), [b, 3, h, w]),
+            equi,
+            cube,
+            depth: tensor(cat(&|p| &p.depth), [b, 1, h, w]),
+            mask: tensor(cat(&|p| &p.mask), [b, 1, h, w]),
+            indices: items.iter().map(|p| p.index).collect(),
+        }
+    }
+}
+
+impl Iterator for Epoch {
+    type Item = Result<Batch, DataError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let b = self.config.batch_size;
+        let mut items = Vec::with_capacity(b);
+        while items.len() < b && self.next < self.total {
+            let pos = self.next;
+            self.next += 1;
+            match self.take(pos) {
+                Ok(p) => items.push(p),
+                Err(e) if self.config.skip_bad => self.skipped.push(e),
+                Err(e) => {
+                    self.done = true;
+                    self.stop();
+                    return Some(Err(e));
+                }
+            }
+        }
+        if items.is_empty() || (items.len() < b && self.config.drop_last) {
+            self.done = true;
+            return None;
+        }
+        Some(Ok(self.assemble(items)))
+    }
+}
+
+impl Epoch {
+    fn stop(&mut self) {
+        self.shared.stop.store(true, Ordering::SeqCst);
+        self.shared.cv.notify_all();
+    }
+}
+
+impl Drop for Epoch {
+    fn drop(&mut self) {
+        self.stop();
+        // Unblock workers waiting to send: the receiver goes with `self`, so just join them
+        // after draining what is there.
+        while self.rx.try_recv().is_ok() {}
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}

@@ -1,0 +1,95 @@
+//! The U-Net decoder shared by `Equi` and `UniFuse` (spec §1.3, §1.4) and the depth head.
+
+use burn::prelude::*;
+use burn::tensor::activation::sigmoid;
+
+use crate::layers::{Conv3x3, Conv3x3Config, ConvBlock, ConvBlockConfig, upsample};
+
+/// Decoder channels `num_ch_dec` (spec §1.2), index `k` for level `k + 1`.
+pub const DECODER_CHANNELS: [usize; 5] = [16, 32, 64, 128, 256];
+
+/// Depth range of the head: predictions lie in `(0, MAX_DEPTH)` metres. The reference stores
+/// it as a frozen `max_depth` parameter equal to 10 for every dataset (spec §1.1); here it is a
+/// constant.
+pub const MAX_DEPTH: f32 = 10.0;
+
+/// The decoder. Index `k` of `upconv`/`deconv` is the reference's `upconv_{k+1}` /
+/// `deconv_{k+1}`, the module of level `k + 1`, next to skip feature `k`.
+#[derive(Module, Debug)]
+pub struct Decoder {
+    /// `upconv_1 ... upconv_5`.
+    upconv: Vec<ConvBlock>,
+    /// `deconv_1 ... deconv_4`, each after concatenating `[x, skip]`.
+    deconv: Vec<ConvBlock>,
+    /// `deconv_0` at full resolution.
+    deconv_0: ConvBlock,
+    /// `depthconv_0`, the head convolution.
+    depthconv_0: Conv3x3,
+}
+
+/// Configuration of a [`Decoder`].
+#[derive(Config, Debug)]
+pub struct DecoderConfig {
+    /// Channels of the five skip features (`num_ch_enc`).
+    pub encoder_channels: [usize; 5],
+}
+
+impl DecoderConfig {
+    /// Build the decoder with PyTorch's default initialisation.
+    pub fn init(&self, device: &Device) -> Decoder {
+        let (enc, dec) = (self.encoder_channels, DECODER_CHANNELS);
+        let block = |i, o| ConvBlockConfig::new(i, o).init(device);
+        Decoder {
+            upconv: (0..5)
+                .map(|k| block(if k == 4 { enc[4] } else { dec[k + 1] }, dec[k]))
+                .collect(),
+            deconv: (0..4)
+                .map(|k| block(dec[k + 1] + enc[k], dec[k + 1]))
+                .collect(),
+            deconv_0: block(dec[0], dec[0]),
+            depthconv_0: Conv3x3Config::new(dec[0], 1).init(device),
+        }
+    }
+}
+
+impl Decoder {
+    /// Depth in metres from the five (possibly fused) skip features.
+    ///
+    /// # Shapes
+    /// - `features[k]`: `[batch, encoder_channels[k], h / 2^(k+1), w / 2^(k+1)]`
+    /// - output: `[batch, 1, h, w]`, values in `(0, MAX_DEPTH)`
+    pub fn forward(&self, features: [Tensor<4>; 5]) -> Tensor<4> {
+        let [f0, f1, f2, f3, f4] = features;
+        let mut x = upsample(self.upconv[4].forward(f4)); // [b, 256, h/16, w/16]
+        for (k, skip) in [(3, f3), (2, f2), (1, f1), (0, f0)] {
+            let y = self.deconv[k].forward(Tensor::cat(vec![x, skip], 1)); // [b, dec[k+1], ..]
+            x = upsample(self.upconv[k].forward(y)); // [b, dec[k], h/2^k, w/2^k]
+        }
+        let x = self.deconv_0.forward(x); // [b, 16, h, w]
+        sigmoid(self.depthconv_0.forward(x)) * MAX_DEPTH // [b, 1, h, w]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decoder_output_is_full_resolution_depth_in_range() {
+        let device = Device::flex();
+        let enc = [16, 24, 32, 96, 320];
+        let decoder = DecoderConfig::new(enc).init(&device);
+        let features = std::array::from_fn(|k| {
+            let s = 2 << k;
+            Tensor::<4>::random(
+                [1, enc[k], 64 / s, 128 / s],
+                burn::tensor::Distribution::Normal(0.0, 1.0),
+                &device,
+            )
+        });
+        let depth = decoder.forward(features);
+        assert_eq!(depth.dims(), [1, 1, 64, 128]);
+        let v = depth.into_data().try_to_vec::<f32>().unwrap();
+        assert!(v.iter().all(|&d| d > 0.0 && d < MAX_DEPTH));
+    }
+}

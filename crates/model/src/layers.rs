@@ -1,0 +1,160 @@
+//! The decoder's building blocks. Port of UniFuse `networks/layers.py::{Conv3x3, ConvBlock,
+//! upsample}` (spec §1.1): no BatchNorm anywhere in the decoder.
+
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
+use burn::prelude::*;
+use burn::tensor::module::interpolate;
+use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+
+/// `Conv3x3`: `ZeroPad2d(1)` then a 3×3 convolution with stride 1 (spec §1.1), i.e. a 3×3
+/// convolution with zero padding 1. PyTorch keys: `conv.weight`, `conv.bias`.
+#[derive(Module, Debug)]
+pub struct Conv3x3 {
+    conv: Conv2d,
+}
+
+/// Configuration of [`Conv3x3`].
+#[derive(Config, Debug)]
+pub struct Conv3x3Config {
+    /// Input channels.
+    pub channels_in: usize,
+    /// Output channels.
+    pub channels_out: usize,
+    /// Whether the convolution has a bias.
+    #[config(default = true)]
+    pub bias: bool,
+}
+
+impl Conv3x3Config {
+    /// Build the layer with PyTorch's default initialisation.
+    pub fn init(&self, device: &Device) -> Conv3x3 {
+        Conv3x3 {
+            conv: Conv2dConfig::new([self.channels_in, self.channels_out], [3, 3])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .with_bias(self.bias)
+                .init(device),
+        }
+    }
+}
+
+impl Conv3x3 {
+    /// # Shapes
+    /// - input: `[batch, channels_in, height, width]`
+    /// - output: `[batch, channels_out, height, width]`
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.conv.forward(x)
+    }
+}
+
+/// `ConvBlock`: [`Conv3x3`] with bias, then ELU (α = 1). PyTorch keys: `conv.conv.weight`,
+/// `conv.conv.bias`.
+#[derive(Module, Debug)]
+pub struct ConvBlock {
+    conv: Conv3x3,
+}
+
+/// Configuration of [`ConvBlock`].
+#[derive(Config, Debug)]
+pub struct ConvBlockConfig {
+    /// Input channels.
+    pub channels_in: usize,
+    /// Output channels.
+    pub channels_out: usize,
+}
+
+impl ConvBlockConfig {
+    /// Build the block with PyTorch's default initialisation.
+    pub fn init(&self, device: &Device) -> ConvBlock {
+        ConvBlock {
+            conv: Conv3x3Config::new(self.channels_in, self.channels_out).init(device),
+        }
+    }
+}
+
+impl ConvBlock {
+    /// # Shapes
+    /// - input: `[batch, channels_in, height, width]`
+    /// - output: `[batch, channels_out, height, width]`
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        elu(self.conv.forward(x))
+    }
+}
+
+/// ELU with α = 1, `max(x, 0) + exp(min(x, 0)) − 1`, written so that no branch overflows: Burn's
+/// `activation::elu` evaluates `exp(x)` everywhere and masks it, so one activation above ~88
+/// gives `0 · ∞ = NaN` in the backward pass and poisons every weight.
+pub fn elu(x: Tensor<4>) -> Tensor<4> {
+    x.clone().clamp_min(0.0) + x.clamp_max(0.0).exp() - 1.0
+}
+
+/// `F.interpolate(x, scale_factor=2, mode="nearest")`: every pixel becomes a 2×2 block.
+///
+/// # Shapes
+/// - input: `[batch, channels, height, width]`
+/// - output: `[batch, channels, 2·height, 2·width]`
+pub fn upsample(x: Tensor<4>) -> Tensor<4> {
+    interpolate(
+        x,
+        InterpolateOptions::new(InterpolateMode::Nearest).with_scale_factor([2.0, 2.0]),
+    )
+}
+
+/// torchvision's initialisation of encoder convolutions: Kaiming normal, fan-out, ReLU gain
+/// (spec §1.2).
+pub(crate) const KAIMING_FAN_OUT: Initializer = Initializer::KaimingNormal {
+    gain: std::f64::consts::SQRT_2,
+    fan_out_only: true,
+};
+
+/// A bias-free encoder convolution with torchvision's initialisation and zero padding.
+pub(crate) fn encoder_conv(
+    channels: [usize; 2],
+    kernel: usize,
+    stride: usize,
+    groups: usize,
+    device: &Device,
+) -> Conv2d {
+    let pad = kernel / 2;
+    Conv2dConfig::new(channels, [kernel, kernel])
+        .with_stride([stride, stride])
+        .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
+        .with_groups(groups)
+        .with_bias(false)
+        .with_initializer(KAIMING_FAN_OUT)
+        .init(device)
+}
+
+/// BatchNorm with PyTorch's settings (eps 1e-5, momentum 0.1, weight 1, bias 0; spec §1.2).
+pub(crate) fn batch_norm(channels: usize, device: &Device) -> BatchNorm {
+    BatchNormConfig::new(channels)
+        .with_epsilon(1e-5)
+        .with_momentum(0.1)
+        .init(device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conv_block_keeps_the_size() {
+        let device = Device::flex();
+        let block = ConvBlockConfig::new(5, 7).init(&device);
+        let y = block.forward(Tensor::zeros([2, 5, 4, 8], &device));
+        assert_eq!(y.dims(), [2, 7, 4, 8]);
+    }
+
+    #[test]
+    fn upsample_repeats_each_pixel_in_a_2x2_block() {
+        let device = Device::flex();
+        let x = Tensor::<4>::from_data([[[[1.0, 2.0], [3.0, 4.0]]]], &device);
+        let y = upsample(x).into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(
+            y,
+            [
+                1.0, 1.0, 2.0, 2.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0, 4.0, 4.0, 3.0, 3.0, 4.0, 4.0
+            ]
+        );
+    }
+}

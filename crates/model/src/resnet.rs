@@ -1,0 +1,253 @@
+//! torchvision ResNet (v1.5: the stride of a bottleneck is on its 3×3) without `avgpool`/`fc`,
+//! cut into the five feature stages of UniFuse `networks/resnet.py` (spec §1.2).
+//!
+//! Field names are torchvision's attribute names, so the state-dict keys are the Burn paths
+//! (`conv1`, `bn1`, `layer1.0.conv2`, ...) except `downsample.{0,1}` (see `weights.rs`).
+
+use burn::nn::BatchNorm;
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+
+use crate::layers::{batch_norm, encoder_conv};
+
+/// The residual block type of a ResNet.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum BlockKind {
+    /// Two 3×3 convolutions (ResNet-18/34), expansion 1.
+    Basic,
+    /// 1×1, 3×3 (strided), 1×1 ×4 (ResNet-50/101/152), expansion 4.
+    Bottleneck,
+}
+
+impl BlockKind {
+    /// Output channels of a block divided by its width.
+    pub fn expansion(self) -> usize {
+        match self {
+            BlockKind::Basic => 1,
+            BlockKind::Bottleneck => 4,
+        }
+    }
+}
+
+/// `downsample`: 1×1 strided convolution and BatchNorm on the identity path (PyTorch
+/// `downsample.0`, `downsample.1`).
+#[derive(Module, Debug)]
+pub struct Downsample {
+    conv: Conv2d,
+    bn: BatchNorm,
+}
+
+impl Downsample {
+    fn new(channels: [usize; 2], stride: usize, device: &Device) -> Self {
+        Self {
+            conv: encoder_conv(channels, 1, stride, 1, device),
+            bn: batch_norm(channels[1], device),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.bn.forward(self.conv.forward(x))
+    }
+}
+
+/// torchvision `BasicBlock`.
+#[derive(Module, Debug)]
+pub struct BasicBlock {
+    conv1: Conv2d,
+    bn1: BatchNorm,
+    conv2: Conv2d,
+    bn2: BatchNorm,
+    downsample: Option<Downsample>,
+}
+
+/// torchvision `Bottleneck` (v1.5).
+#[derive(Module, Debug)]
+pub struct Bottleneck {
+    conv1: Conv2d,
+    bn1: BatchNorm,
+    conv2: Conv2d,
+    bn2: BatchNorm,
+    conv3: Conv2d,
+    bn3: BatchNorm,
+    downsample: Option<Downsample>,
+}
+
+/// One residual block of either kind.
+#[derive(Module, Debug)]
+pub enum Block {
+    /// ResNet-18/34.
+    Basic(BasicBlock),
+    /// ResNet-50/101/152.
+    Bottleneck(Bottleneck),
+}
+
+/// Configuration of one residual [`Block`].
+#[derive(Config, Debug)]
+pub struct BlockConfig {
+    /// Input channels.
+    pub channels_in: usize,
+    /// Width: the output has `width · expansion` channels.
+    pub width: usize,
+    /// Stride (1 or 2).
+    pub stride: usize,
+    /// Basic or bottleneck.
+    #[config(default = "BlockKind::Basic")]
+    pub kind: BlockKind,
+}
+
+impl BlockConfig {
+    /// Build the block. A `downsample` is added when the stride or channel count changes, as
+    /// torchvision does.
+    pub fn init(&self, device: &Device) -> Block {
+        let out = self.width * self.kind.expansion();
+        let downsample = (self.stride != 1 || self.channels_in != out)
+            .then(|| Downsample::new([self.channels_in, out], self.stride, device));
+        let (c_in, w, s) = (self.channels_in, self.width, self.stride);
+        match self.kind {
+            BlockKind::Basic => Block::Basic(BasicBlock {
+                conv1: encoder_conv([c_in, w], 3, s, 1, device),
+                bn1: batch_norm(w, device),
+                conv2: encoder_conv([w, w], 3, 1, 1, device),
+                bn2: batch_norm(w, device),
+                downsample,
+            }),
+            BlockKind::Bottleneck => Block::Bottleneck(Bottleneck {
+                conv1: encoder_conv([c_in, w], 1, 1, 1, device),
+                bn1: batch_norm(w, device),
+                conv2: encoder_conv([w, w], 3, s, 1, device),
+                bn2: batch_norm(w, device),
+                conv3: encoder_conv([w, out], 1, 1, 1, device),
+                bn3: batch_norm(out, device),
+                downsample,
+            }),
+        }
+    }
+}
+
+impl Block {
+    /// # Shapes
+    /// - input: `[batch, channels_in, height, width]`
+    /// - output: `[batch, width · expansion, height / stride, width / stride]`
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let (y, downsample) = match self {
+            Block::Basic(b) => {
+                let y = relu(b.bn1.forward(b.conv1.forward(x.clone())));
+                (b.bn2.forward(b.conv2.forward(y)), &b.downsample)
+            }
+            Block::Bottleneck(b) => {
+                let y = relu(b.bn1.forward(b.conv1.forward(x.clone())));
+                let y = relu(b.bn2.forward(b.conv2.forward(y)));
+                (b.bn3.forward(b.conv3.forward(y)), &b.downsample)
+            }
+        };
+        let identity = match downsample {
+            Some(d) => d.forward(x),
+            None => x,
+        };
+        relu(y + identity)
+    }
+}
+
+/// A torchvision ResNet trunk: `conv1 → bn1 → relu` (feature 0), `maxpool → layer1`
+/// (feature 1), `layer2`, `layer3`, `layer4` (features 2–4).
+#[derive(Module, Debug)]
+pub struct ResNet {
+    conv1: Conv2d,
+    bn1: BatchNorm,
+    maxpool: MaxPool2d,
+    layer1: Vec<Block>,
+    layer2: Vec<Block>,
+    layer3: Vec<Block>,
+    layer4: Vec<Block>,
+}
+
+/// Configuration of a [`ResNet`] trunk.
+#[derive(Config, Debug)]
+pub struct ResNetConfig {
+    /// Blocks per stage, e.g. `[2, 2, 2, 2]` for ResNet-18.
+    pub blocks: [usize; 4],
+    /// Basic or bottleneck blocks.
+    pub kind: BlockKind,
+}
+
+/// Widths of the four stages (before expansion).
+const STAGE_WIDTHS: [usize; 4] = [64, 128, 256, 512];
+
+impl ResNetConfig {
+    /// Build the trunk with torchvision's initialisation.
+    pub fn init(&self, device: &Device) -> ResNet {
+        let mut channels = 64;
+        // Stage `i`; called in order, since each stage starts from the previous one's channels.
+        let mut stage = |i: usize| -> Vec<Block> {
+            (0..self.blocks[i])
+                .map(|j| {
+                    let stride = if j == 0 && i > 0 { 2 } else { 1 };
+                    let block = BlockConfig::new(channels, STAGE_WIDTHS[i], stride)
+                        .with_kind(self.kind)
+                        .init(device);
+                    channels = STAGE_WIDTHS[i] * self.kind.expansion();
+                    block
+                })
+                .collect()
+        };
+        ResNet {
+            conv1: encoder_conv([3, 64], 7, 2, 1, device),
+            bn1: batch_norm(64, device),
+            maxpool: MaxPool2dConfig::new([3, 3])
+                .with_strides([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .init(),
+            layer1: stage(0),
+            layer2: stage(1),
+            layer3: stage(2),
+            layer4: stage(3),
+        }
+    }
+}
+
+impl ResNet {
+    /// The five skip features (spec §1.2).
+    ///
+    /// # Shapes
+    /// - input: `[batch, 3, h, w]`
+    /// - output: strides 2, 4, 8, 16, 32; channels 64, 64·e, 128·e, 256·e, 512·e with
+    ///   expansion e (1 for basic blocks, 4 for bottlenecks)
+    pub fn forward(&self, x: Tensor<4>) -> [Tensor<4>; 5] {
+        let f0 = relu(self.bn1.forward(self.conv1.forward(x))); // [b, 64, h/2, w/2]
+        let run = |x: Tensor<4>, layer: &[Block]| layer.iter().fold(x, |x, b| b.forward(x));
+        let f1 = run(self.maxpool.forward(f0.clone()), &self.layer1); // [b, 64e, h/4, w/4]
+        let f2 = run(f1.clone(), &self.layer2); // [b, 128e, h/8, w/8]
+        let f3 = run(f2.clone(), &self.layer3); // [b, 256e, h/16, w/16]
+        let f4 = run(f3.clone(), &self.layer4); // [b, 512e, h/32, w/32]
+        [f0, f1, f2, f3, f4]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocks_have_torchvision_shapes() {
+        let device = Device::flex();
+        let x = Tensor::<4>::zeros([2, 16, 8, 16], &device);
+        let basic = BlockConfig::new(16, 32, 2).init(&device);
+        assert_eq!(basic.forward(x.clone()).dims(), [2, 32, 4, 8]);
+        let bottleneck = BlockConfig::new(16, 8, 2)
+            .with_kind(BlockKind::Bottleneck)
+            .init(&device);
+        assert_eq!(bottleneck.forward(x).dims(), [2, 32, 4, 8]);
+    }
+
+    #[test]
+    fn identity_blocks_have_no_downsample() {
+        let device = Device::flex();
+        let Block::Basic(b) = BlockConfig::new(8, 8, 1).init(&device) else {
+            panic!("basic block expected")
+        };
+        assert!(b.downsample.is_none());
+    }
+}

@@ -1,0 +1,537 @@
+//! Weights in and out: the reference's PyTorch checkpoints, torchvision's ImageNet weights, and
+//! this project's own checkpoints.
+//!
+//! # Formats
+//! - **Reference checkpoints** (`model.pth`, spec §1.7): a state dict plus the plain values
+//!   `layers, height, width, dataset, net, fusion, se_in_fusion`. Both PyTorch serialisations
+//!   load (the zip one of PyTorch ≥ 1.6 and the legacy one the released models were saved
+//!   with by PyTorch 1.4). The architecture is read from the plain values
+//!   ([`read_reference_config`]); `projectors.*` (the C2E grids), `max_depth` and
+//!   `*.num_batches_tracked` are skipped, since here they are constants.
+//! - **State dicts** in the reference layout as `.pth` or `.safetensors`, for a network whose
+//!   configuration is known ([`load_state_dict`]).
+//! - **torchvision ImageNet weights** (`resnet18-5c106cde.pth`, ..., `mobilenet_v2-b0353104.pth`,
+//!   or their `.safetensors`) into one or both encoders ([`load_imagenet`]); `fc.*`,
+//!   `classifier.*` and `features.18.*` are ignored.
+//! - **Our checkpoints**: Burn's burnpack format with the [`NetConfig`] as JSON in its
+//!   metadata ([`save_checkpoint`]), so [`load_checkpoint`] rebuilds the network without
+//!   flags. [`load_checkpoint`] also takes reference checkpoints.
+//!
+//! # Key mapping
+//! Burn module paths follow the PyTorch attribute names, so a Burn path becomes a PyTorch key
+//! by Burn's own adapter (BatchNorm `gamma`/`beta` → `weight`/`bias`, linear weights
+//! transposed) plus the one table below ([`key_table`]) for the `nn.Sequential` indices
+//! PyTorch uses where this crate has named fields, and the reference's `equi_decoder`
+//! ModuleList. Every PyTorch import goes through one function: each expected key must be in the
+//! file with the expected shape, and every other key in the file must be one of the skipped
+//! ones, or the import fails with an error naming the key.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use burn::store::burn_pack::{self, MAGIC_NUMBER, Tensor as PackTensor};
+use burn::store::pytorch_reader::{PytorchError, PytorchReader};
+use burn::store::{
+    BurnToPyTorchAdapter, BurnpackStore, KeyRemapper, ModuleSnapshot, ModuleStore,
+    PyTorchToBurnAdapter, PytorchStore, SafetensorsStore,
+};
+
+use crate::encoder::Backbone;
+use crate::fusion::FusionKind;
+use crate::net::{ConfigError, DepthNet, NetConfig, NetKind};
+
+/// What can go wrong reading or writing weights. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum WeightsError {
+    /// The file could not be opened or read.
+    #[error("{path}: {cause}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        cause: std::io::Error,
+    },
+    /// The file is not a readable checkpoint of the expected format (truncated, corrupt, or
+    /// another format).
+    #[error("{path}: cannot read {format} weights: {cause}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The format it was read as.
+        format: &'static str,
+        /// The reader's message.
+        cause: String,
+    },
+    /// A tensor the network needs is not in the file.
+    #[error("{path}: missing tensor `{key}` (expected shape {expected:?})")]
+    MissingKey {
+        /// The file.
+        path: PathBuf,
+        /// The key in the file's naming.
+        key: String,
+        /// The shape the network needs.
+        expected: Vec<usize>,
+    },
+    /// A tensor of the file has another shape than the network's.
+    #[error("{path}: tensor `{key}` has shape {found:?}, the network needs {expected:?}")]
+    ShapeMismatch {
+        /// The file.
+        path: PathBuf,
+        /// The key in the file's naming.
+        key: String,
+        /// The shape the network needs.
+        expected: Vec<usize>,
+        /// The shape in the file.
+        found: Vec<usize>,
+    },
+    /// The file has a tensor the network does not (another architecture?).
+    #[error("{path}: unexpected tensor `{key}`: the network has no such parameter")]
+    UnexpectedKey {
+        /// The file.
+        path: PathBuf,
+        /// The key in the file.
+        key: String,
+    },
+    /// Burn refused a tensor that passed the key and shape checks (e.g. its data type).
+    #[error("{path}: cannot apply the weights: {cause}")]
+    Apply {
+        /// The file.
+        path: PathBuf,
+        /// Burn's report.
+        cause: String,
+    },
+    /// A plain value of a reference checkpoint is missing or unusable.
+    #[error("{path}: setting `{key}`: {cause}")]
+    Setting {
+        /// The file.
+        path: PathBuf,
+        /// The setting (`layers`, `net`, ...), or `config` for our checkpoints.
+        key: &'static str,
+        /// What is wrong with it.
+        cause: String,
+    },
+    /// The configuration stored in or given for the file is invalid.
+    #[error("{path}: {cause}")]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// The problem.
+        cause: ConfigError,
+    },
+    /// Writing a checkpoint failed.
+    #[error("{path}: cannot write the checkpoint: {cause}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The writer's message.
+        cause: String,
+    },
+}
+
+/// The reference's `equi_decoder` ModuleList (spec §1.7): Burn module path, index for Equi,
+/// index for UniFuse. Level `k + 1` of the reference is index `k` here.
+const DECODER_TABLE: [(&str, Option<usize>, usize); 16] = [
+    ("fusion.4", None, 0),                 // fusion_5
+    ("decoder.upconv.4", Some(0), 1),      // upconv_5
+    ("fusion.3", None, 2),                 // fusion_4
+    ("decoder.deconv.3", Some(1), 3),      // deconv_4
+    ("decoder.upconv.3", Some(2), 4),      // upconv_4
+    ("fusion.2", None, 5),                 // fusion_3
+    ("decoder.deconv.2", Some(3), 6),      // deconv_3
+    ("decoder.upconv.2", Some(4), 7),      // upconv_3
+    ("fusion.1", None, 8),                 // fusion_2
+    ("decoder.deconv.1", Some(5), 9),      // deconv_2
+    ("decoder.upconv.1", Some(6), 10),     // upconv_2
+    ("fusion.0", None, 11),                // fusion_1
+    ("decoder.deconv.0", Some(7), 12),     // deconv_1
+    ("decoder.upconv.0", Some(8), 13),     // upconv_1
+    ("decoder.deconv_0", Some(9), 14),     // deconv_0
+    ("decoder.depthconv_0", Some(10), 15), // depthconv_0
+];
+
+/// Burn path → PyTorch key for the modules of this crate, where the PyTorch side is an
+/// `nn.Sequential` (integer keys) and this crate has named fields. Applied after Burn's
+/// `BurnToPyTorchAdapter` has renamed BatchNorm parameters.
+const MODULE_TABLE: [(&str, &str); 7] = [
+    // ResNet `downsample = Sequential(conv1x1, BatchNorm)`.
+    (r"(^|\.)downsample\.conv\.", "${1}downsample.0."),
+    (r"(^|\.)downsample\.bn\.", "${1}downsample.1."),
+    // MobileNetV2 `Conv2dNormActivation = Sequential(conv, BN, ReLU6)`: `features.0` and the
+    // first one or two entries `conv.j` of an `InvertedResidual.conv`.
+    (
+        r"^((?:.+\.)?(?:features|conv)\.\d+)\.conv\.(weight|bias)$",
+        "$1.0.$2",
+    ),
+    (r"^((?:.+\.)?(?:features|conv)\.\d+)\.bn\.", "$1.1."),
+    // `SELayer.fc = Sequential(Linear, ReLU, Linear, Sigmoid)`.
+    (r"(^|\.)selayer\.fc1\.", "${1}selayer.fc.0."),
+    (r"(^|\.)selayer\.fc2\.", "${1}selayer.fc.2."),
+    // BiProj branches `Sequential(conv, activation)`.
+    (r"(^|\.)(conv_e2c|conv_c2e|conv_mask)\.", "${1}$2.0."),
+];
+
+/// The Burn → PyTorch key table: the `nn.Sequential` rows above, plus the `equi_decoder`
+/// indices of `net` (none for a single module or an encoder).
+pub fn key_table(net: Option<NetKind>) -> KeyRemapper {
+    let decoder = DECODER_TABLE.iter().filter_map(|&(burn, equi, unifuse)| {
+        let index = match net? {
+            NetKind::Equi => equi?,
+            NetKind::UniFuse => unifuse,
+        };
+        Some((
+            format!("^{}\\.", burn.replace('.', "\\.")),
+            format!("equi_decoder.{index}."),
+        ))
+    });
+    let modules = MODULE_TABLE
+        .iter()
+        .map(|&(from, to)| (from.to_string(), to.to_string()));
+    KeyRemapper::from_pattern_iter(decoder.chain(modules)).expect("the key table is valid regex")
+}
+
+/// Whether a reference state-dict key is a constant of the reference that this port rebuilds
+/// (spec §1.7).
+fn reference_constant(key: &str) -> bool {
+    key.starts_with("projectors.") || key == "max_depth" || key.ends_with("num_batches_tracked")
+}
+
+/// Whether a torchvision ImageNet key belongs to the classifier, which the encoders drop.
+fn imagenet_head(key: &str) -> bool {
+    key.starts_with("fc.")
+        || key.starts_with("classifier.")
+        || key.starts_with("features.18.")
+        || key.ends_with("num_batches_tracked")
+}
+
+/// The tensors of a `.safetensors` file (by extension) or a PyTorch file (zip, legacy, tar),
+/// by key, without the key `prefix` (other keys are dropped).
+fn read_tensors(path: &Path, prefix: &str) -> Result<BTreeMap<String, PackTensor>, WeightsError> {
+    let safetensors = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("safetensors"));
+    let read_error = |format, cause: String| WeightsError::Read {
+        path: path.to_path_buf(),
+        format,
+        cause,
+    };
+    let tensors = if safetensors {
+        SafetensorsStore::from_file(path)
+            .get_all_tensors()
+            .map_err(|e| read_error("safetensors", e.to_string()))?
+            .clone()
+    } else {
+        PytorchStore::from_file(path)
+            .map_indices_contiguous(false)
+            .get_all_tensors()
+            .map_err(|e| read_error("PyTorch", e.to_string()))?
+            .clone()
+    };
+    Ok(tensors
+        .into_iter()
+        .filter_map(|(key, mut t)| {
+            let key = key.strip_prefix(prefix)?.to_string();
+            t.name = key.clone();
+            Some((key, t))
+        })
+        .collect())
+}
+
+/// Load PyTorch-named `tensors` of `path` into `module`: every parameter's PyTorch key
+/// (through Burn's adapter and `table`) must be present with the PyTorch shape; keys of the
+/// file that the module lacks are an error unless `skip` accepts them.
+fn import<M: Module>(
+    module: M,
+    path: &Path,
+    tensors: BTreeMap<String, PackTensor>,
+    table: &KeyRemapper,
+    skip: impl Fn(&str) -> bool,
+) -> Result<M, WeightsError> {
+    let mut module = module;
+    // The module's parameters as PyTorch would name and shape them.
+    let expected = module.collect(None, Some(Box::new(BurnToPyTorchAdapter)), true);
+    let (expected, names) = table.remap(expected); // names: (PyTorch key, Burn path)
+    let mut renamed = Vec::with_capacity(expected.len());
+    for (want, (key, burn_path)) in expected.iter().zip(names) {
+        let Some(found) = tensors.get(&key) else {
+            return Err(WeightsError::MissingKey {
+                path: path.to_path_buf(),
+                key,
+                expected: want.shape.to_vec(),
+            });
+        };
+        if found.shape != want.shape {
+            return Err(WeightsError::ShapeMismatch {
+                path: path.to_path_buf(),
+                key,
+                expected: want.shape.to_vec(),
+                found: found.shape.to_vec(),
+            });
+        }
+        let mut tensor = found.clone();
+        tensor.name = burn_path;
+        renamed.push(tensor);
+    }
+    let known: BTreeSet<&str> = expected.iter().map(|t| t.name.as_str()).collect();
+    if let Some(key) = tensors
+        .keys()
+        .find(|k| !known.contains(k.as_str()) && !skip(k))
+    {
+        return Err(WeightsError::UnexpectedKey {
+            path: path.to_path_buf(),
+            key: key.clone(),
+        });
+    }
+    let result = module.apply(renamed, None, Some(Box::new(PyTorchToBurnAdapter)), true);
+    if !result.errors.is_empty() || !result.missing.is_empty() {
+        return Err(WeightsError::Apply {
+            path: path.to_path_buf(),
+            cause: result.to_string(),
+        });
+    }
+    Ok(module)
+}
+
+/// Load the PyTorch tensors under `prefix` of `path` (`.pth` or `.safetensors`) into any module
+/// of this crate (a block, a fusion module, an encoder), by the same key table as the whole
+/// networks; keys outside `prefix` and `num_batches_tracked` are ignored. Used to test single
+/// modules against PyTorch.
+pub fn load_module<M: Module>(module: M, path: &Path, prefix: &str) -> Result<M, WeightsError> {
+    let tensors = read_tensors(path, prefix)?;
+    import(module, path, tensors, &key_table(None), |k| {
+        k.ends_with("num_batches_tracked")
+    })
+}
+
+/// Load a full state dict in the reference layout (spec §1.7; `.pth` or `.safetensors`) into
+/// `net`, whose architecture must match the file's.
+pub fn load_state_dict(net: DepthNet, path: &Path) -> Result<DepthNet, WeightsError> {
+    let kind = match net {
+        DepthNet::UniFuse(_) => NetKind::UniFuse,
+        DepthNet::Equi(_) => NetKind::Equi,
+    };
+    let tensors = read_tensors(path, "")?;
+    import(
+        net,
+        path,
+        tensors,
+        &key_table(Some(kind)),
+        reference_constant,
+    )
+}
+
+/// The plain values a reference `model.pth` carries next to its state dict (spec §1.7).
+#[derive(serde::Deserialize)]
+struct ReferenceSettings {
+    layers: i64,
+    height: usize,
+    width: usize,
+    net: String,
+    fusion: String,
+    se_in_fusion: bool,
+}
+
+/// The architecture of a reference checkpoint, from its plain values `layers, height, width,
+/// net, fusion, se_in_fusion` (spec §1.7), read with Burn's PyTorch reader.
+pub fn read_reference_config(path: &Path) -> Result<NetConfig, WeightsError> {
+    let settings: ReferenceSettings =
+        PytorchReader::load_config(path, None).map_err(|e| match e {
+            PytorchError::Serde(e) => WeightsError::Setting {
+                path: path.to_path_buf(),
+                key: "layers, height, width, net, fusion, se_in_fusion",
+                cause: format!("not a UniFuse reference checkpoint: {e}"),
+            },
+            PytorchError::Io(cause) if cause.kind() != std::io::ErrorKind::UnexpectedEof => {
+                WeightsError::Io {
+                    path: path.to_path_buf(),
+                    cause,
+                }
+            }
+            e => WeightsError::Read {
+                path: path.to_path_buf(),
+                format: "PyTorch",
+                cause: e.to_string(),
+            },
+        })?;
+    let bad = |key, cause: String| WeightsError::Setting {
+        path: path.to_path_buf(),
+        key,
+        cause,
+    };
+    let backbone = Backbone::from_layers(settings.layers).ok_or_else(|| {
+        bad(
+            "layers",
+            format!("{} is not 2, 18, 34, 50, 101 or 152", settings.layers),
+        )
+    })?;
+    let net: NetKind = settings.net.parse().map_err(|e| bad("net", e))?;
+    let fusion: FusionKind = settings.fusion.parse().map_err(|e| bad("fusion", e))?;
+    let config = NetConfig::new(net, backbone)
+        .with_fusion(fusion)
+        .with_se(settings.se_in_fusion)
+        .with_height(settings.height)
+        .with_width(settings.width);
+    config.validate().map_err(|cause| WeightsError::Config {
+        path: path.to_path_buf(),
+        cause,
+    })?;
+    Ok(config)
+}
+
+/// Which encoders get ImageNet weights.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Encoders {
+    /// The equirectangular encoder only.
+    Equi,
+    /// UniFuse's cube encoder only.
+    Cube,
+    /// Every encoder of the network (the reference's `--imagenet_pretrained`).
+    All,
+}
+
+/// Load torchvision ImageNet weights of the network's backbone (`.pth` or `.safetensors`) into
+/// the chosen encoders; the classifier keys are ignored, anything else must match.
+pub fn load_imagenet(
+    net: DepthNet,
+    path: &Path,
+    which: Encoders,
+) -> Result<DepthNet, WeightsError> {
+    let tensors = read_tensors(path, "")?;
+    let table = key_table(None);
+    let load = |encoder| import(encoder, path, tensors.clone(), &table, imagenet_head);
+    Ok(match net {
+        DepthNet::Equi(mut n) => {
+            if which != Encoders::Cube {
+                n.equi_encoder = load(n.equi_encoder)?;
+            }
+            DepthNet::Equi(n)
+        }
+        DepthNet::UniFuse(mut n) => {
+            if which != Encoders::Cube {
+                n.equi_encoder = load(n.equi_encoder)?;
+            }
+            if which != Encoders::Equi {
+                n.cube_encoder = load(n.cube_encoder)?;
+            }
+            DepthNet::UniFuse(n)
+        }
+    })
+}
+
+/// The burnpack metadata key holding the [`NetConfig`] as JSON.
+const CONFIG_KEY: &str = "pano.net_config";
+
+/// Save `net` (as given: pass `net.valid()` after training so BatchNorm statistics are
+/// current) and its configuration to `path` in Burn's burnpack format, replacing the file.
+pub fn save_checkpoint(
+    net: &DepthNet,
+    config: &NetConfig,
+    path: &Path,
+) -> Result<(), WeightsError> {
+    let json = serde_json::to_string(config).expect("a NetConfig serialises");
+    let mut store = BurnpackStore::from_file(path)
+        .auto_extension(false)
+        .overwrite(true)
+        .metadata(CONFIG_KEY, json);
+    net.save_into(&mut store).map_err(|e| WeightsError::Write {
+        path: path.to_path_buf(),
+        cause: e.to_string(),
+    })
+}
+
+/// Whether `path` starts with the burnpack magic number.
+fn is_burnpack(path: &Path) -> Result<bool, WeightsError> {
+    use std::io::Read;
+    let mut magic = [0u8; 4];
+    let mut file = std::fs::File::open(path).map_err(|cause| WeightsError::Io {
+        path: path.to_path_buf(),
+        cause,
+    })?;
+    Ok(file.read_exact(&mut magic).is_ok() && magic == MAGIC_NUMBER.to_le_bytes())
+}
+
+/// Load a checkpoint and the configuration it carries: one of ours ([`save_checkpoint`]) or a
+/// reference `model.pth` ([`read_reference_config`], then [`load_state_dict`]).
+pub fn load_checkpoint(
+    path: &Path,
+    device: &Device,
+) -> Result<(NetConfig, DepthNet), WeightsError> {
+    let config_error = |cause| WeightsError::Config {
+        path: path.to_path_buf(),
+        cause,
+    };
+    if !is_burnpack(path)? {
+        let config = read_reference_config(path)?;
+        let net = config.init(device).map_err(config_error)?;
+        return Ok((config, load_state_dict(net, path)?));
+    }
+    let read_error = |cause: String| WeightsError::Read {
+        path: path.to_path_buf(),
+        format: "burnpack",
+        cause,
+    };
+    let reader = burn_pack::Reader::from_file(path).map_err(|e| read_error(e.to_string()))?;
+    let setting = |cause: String| WeightsError::Setting {
+        path: path.to_path_buf(),
+        key: "config",
+        cause,
+    };
+    let json = reader
+        .metadata()
+        .get(CONFIG_KEY)
+        .ok_or_else(|| setting(format!("no `{CONFIG_KEY}` metadata: not a pano checkpoint")))?;
+    let config: NetConfig = serde_json::from_str(json).map_err(|e| setting(e.to_string()))?;
+    let mut net = config.init(device).map_err(config_error)?;
+    let mut store = BurnpackStore::from_file(path).auto_extension(false);
+    net.load_from(&mut store)
+        .map_err(|e| read_error(e.to_string()))?;
+    Ok((config, net))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    fn temp_path(name: &str) -> PathBuf {
+        std::env::temp_dir().join(format!("pano-weights-{}-{name}", std::process::id()))
+    }
+
+    #[test]
+    fn our_checkpoints_carry_their_config() {
+        let device = Device::flex();
+        let config = NetConfig::unifuse(Backbone::MobileNetV2)
+            .with_fusion(FusionKind::BiProj)
+            .with_size(64);
+        let net = config.init(&device).unwrap();
+        let path = temp_path("net.bpk");
+        save_checkpoint(&net, &config, &path).unwrap();
+        save_checkpoint(&net, &config, &path).expect("an existing checkpoint is replaced");
+        let (loaded_config, loaded) = load_checkpoint(&path, &device).unwrap();
+        assert_eq!(loaded_config, config);
+        let x = Tensor::<4>::random([1, 3, 64, 128], Distribution::Normal(0.0, 1.0), &device);
+        let want = net.forward_equi(x.clone()).into_data();
+        loaded.forward_equi(x).into_data().assert_eq(&want, true);
+
+        // A burnpack of some other program has no configuration to rebuild the network from.
+        let other = temp_path("other.bpk");
+        net.save_into(&mut BurnpackStore::from_file(&other).overwrite(true))
+            .unwrap();
+        let err = load_checkpoint(&other, &device).unwrap_err();
+        assert!(
+            matches!(err, WeightsError::Setting { key: "config", .. }),
+            "{err:?}"
+        );
+        for p in [path, other] {
+            std::fs::remove_file(p).ok();
+        }
+    }
+
+    #[test]
+    fn a_missing_file_is_an_io_error_naming_it() {
+        let path = temp_path("does-not-exist.pth");
+        let err = load_checkpoint(&path, &Device::flex()).unwrap_err();
+        assert!(matches!(err, WeightsError::Io { .. }), "{err:?}");
+        assert!(err.to_string().contains("does-not-exist.pth"), "{err}");
+    }
+}

@@ -1,0 +1,164 @@
+//! Experiment configuration: one JSON file holds everything a run needs (network, data,
+//! optimiser, schedule of the run) and is saved as `config.json` in the run directory, so `eval`
+//! and `--resume` rebuild exactly the same run. Unknown keys are errors, and every check names
+//! the field.
+
+use std::path::{Path, PathBuf};
+
+use pano_data::DatasetKind;
+use pano_model::NetConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError, io_error};
+use crate::optim::OptimConfig;
+
+/// A whole experiment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// The network (architecture and input size).
+    pub model: NetConfig,
+    /// The data.
+    pub data: DataConfig,
+    /// Adam and the learning-rate schedule.
+    #[serde(default)]
+    pub optim: OptimConfig,
+    /// Epochs to train.
+    pub epochs: usize,
+    /// Samples per batch.
+    pub batch_size: usize,
+    /// Seed of the initial weights and of every epoch's data order and augmentation.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Write a checkpoint every this many epochs (and always after the last one).
+    #[serde(default = "one")]
+    pub save_every: usize,
+    /// Checkpoints kept (the newest ones); `best/` is kept apart.
+    #[serde(default = "two")]
+    pub keep_checkpoints: usize,
+    /// Validation pictures saved per epoch.
+    #[serde(default = "four")]
+    pub pictures: usize,
+    /// ImageNet weights (torchvision `.pth` or `.safetensors`) for both encoders.
+    #[serde(default)]
+    pub pretrained: Option<PathBuf>,
+}
+
+fn default_seed() -> u64 {
+    100 // the reference's torch.manual_seed(100)
+}
+fn one() -> usize {
+    1
+}
+fn four() -> usize {
+    4
+}
+
+/// Where the data comes from and how it is augmented.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Which dataset.
+    pub dataset: DatasetKind,
+    /// The dataset's root folder (not used by `synthetic`).
+    #[serde(default)]
+    pub data_path: Option<PathBuf>,
+    /// Folder with the reference's split lists `<dataset>_{train,val,test}.txt` (not used by
+    /// `synthetic`).
+    #[serde(default)]
+    pub splits: Option<PathBuf>,
+    /// Loader threads.
+    #[serde(default = "two")]
+    pub workers: usize,
+    /// Random yaw rotation (the reference's `--disable_yaw_rotation_augmentation` turns it off).
+    #[serde(default = "yes")]
+    pub yaw: bool,
+    /// Random left-right flip (`--disable_LR_filp_augmentation`).
+    #[serde(default = "yes")]
+    pub flip: bool,
+    /// Random colour jitter, drawn per sample (`--disable_color_augmentation`).
+    #[serde(default = "yes")]
+    pub color: bool,
+    /// Skip unreadable samples (and report how many) instead of stopping at the first.
+    #[serde(default)]
+    pub skip_bad: bool,
+    /// Sizes of the synthetic splits `[train, val, test]`.
+    #[serde(default = "synthetic_sizes")]
+    pub synthetic: [usize; 3],
+}
+
+fn two() -> usize {
+    2
+}
+fn yes() -> bool {
+    true
+}
+fn synthetic_sizes() -> [usize; 3] {
+    [200, 16, 16]
+}
+
+impl ExperimentConfig {
+    /// Read and validate a config file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+        let config: Self = serde_json::from_str(&text).map_err(|e| TrainError::Config {
+            source_name: path.display().to_string(),
+            field: format!("line {} column {}", e.line(), e.column()),
+            reason: e.to_string(),
+        })?;
+        config.validate(&path.display().to_string())?;
+        Ok(config)
+    }
+
+    /// Check the values that JSON types cannot: sizes, counts, and that a real dataset has its
+    /// paths.
+    pub fn validate(&self, source_name: &str) -> Result<()> {
+        let bad = |field: &str, reason: String| {
+            Err(TrainError::Config {
+                source_name: source_name.into(),
+                field: field.into(),
+                reason,
+            })
+        };
+        let (h, w) = (self.model.height, self.model.width);
+        if h == 0 || h % 32 != 0 {
+            return bad(
+                "model.height",
+                format!("must be a positive multiple of 32, got {h}"),
+            );
+        }
+        if w != 2 * h {
+            return bad(
+                "model.width",
+                format!("must be twice the height ({}), got {w}", 2 * h),
+            );
+        }
+        if self.epochs == 0 {
+            return bad("epochs", "must be at least 1".into());
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be at least 1".into());
+        }
+        if self.save_every == 0 {
+            return bad("save_every", "must be at least 1".into());
+        }
+        if self.data.dataset != DatasetKind::Synthetic {
+            if self.data.data_path.is_none() {
+                return bad(
+                    "data.data_path",
+                    format!(
+                        "{:?} needs the dataset's folder (--data-path)",
+                        self.data.dataset
+                    ),
+                );
+            }
+            if self.data.splits.is_none() {
+                return bad(
+                    "data.splits",
+                    "needs the folder of the reference's split lists (--splits)".into(),
+                );
+            }
+        }
+        Ok(())
+    }
+}

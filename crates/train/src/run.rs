@@ -1,0 +1,421 @@
+//! The training and evaluation loops.
+//!
+//! [`train`] validates before the first epoch and after each one, writes the per-step loss and
+//! per-epoch metrics as CSV, refreshes `loss.png`/`abs_rel.png` and a few validation pictures,
+//! keeps `best/model.bpk` by validation AbsRel, and writes a complete checkpoint every
+//! `save_every` epochs and after the last. Resuming continues exactly: an epoch's data order and
+//! augmentation depend only on (seed, epoch), and a checkpoint holds the model, Adam's state and
+//! the step count.
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::GradientsParams;
+use burn::prelude::*;
+use pano_data::{
+    Augment, Batch, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel,
+    SyntheticSplits, open,
+};
+use pano_model::DepthNet;
+use pano_model::weights::{Encoders, load_imagenet, save_checkpoint as save_net};
+
+use crate::checkpoint::{
+    TrainState, latest_checkpoint, load_checkpoint, save_checkpoint, write_atomic,
+};
+use crate::config::ExperimentConfig;
+use crate::error::{Result, TrainError, io_error};
+use crate::loss::berhu;
+use crate::metrics::{DepthMetrics, MetricMean};
+use crate::plot::line_chart;
+use crate::progress::Progress;
+use crate::samples::save_batch_pictures;
+
+/// What a finished [`train`] reports.
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    /// Validation metrics before the first step (`None` when a resumed run was past epoch 0).
+    pub initial: Option<DepthMetrics>,
+    /// Validation metrics after the last epoch.
+    pub last: DepthMetrics,
+    /// Best validation AbsRel and its epoch.
+    pub best: (f64, usize),
+    /// Batches without a valid pixel (no step taken) plus samples skipped with `skip_bad`.
+    pub skipped: usize,
+}
+
+/// Open one split of the configured dataset at the network's size.
+pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
+    let data = &cfg.data;
+    let sel = match data.dataset {
+        DatasetKind::Synthetic => SplitSel::synthetic(split),
+        kind => {
+            let splits = data
+                .splits
+                .as_ref()
+                .expect("validated: real datasets have splits");
+            SplitSel::list(
+                split,
+                splits.join(format!("{}_{}.txt", kind.name(), split.name())),
+            )
+        }
+    };
+    let [train, val, test] = data.synthetic;
+    let options = OpenOptions {
+        repeat: None,
+        synthetic: SyntheticSplits {
+            seed: cfg.seed,
+            train,
+            val,
+            test,
+        },
+    };
+    let (h, w) = (cfg.model.height, cfg.model.width);
+    Ok(open(
+        data.dataset,
+        data.data_path.as_deref(),
+        sel,
+        h,
+        w,
+        &options,
+    )?)
+}
+
+/// The loader of one split: training shuffles, drops the last partial batch and augments as
+/// configured; validation and test read every sample in order.
+pub fn loader(cfg: &ExperimentConfig, split: Split, device: &Device) -> Result<Loader> {
+    let d = &cfg.data;
+    let mut lc = match split {
+        Split::Train => LoaderConfig::train(cfg.batch_size, cfg.seed),
+        _ => LoaderConfig::eval(cfg.batch_size),
+    };
+    if split == Split::Train {
+        lc.augment = Augment {
+            yaw: d.yaw,
+            flip: d.flip,
+            color: d.color,
+        };
+    }
+    lc.workers = d.workers;
+    lc.skip_bad = d.skip_bad;
+    Ok(Loader::new(open_split(cfg, split)?, lc, device))
+}
+
+/// The mean per-image metrics of `net` on every batch of `loader`, calling `each` on the first
+/// `pictures` batches with the prediction (for pictures). `net` and `loader` share a device
+/// without autodiff.
+pub fn evaluate(
+    net: &DepthNet,
+    loader: &Loader,
+    median_align: bool,
+    mut each: impl FnMut(usize, &Batch, &Tensor<4>) -> Result<()>,
+) -> Result<MetricMean> {
+    let mut mean = MetricMean::default();
+    let mut progress = Progress::new("eval", loader.len() as u64);
+    for (k, batch) in loader.epoch(0).enumerate() {
+        let batch = batch?;
+        let pred = net.forward(batch.equi.clone(), batch.cube.clone());
+        let [b, _, h, w] = pred.dims();
+        let host = |t: &Tensor<4>| {
+            t.clone()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .expect("f32 data")
+        };
+        let (p, g, m) = (host(&pred), host(&batch.depth), host(&batch.mask));
+        for i in 0..b {
+            let px = i * h * w..(i + 1) * h * w;
+            if let Some(metrics) =
+                DepthMetrics::of_image(&g[px.clone()], &p[px.clone()], &m[px], median_align)
+            {
+                mean.add(&metrics);
+            }
+        }
+        each(k, &batch, &pred)?;
+        progress.inc(&format!(
+            "AbsRel {:.4}",
+            mean.mean().map_or(f64::NAN, |m| m.abs_rel)
+        ));
+    }
+    progress.finish(&format!("{} images", mean.images()));
+    Ok(mean)
+}
+
+/// Append lines to a CSV file, writing the header first if the file is new.
+fn append_csv(path: &Path, header: &str, lines: &[String]) -> Result<()> {
+    use std::io::Write;
+    let new = !path.exists();
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(io_error(path))?;
+    let mut text = String::new();
+    if new {
+        text.push_str(header);
+        text.push('\n');
+    }
+    for line in lines {
+        text.push_str(line);
+        text.push('\n');
+    }
+    file.write_all(text.as_bytes()).map_err(io_error(path))
+}
+
+/// Keep the rows of a CSV whose first column is at most `last` (drop what a crash left after the
+/// checkpoint we resume from).
+fn truncate_csv(path: &Path, last: u64) -> Result<()> {
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+    let kept: Vec<&str> = text
+        .lines()
+        .enumerate()
+        .filter(|(i, l)| {
+            *i == 0
+                || l.split(',')
+                    .next()
+                    .and_then(|v| v.parse::<u64>().ok())
+                    .is_some_and(|v| v <= last)
+        })
+        .map(|(_, l)| l)
+        .collect();
+    write_atomic(path, (kept.join("\n") + "\n").as_bytes())
+}
+
+/// Read `(x, y)` pairs of two columns of a CSV written here.
+fn csv_points(path: &Path, x: usize, y: usize) -> Result<Vec<(f64, f64)>> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+    Ok(text
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let cols: Vec<&str> = l.split(',').collect();
+            Some((cols.get(x)?.parse().ok()?, cols.get(y)?.parse().ok()?))
+        })
+        .collect())
+}
+
+const EPOCH_HEADER: &str =
+    "epoch,step,train_loss,lr,MAE,AbsRel,SqRel,RMSE,RMSElog,log10,a1,a2,a3,skipped";
+
+fn validate(
+    net: &DepthNet,
+    val: &Loader,
+    run: &Path,
+    epoch: usize,
+    pictures: usize,
+) -> Result<DepthMetrics> {
+    let samples = run.join("samples");
+    let mut left = pictures;
+    let mean = evaluate(net, val, false, |k, batch, pred| {
+        if left == 0 {
+            return Ok(());
+        }
+        let n = left.min(batch.rgb.dims()[0]);
+        left -= n;
+        let take = |t: &Tensor<4>| t.clone().narrow(0, 0, n);
+        save_batch_pictures(
+            &samples,
+            &format!("epoch-{epoch:04}-{k}-"),
+            &take(&batch.rgb),
+            &take(&batch.depth),
+            &take(&batch.mask),
+            &take(pred),
+        )
+    })?;
+    mean.mean().ok_or_else(|| TrainError::Config {
+        source_name: "validation split".into(),
+        field: "data".into(),
+        reason: "no validation image has a valid depth pixel".into(),
+    })
+}
+
+fn save_best(run: &Path, cfg: &ExperimentConfig, net: &DepthNet) -> Result<()> {
+    let dir = run.join("best");
+    std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+    let tmp = dir.join(".model.bpk.tmp");
+    save_net(&net.valid(), &cfg.model, &tmp).map_err(|e| TrainError::Checkpoint {
+        path: tmp.clone(),
+        reason: e.to_string(),
+    })?;
+    let path = dir.join("model.bpk");
+    std::fs::rename(&tmp, &path).map_err(io_error(&path))
+}
+
+fn write_charts(run: &Path) -> Result<()> {
+    let loss = csv_points(&run.join("steps.csv"), 0, 2)?;
+    let abs_rel = csv_points(&run.join("epochs.csv"), 0, 5)?;
+    for (name, pts, rgb) in [
+        ("loss.png", loss, [0.85, 0.2, 0.1]),
+        ("abs_rel.png", abs_rel, [0.1, 0.3, 0.85]),
+    ] {
+        let path = run.join(name);
+        pano_data::io::write_rgb(&path, &line_chart(&[(&pts, rgb)], 640, 320))?;
+    }
+    Ok(())
+}
+
+/// Train `cfg` in the run directory `run` (created; it must not hold a run already), or with
+/// `resume`, continue the run in `run` from its newest checkpoint with the config saved there.
+pub fn train(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    device: &Device,
+) -> Result<TrainSummary> {
+    let config_path = run.join("config.json");
+    let cfg = if resume {
+        ExperimentConfig::load(&config_path)?
+    } else {
+        if config_path.exists() {
+            return Err(TrainError::Checkpoint {
+                path: run.to_path_buf(),
+                reason: "already holds a run: pass --resume to continue it, or another --run-dir"
+                    .into(),
+            });
+        }
+        std::fs::create_dir_all(run).map_err(io_error(run))?;
+        let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
+        write_atomic(&config_path, &json)?;
+        cfg.clone()
+    };
+    let ad = device.clone().autodiff();
+    ad.seed(cfg.seed);
+    let mut net = cfg.model.init(&ad).map_err(|e| TrainError::Config {
+        source_name: config_path.display().to_string(),
+        field: "model".into(),
+        reason: e.to_string(),
+    })?;
+    if let Some(path) = &cfg.pretrained {
+        net = load_imagenet(net, path, Encoders::All).map_err(|e| TrainError::Checkpoint {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+    }
+    let mut optim = cfg.optim.init();
+    let mut state = TrainState::default();
+    if resume {
+        let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::Checkpoint {
+            path: run.to_path_buf(),
+            reason: "has no checkpoint to resume from".into(),
+        })?;
+        (net, optim, state) = load_checkpoint(&ckpt, net, optim)?;
+        truncate_csv(&run.join("steps.csv"), state.step)?;
+        truncate_csv(&run.join("epochs.csv"), state.epoch as u64)?;
+        eprintln!(
+            "resuming {} after epoch {} (step {})",
+            run.display(),
+            state.epoch,
+            state.step
+        );
+    }
+    let train_loader = loader(&cfg, Split::Train, &ad)?;
+    let val_loader = loader(&cfg, Split::Val, device)?;
+    if train_loader.is_empty() {
+        return Err(TrainError::Config {
+            source_name: config_path.display().to_string(),
+            field: "batch_size".into(),
+            reason: format!(
+                "the training split has fewer samples than one batch ({})",
+                cfg.batch_size
+            ),
+        });
+    }
+    let mut initial = None;
+    let mut last = None;
+    if state.epoch == 0 {
+        let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
+        let row = format!("0,0,,,{}", m.values().map(|v| format!("{v:.6}")).join(","));
+        append_csv(&run.join("epochs.csv"), EPOCH_HEADER, &[row + ",0"])?;
+        eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
+        initial = Some(m);
+        last = Some(m);
+    }
+    let mut skipped = 0;
+    for epoch in state.epoch + 1..=cfg.epochs {
+        let lr = cfg.optim.lr_at(epoch, cfg.epochs);
+        let mut progress = Progress::new(
+            &format!("epoch {epoch}/{}", cfg.epochs),
+            train_loader.len() as u64,
+        );
+        let mut rows = Vec::new();
+        let (mut sum, mut count, mut empty) = (0.0, 0usize, 0usize);
+        let mut batches = train_loader.epoch(epoch);
+        for batch in &mut batches {
+            let batch = batch?;
+            let pred = net.forward(batch.equi.clone(), batch.cube.clone());
+            let Some(loss) = berhu(pred, batch.depth.clone(), batch.mask.clone()) else {
+                empty += 1; // no valid pixel: no step (spec §3 would crash here)
+                progress.inc("batch without valid depth skipped");
+                continue;
+            };
+            let value = loss.clone().into_scalar::<f32>() as f64;
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            net = optim.step(lr, net, grads);
+            state.step += 1;
+            sum += value;
+            count += 1;
+            rows.push(format!("{},{epoch},{value:.6},{lr:e}", state.step));
+            progress.inc(&format!("loss {value:.4}"));
+        }
+        let bad = batches.skipped();
+        skipped += empty + bad;
+        let train_loss = if count > 0 {
+            sum / count as f64
+        } else {
+            f64::NAN
+        };
+        progress.finish(&format!("mean loss {train_loss:.4}"));
+        if empty + bad > 0 {
+            eprintln!(
+                "epoch {epoch}: skipped {empty} batches without valid depth and {bad} unreadable samples"
+            );
+        }
+        append_csv(&run.join("steps.csv"), "step,epoch,loss,lr", &rows)?;
+        let m = validate(&net.valid(), &val_loader, run, epoch, cfg.pictures)?;
+        let values = m.values().map(|v| format!("{v:.6}")).join(",");
+        let row = format!(
+            "{epoch},{},{train_loss:.6},{lr:e},{values},{}",
+            state.step,
+            empty + bad
+        );
+        append_csv(&run.join("epochs.csv"), EPOCH_HEADER, &[row])?;
+        eprintln!(
+            "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
+            m.abs_rel, m.a1
+        );
+        state.epoch = epoch;
+        if state.best.is_none_or(|(b, _)| m.abs_rel < b) {
+            state.best = Some((m.abs_rel, epoch));
+            save_best(run, &cfg, &net)?;
+        }
+        write_charts(run)?;
+        if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
+            save_checkpoint(run, &net, &optim, &state, cfg.keep_checkpoints)?;
+        }
+        last = Some(m);
+    }
+    let last = last.ok_or_else(|| TrainError::Checkpoint {
+        path: run.to_path_buf(),
+        reason: format!("has already finished its {} epochs", cfg.epochs),
+    })?;
+    Ok(TrainSummary {
+        initial,
+        last,
+        best: state.best.unwrap_or((last.abs_rel, 0)),
+        skipped,
+    })
+}
+
+/// The best model of a run directory, or the file itself.
+pub fn checkpoint_path(path: &Path) -> PathBuf {
+    if path.is_dir() {
+        path.join("best").join("model.bpk")
+    } else {
+        path.to_path_buf()
+    }
+}

@@ -1,0 +1,98 @@
+//! Whole training runs at 64×128 on the synthetic rooms: the loss falls, and a run resumed from
+//! its checkpoint takes exactly the steps the uninterrupted run took.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use pano_train::config::ExperimentConfig;
+use pano_train::run::train;
+
+fn tiny_config(epochs: usize) -> ExperimentConfig {
+    let mut cfg: ExperimentConfig =
+        serde_json::from_str(include_str!("../../../configs/synthetic.json")).unwrap();
+    cfg.model.backbone = pano_model::Backbone::MobileNetV2;
+    cfg.model.fusion = pano_model::FusionKind::Cat;
+    cfg.data.synthetic = [12, 2, 2];
+    cfg.batch_size = 2;
+    cfg.epochs = epochs;
+    cfg.pictures = 1;
+    cfg.optim.lr = 1e-3;
+    cfg
+}
+
+fn temp_run(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pano-run-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn step_losses(run: &Path) -> Vec<(u64, f64)> {
+    std::fs::read_to_string(run.join("steps.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[0].parse().unwrap(), c[2].parse().unwrap())
+        })
+        .collect()
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let path = entry.unwrap().path();
+        let dest = to.join(path.file_name().unwrap());
+        if path.is_dir() {
+            copy_dir(&path, &dest)
+        } else {
+            std::fs::copy(&path, &dest).map(|_| ()).unwrap()
+        }
+    }
+}
+
+#[test]
+fn loss_falls_and_resume_continues_exactly() {
+    let device = Device::flex();
+    let full = temp_run("full");
+    let summary = train(&tiny_config(2), &full, false, &device).unwrap();
+    let losses = step_losses(&full);
+    assert_eq!(losses.len(), 12, "6 steps per epoch, 2 epochs");
+    let first: f64 = losses[..3].iter().map(|l| l.1).sum();
+    let last: f64 = losses[9..].iter().map(|l| l.1).sum();
+    assert!(last < first, "loss did not fall: {losses:?}");
+    assert!(summary.initial.is_some() && summary.last.abs_rel.is_finite());
+
+    // Interrupt after epoch 1: keep what a crash after that checkpoint leaves (the config, the
+    // checkpoint, and step rows up to some later step that must be discarded).
+    let resumed = temp_run("resumed");
+    std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
+    std::fs::copy(full.join("config.json"), resumed.join("config.json")).unwrap();
+    copy_dir(
+        &full.join("checkpoints/epoch-0001"),
+        &resumed.join("checkpoints/epoch-0001"),
+    );
+    std::fs::write(resumed.join("checkpoints/latest"), "epoch-0001").unwrap();
+    let partial: Vec<String> = std::fs::read_to_string(full.join("steps.csv"))
+        .unwrap()
+        .lines()
+        .take(1 + 8)
+        .map(String::from)
+        .collect();
+    std::fs::write(resumed.join("steps.csv"), partial.join("\n") + "\n").unwrap();
+
+    let err = train(&tiny_config(2), &resumed, false, &device).unwrap_err();
+    assert!(err.to_string().contains("--resume"), "{err}");
+    train(&tiny_config(2), &resumed, true, &device).unwrap();
+    let again = step_losses(&resumed);
+    assert_eq!(again.len(), 12);
+    for ((s0, l0), (s1, l1)) in losses.iter().zip(&again) {
+        assert_eq!(s0, s1);
+        assert!(
+            (l0 - l1).abs() < 1e-5,
+            "step {s0}: {l0} uninterrupted vs {l1} resumed"
+        );
+    }
+    std::fs::remove_dir_all(&full).unwrap();
+    std::fs::remove_dir_all(&resumed).unwrap();
+}
