@@ -6,9 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use pano_data::check::check;
-use pano_data::io::{DepthFormat, write_depth, write_rgb};
+use pano_data::mock::write_synthetic_copy;
 use pano_data::split::{SplitEntry, read_split, recover_3d60};
-use pano_data::synthetic::Scene;
 use pano_data::{DatasetKind, OpenOptions, Split, SplitSel, open};
 
 fn splits_dir() -> Option<PathBuf> {
@@ -197,22 +196,10 @@ fn data_check_reports_missing_and_corrupt_files_with_lines() {
             })
             .collect(),
     };
-    for (i, line) in lines.iter().enumerate() {
-        let (rgb, depth) = line.split_once(' ').unwrap();
-        let (img, d) = Scene::generate(0, i as u64).render(16, 32);
-        for p in [rgb, depth] {
-            std::fs::create_dir_all(root.join(p).parent().unwrap()).unwrap();
-        }
-        write_rgb(&root.join(rgb), &img).unwrap();
-        write_depth(
-            &root.join(depth),
-            &d,
-            DepthFormat::U16Png { per_metre: 4000.0 },
-        )
-        .unwrap();
-    }
     let list = root.join("mp3d_few.txt");
     std::fs::write(&list, lines.join("\n")).unwrap();
+    let written = write_synthetic_copy(DatasetKind::Matterport3d, &root, &list, 16, 0).unwrap();
+    assert_eq!(written, 5);
     let clean = check(DatasetKind::Matterport3d, &root, &list, &|| {}).unwrap();
     assert!(!clean.has_problems(), "{clean}");
     assert_eq!((clean.lines, clean.ok), (5, 5));

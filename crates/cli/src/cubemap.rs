@@ -103,7 +103,7 @@ fn as_strip(cube: Image, path: &Path) -> Result<Image> {
     let (h, w) = (cube.height, cube.width);
     if w == 6 * h && h > 0 {
         Ok(cube)
-    } else if 3 * w == 4 * h && w % 4 == 0 && h > 0 {
+    } else if 3 * w == 4 * h && w.is_multiple_of(4) && h > 0 {
         Ok(dice_to_strip(&cube))
     } else {
         bail!(
@@ -120,7 +120,7 @@ pub fn c2e(args: C2eArgs) -> Result<()> {
     let n = strip.height;
     let h = args.height.unwrap_or(2 * n);
     ensure!(
-        h > 0 && h % 2 == 0,
+        h > 0 && h.is_multiple_of(2),
         "--height must be a positive even number, got {h}"
     );
     let erp = SampleMap::c2e(n, h, 2 * h, Interp::Bilinear).apply(&strip);

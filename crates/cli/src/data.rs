@@ -31,6 +31,29 @@ enum DataCommand {
     /// Write a few samples as the loader produces them (RGB, network input, colour depth,
     /// cube strip) as PNGs.
     Preview(PreviewArgs),
+    /// Write rendered rooms in a dataset's file formats and layout, one per line of a split
+    /// list: a stand-in copy for trying `data check`, training and evaluation without the data.
+    Synthesize(SynthesizeArgs),
+}
+
+/// Arguments of `pano data synthesize`.
+#[derive(Args, Debug)]
+struct SynthesizeArgs {
+    /// Dataset whose formats and layout to write.
+    #[arg(long, value_enum)]
+    dataset: DatasetKind,
+    /// Split list naming the files to write.
+    #[arg(long)]
+    split: PathBuf,
+    /// Root to write them under.
+    #[arg(long)]
+    data_path: PathBuf,
+    /// Panorama height (width is twice that).
+    #[arg(long, default_value_t = 256)]
+    height: usize,
+    /// Scene seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
 }
 
 /// Arguments of `pano data check`.
@@ -84,6 +107,27 @@ pub fn run(args: DataArgs) -> Result<()> {
     match args.command {
         DataCommand::Check(a) => check(a),
         DataCommand::Preview(a) => preview(a),
+        DataCommand::Synthesize(a) => {
+            ensure!(
+                a.height >= 2 && a.height.is_multiple_of(2),
+                "--height must be even, got {}",
+                a.height
+            );
+            let n = pano_data::mock::write_synthetic_copy(
+                a.dataset,
+                &a.data_path,
+                &a.split,
+                a.height,
+                a.seed,
+            )?;
+            writeln!(
+                std::io::stderr(),
+                "wrote {n} {} samples under {}",
+                a.dataset,
+                a.data_path.display()
+            )?;
+            Ok(())
+        }
     }
 }
 
@@ -96,6 +140,7 @@ fn check(args: CheckArgs) -> Result<()> {
     let lines = std::fs::read_to_string(&args.split)
         .with_context(|| format!("reading {}", args.split.display()))?
         .lines()
+        .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
         .count();
     let bar = ProgressBar::new(lines as u64).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} samples read ({eta} left)")

@@ -165,7 +165,7 @@ fn recipe(name: &str) -> Result<ExperimentConfig> {
         .iter()
         .find(|(n, _)| *n == name)
         .with_context(|| format!("no embedded recipe `{name}`"))?;
-    Ok(serde_json::from_str(text).with_context(|| format!("embedded recipe {name}"))?)
+    serde_json::from_str(text).with_context(|| format!("embedded recipe {name}"))
 }
 
 fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {

@@ -282,6 +282,28 @@ mod tests {
         assert_eq!(r.data[(3 + 2) * 3..(3 + 2) * 3 + 3], rgb.data[9..12]);
     }
 
+    /// The one-pass roll-then-flip equals the two steps.
+    #[test]
+    fn geometric_is_roll_then_flip() {
+        let img = ramp(2, 7, 3);
+        for roll_by in [0, 1, 3, 7, 9] {
+            for flipped in [false, true] {
+                let d = Draw {
+                    roll: roll_by,
+                    flip: flipped,
+                    jitter: None,
+                };
+                let r = roll(&img, roll_by);
+                let want = if flipped { flip(&r) } else { r };
+                assert_eq!(
+                    d.geometric(img.clone()),
+                    want,
+                    "roll {roll_by} flip {flipped}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn flip_twice_is_identity() {
         let img = ramp(3, 8, 3);
@@ -316,23 +338,21 @@ mod tests {
     /// saturation 0 gives grey.
     #[test]
     fn jitter_ops_follow_the_pil_formulas() {
+        // One operation with factor `f`; the others are identities (brightness, contrast and
+        // saturation 1; the three remaining slots rotate the hue by 0).
         let one = |op, f: f32, img: &Image| {
             let mut j = Jitter {
                 brightness: 1.0,
                 contrast: 1.0,
                 saturation: 1.0,
                 hue: 0.0,
-                order: [op; 4],
+                order: [op, JitterOp::Hue, JitterOp::Hue, JitterOp::Hue],
             };
             match op {
                 JitterOp::Brightness => j.brightness = f,
                 JitterOp::Contrast => j.contrast = f,
                 JitterOp::Saturation => j.saturation = f,
-                JitterOp::Hue => j.hue = f,
-            }
-            j.order = [op, JitterOp::Hue, JitterOp::Hue, JitterOp::Hue];
-            if op != JitterOp::Hue {
-                j.hue = 0.0;
+                JitterOp::Hue => unreachable!("hue is tested on its own"),
             }
             let mut out = img.clone();
             j.apply(&mut out);

@@ -6,8 +6,10 @@ use std::path::Path;
 use exr::prelude::{
     AnyChannel, AnyChannels, FlatSamples, ReadChannels, ReadLayers, SmallVec, WritableImage,
 };
+use image::error::{DecodingError, ImageFormatHint};
 use image::{
-    ColorType, DynamicImage, ImageBuffer, ImageError, ImageReader, Luma, Rgb32FImage, RgbImage,
+    ColorType, DynamicImage, ImageBuffer, ImageError, ImageFormat, ImageReader, Luma, Rgb32FImage,
+    RgbImage,
 };
 use pano_geometry::Image;
 
@@ -20,28 +22,55 @@ fn io_error(path: &Path, source: std::io::Error) -> DataError {
     }
 }
 
+/// Whether JPEG bytes end with the end-of-image marker `FF D9` (allowing trailing padding).
+/// Decoders (zune-jpeg here, libjpeg in OpenCV) fill a truncated image with grey and go on;
+/// a loader must say the file is truncated instead.
+fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    let end = bytes.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
+    let tail = &bytes[end.saturating_sub(4096)..end];
+    tail.windows(2).any(|w| w == [0xFF, 0xD9])
+}
+
 fn decode(path: &Path) -> Result<DynamicImage, DataError> {
-    let reader = ImageReader::open(path).map_err(|e| io_error(path, e))?;
-    let reader = reader
+    let bytes = std::fs::read(path).map_err(|e| io_error(path, e))?;
+    let reader = ImageReader::new(std::io::Cursor::new(&bytes))
         .with_guessed_format()
         .map_err(|e| io_error(path, e))?;
+    let corrupt = |cause| DataError::Decode {
+        path: path.to_path_buf(),
+        cause,
+    };
+    if reader.format() == Some(ImageFormat::Jpeg) && !jpeg_is_complete(&bytes) {
+        return Err(corrupt(ImageError::Decoding(DecodingError::new(
+            ImageFormatHint::Exact(ImageFormat::Jpeg),
+            "truncated JPEG (no end-of-image marker)",
+        ))));
+    }
     reader.decode().map_err(|source| match source {
         // A truncated file is corrupt, not unreadable.
         ImageError::IoError(e) if e.kind() != std::io::ErrorKind::UnexpectedEof => {
             io_error(path, e)
         }
-        cause => DataError::Decode {
-            path: path.to_path_buf(),
-            cause,
-        },
+        cause => corrupt(cause),
     })
 }
 
 /// Read a colour image as RGB in `[0, 1]` (any bit depth; EXR values are taken as they are).
 pub fn read_rgb(path: &Path) -> Result<Image, DataError> {
-    let img = decode(path)?.into_rgb32f();
-    let (w, h) = img.dimensions();
-    Ok(Image::new(h as usize, w as usize, 3, img.into_raw()))
+    let img = decode(path)?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let data = match img {
+        // The common case (JPEG, 8-bit PNG): a table lookup instead of the generic conversion.
+        DynamicImage::ImageRgb8(buf) => {
+            let lut: [f32; 256] = std::array::from_fn(|v| v as f32 / 255.0);
+            buf.into_raw()
+                .into_iter()
+                .map(|v| lut[v as usize])
+                .collect()
+        }
+        other => other.into_rgb32f().into_raw(),
+    };
+    Ok(Image::new(h, w, 3, data))
 }
 
 /// Write an RGB (or single-channel, shown as grey) image. `.exr` keeps the float values; any

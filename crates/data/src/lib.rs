@@ -39,6 +39,7 @@ mod dataset;
 mod error;
 pub mod io;
 mod loader;
+pub mod mock;
 pub mod resize;
 mod rng;
 pub mod split;

@@ -391,7 +391,22 @@ fn worker(shared: &Shared, tx: &Sender<Item>) {
         if shared.stop.load(Ordering::SeqCst) {
             return;
         }
-        let result = shared.job.prepare(pos, shared.order[pos]);
+        // A panic (a bug, not bad data: that is an `Err`) must not leave the consumer waiting
+        // for this position forever.
+        let index = shared.order[pos];
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            shared.job.prepare(pos, index)
+        }))
+        .unwrap_or_else(|panic| {
+            let msg = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("unknown panic");
+            Err(DataError::Config(format!(
+                "loading sample {index} panicked: {msg}"
+            )))
+        });
         if tx.send((pos, result)).is_err() {
             return;
         }

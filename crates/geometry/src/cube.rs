@@ -75,7 +75,7 @@ impl Face {
 /// reference's behaviour and the released checkpoints were trained with it.
 pub fn face_type(h: usize, w: usize) -> Vec<Face> {
     assert!(
-        h > 0 && w >= 4 && w % 4 == 0,
+        h > 0 && w >= 4 && w.is_multiple_of(4),
         "face_type needs h > 0 and w a multiple of 4, got {h}×{w}"
     );
     let band = w / 4;

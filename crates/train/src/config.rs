@@ -82,6 +82,10 @@ pub struct DataConfig {
     /// Skip unreadable samples (and report how many) instead of stopping at the first.
     #[serde(default)]
     pub skip_bad: bool,
+    /// Times the training list is read per epoch [default: the dataset's, 10 for Stanford2D3D as
+    /// in the reference, else 1].
+    #[serde(default)]
+    pub train_repeat: Option<usize>,
     /// Sizes of the synthetic splits `[train, val, test]`.
     #[serde(default = "synthetic_sizes")]
     pub synthetic: [usize; 3],
@@ -121,7 +125,7 @@ impl ExperimentConfig {
             })
         };
         let (h, w) = (self.model.height, self.model.width);
-        if h == 0 || h % 32 != 0 {
+        if h == 0 || !h.is_multiple_of(32) {
             return bad(
                 "model.height",
                 format!("must be a positive multiple of 32, got {h}"),

@@ -66,17 +66,22 @@ impl Canvas {
 }
 
 fn label(v: f64) -> String {
-    if v != 0.0 && (v.abs() < 1e-2 || v.abs() >= 1e4) {
+    if v.fract() == 0.0 && v.abs() < 1e6 {
+        format!("{v:.0}")
+    } else if v != 0.0 && (v.abs() < 1e-2 || v.abs() >= 1e4) {
         format!("{v:.1e}")
     } else {
         format!("{v:.3}")
     }
 }
 
+/// A curve: its `(x, y)` points and its RGB colour.
+pub type Series<'a> = (&'a [(f64, f64)], [f32; 3]);
+
 /// Draw one or more series (`(x, y)` points, each with a colour) on shared axes, `width × height`
 /// pixels, white background. The y-range covers all finite points; labels show both ends of
 /// both axes.
-pub fn line_chart(series: &[(&[(f64, f64)], [f32; 3])], width: usize, height: usize) -> Image {
+pub fn line_chart(series: &[Series<'_>], width: usize, height: usize) -> Image {
     let mut c = Canvas {
         img: Image::new(height, width, 3, vec![1.0; width * height * 3]),
     };

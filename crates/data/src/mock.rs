@@ -1,0 +1,47 @@
+//! Synthetic stand-ins for the real datasets: rendered rooms written in a dataset's exact file
+//! formats and folder layout, one per line of a split list. For trying the pipeline,
+//! `pano data check` and training scripts without the real data (`pano data synthesize`).
+
+use std::path::Path;
+
+use crate::DataError;
+use crate::dataset::{DatasetKind, resolve};
+use crate::io::{write_depth, write_rgb};
+use crate::split::read_split;
+use crate::synthetic::Scene;
+
+/// Write, for every line of the split list `list`, a rendered `height × 2·height` scene under
+/// `data_path` with the RGB and depth files the line names, in the formats `kind` declares
+/// (3D60: the un-rotated `_0.0` render that the loader reads). Line `i` gets
+/// `Scene::generate(seed, i)`. Returns the number of samples written.
+pub fn write_synthetic_copy(
+    kind: DatasetKind,
+    data_path: &Path,
+    list: &Path,
+    height: usize,
+    seed: u64,
+) -> Result<usize, DataError> {
+    let spec = kind.spec();
+    let Some(format) = spec.depth else {
+        return Err(DataError::Config(
+            "the synthetic dataset has no files to write".into(),
+        ));
+    };
+    let entries = read_split(list)?;
+    let n = entries.len();
+    for (i, e) in entries.into_iter().enumerate() {
+        let e = resolve(&spec, data_path, list, e)?;
+        let (rgb, depth) = Scene::generate(seed, i as u64).render(height, 2 * height);
+        for path in [&e.rgb, &e.depth] {
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir).map_err(|cause| DataError::Io {
+                    path: dir.to_path_buf(),
+                    cause,
+                })?;
+            }
+        }
+        write_rgb(&e.rgb, &rgb)?;
+        write_depth(&e.depth, &depth, format)?;
+    }
+    Ok(n)
+}
