@@ -1,5 +1,6 @@
 //! Training throughput: forward + BerHu + backward + Adam for UniFuse R18 (CEE+SE) at 256×512,
-//! batch 2, on every compiled CPU backend (flex; ndarray with `--features ndarray`).
+//! batch 2, and at the reference's measured size (512×1024, batch 1), on every compiled CPU
+//! backend (flex; ndarray with `--features ndarray`).
 //!
 //! Run: `cargo xtask bench train`.
 
@@ -14,9 +15,9 @@ use pano_model::NetConfig;
 use pano_train::loss::berhu;
 use pano_train::optim::OptimConfig;
 
-fn bench(name: &str, device: Device) {
+fn bench(name: &str, device: Device, b: usize, h: usize) {
     let ad = device.autodiff();
-    let (b, h, w) = (2, 256, 512);
+    let w = 2 * h;
     let mut net = NetConfig::unifuse_resnet18()
         .with_size(h)
         .init(&ad)
@@ -39,14 +40,16 @@ fn bench(name: &str, device: Device) {
     let secs = common::median_secs(3, &mut step);
     let mem = common::peak_rss_mib().map_or(String::new(), |m| format!(", peak RSS {m:.0} MiB"));
     println!(
-        "{name:8} UniFuse R18 train step 2x3x256x512: {secs:.2} s/step, {:.2} samples/s{mem}",
+        "{name:8} UniFuse R18 train step {b}x3x{h}x{w}: {secs:.2} s/step, {:.2} samples/s{mem}",
         b as f64 / secs
     );
 }
 
 fn main() {
-    bench("flex", Device::flex());
-    #[cfg(feature = "ndarray")]
-    #[allow(deprecated)]
-    bench("ndarray", Device::ndarray());
+    for (b, h) in [(2, 256), (1, 512)] {
+        bench("flex", Device::flex(), b, h);
+        #[cfg(feature = "ndarray")]
+        #[allow(deprecated)]
+        bench("ndarray", Device::ndarray(), b, h);
+    }
 }
