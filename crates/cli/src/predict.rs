@@ -19,6 +19,7 @@ use pano_data::{IMAGENET_MEAN, IMAGENET_STD, colorize};
 use pano_geometry::Image;
 use pano_model::weights::load_checkpoint;
 use pano_model::{DepthNet, MAX_DEPTH};
+use pano_train::run::checkpoint_path;
 
 use crate::backend::Backend;
 
@@ -35,8 +36,8 @@ pub enum OutputSize {
 /// Arguments of `pano predict`.
 #[derive(Args, Debug)]
 pub struct PredictArgs {
-    /// Checkpoint: ours (`pano train`) or a reference `model.pth`; the network is rebuilt from
-    /// it.
+    /// Checkpoint: ours (`pano train`; a run directory means its best model) or a reference
+    /// `model.pth`; the network is rebuilt from it.
     #[arg(long)]
     checkpoint: PathBuf,
     /// Panoramas (PNG, JPEG or EXR, 2:1), or folders of them.
@@ -172,7 +173,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating output folder {}", args.output.display()))?;
     let device = args.backend.device()?;
-    let (config, net) = load_checkpoint(&args.checkpoint, &device)?;
+    let (config, net) = load_checkpoint(&checkpoint_path(&args.checkpoint), &device)?;
     eprintln!(
         "{}: {} {} {}×{}",
         args.checkpoint.display(),

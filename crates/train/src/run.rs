@@ -60,7 +60,11 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
     };
     let [train, val, test] = data.synthetic;
     let options = OpenOptions {
-        repeat: if split == Split::Train { data.train_repeat } else { None },
+        repeat: if split == Split::Train {
+            data.train_repeat
+        } else {
+            None
+        },
         synthetic: SyntheticSplits {
             seed: cfg.seed,
             train,
