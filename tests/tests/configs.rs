@@ -24,7 +24,6 @@ fn every_recipe_loads_and_validates_once_its_data_is_given() {
             let err = cfg.validate(name).unwrap_err().to_string();
             assert!(err.contains("data.data_path"), "{name}: {err}");
             cfg.data.data_path = Some("/data".into());
-            cfg.data.splits = Some("/splits".into());
             cfg.validate(name).unwrap();
             assert!(
                 name.ends_with(cfg.data.dataset.name()),

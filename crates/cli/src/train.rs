@@ -67,7 +67,7 @@ pub struct DataArgs {
     /// The dataset's root folder (`--data_path`).
     #[arg(long)]
     data_path: Option<PathBuf>,
-    /// Folder of the reference's split lists `<dataset>_{train,val,test}.txt`.
+    /// Folder of the reference's split lists `<dataset>_{train,val,test}.txt` [default: --data-path].
     #[arg(long)]
     splits: Option<PathBuf>,
     /// Loader threads (`--num_workers`).

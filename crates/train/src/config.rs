@@ -63,8 +63,8 @@ pub struct DataConfig {
     /// The dataset's root folder (not used by `synthetic`).
     #[serde(default)]
     pub data_path: Option<PathBuf>,
-    /// Folder with the reference's split lists `<dataset>_{train,val,test}.txt` (not used by
-    /// `synthetic`).
+    /// Folder with the reference's split lists `<dataset>_{train,val,test}.txt` [default: the
+    /// data path] (not used by `synthetic`).
     #[serde(default)]
     pub splits: Option<PathBuf>,
     /// Loader threads.
@@ -146,22 +146,14 @@ impl ExperimentConfig {
         if self.save_every == 0 {
             return bad("save_every", "must be at least 1".into());
         }
-        if self.data.dataset != DatasetKind::Synthetic {
-            if self.data.data_path.is_none() {
-                return bad(
-                    "data.data_path",
-                    format!(
-                        "{:?} needs the dataset's folder (--data-path)",
-                        self.data.dataset
-                    ),
-                );
-            }
-            if self.data.splits.is_none() {
-                return bad(
-                    "data.splits",
-                    "needs the folder of the reference's split lists (--splits)".into(),
-                );
-            }
+        if self.data.dataset != DatasetKind::Synthetic && self.data.data_path.is_none() {
+            return bad(
+                "data.data_path",
+                format!(
+                    "{} needs the dataset's folder (--data-path)",
+                    self.data.dataset.name()
+                ),
+            );
         }
         Ok(())
     }

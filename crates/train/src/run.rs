@@ -51,7 +51,8 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
             let splits = data
                 .splits
                 .as_ref()
-                .expect("validated: real datasets have splits");
+                .or(data.data_path.as_ref())
+                .expect("validated: real datasets have a data path");
             SplitSel::list(
                 split,
                 splits.join(format!("{}_{}.txt", kind.name(), split.name())),
