@@ -3,10 +3,13 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use burn::prelude::Device;
+use burn::prelude::{Device, Tensor};
+use burn::tensor::Distribution;
 use clap::Args;
 use pano_model::weights::load_checkpoint;
 use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
+
+use crate::backend::Backend;
 
 /// Arguments of `pano info`.
 #[derive(Args, Debug)]
@@ -29,6 +32,25 @@ pub struct InfoArgs {
     /// Input height (the width is twice that).
     #[arg(long, default_value_t = 512)]
     height: usize,
+    /// Also run one forward pass of a random panorama and report its time and the peak memory.
+    #[arg(long)]
+    measure: bool,
+    /// Backend for `--measure`.
+    #[arg(long, value_enum, default_value_t)]
+    backend: Backend,
+}
+
+/// Peak resident memory of this process so far, MiB (Linux `VmHWM`).
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kib: f64 = status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some(kib / 1024.0)
 }
 
 /// `1234567` → `1,234,567`.
@@ -79,7 +101,37 @@ pub fn run(args: InfoArgs) -> Result<()> {
          and C2E maps excluded, as the paper counts)",
         thousands(net.trainable_params())
     );
+    let weights_mib = net.trainable_params() as f64 * 4.0 / (1024.0 * 1024.0);
+    println!(
+        "forward: {:.1} GFLOP per sample (PyTorch flop_counter convention); weights {weights_mib:.0} MiB in f32",
+        net.flops() / 1e9
+    );
     println!("config: {}", serde_json::to_string(&config)?);
+    if args.measure {
+        let device = args.backend.device()?;
+        let net = config.init(&device)?;
+        let x = Tensor::<4>::random(
+            [1, 3, config.height, config.width],
+            Distribution::Normal(0.0, 1.0),
+            &device,
+        );
+        let before = peak_rss_mib();
+        let start = std::time::Instant::now();
+        let depth = net.forward_equi(x).into_data();
+        let secs = start.elapsed().as_secs_f64();
+        drop(depth);
+        let peak = peak_rss_mib().map_or("unknown".into(), |p| {
+            format!(
+                "{p:.0} MiB (before the pass {:.0} MiB)",
+                before.unwrap_or(0.0)
+            )
+        });
+        println!(
+            "measured on {:?}: one forward {secs:.2} s ({:.1} GFLOP/s, first call), peak RSS {peak}",
+            args.backend,
+            net.flops() / 1e9 / secs
+        );
+    }
     Ok(())
 }
 

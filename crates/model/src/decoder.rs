@@ -53,6 +53,19 @@ impl DecoderConfig {
 }
 
 impl Decoder {
+    /// Forward FLOPs for an `hw` network input (see `layers::conv_flops`); level `k` runs at
+    /// `hw / 2^k`, as in [`Decoder::forward`].
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> f64 {
+        let at = |k: usize| hw.map(|n| n >> k);
+        let levels: f64 = (0..4)
+            .map(|k| self.deconv[k].flops(at(k + 1)) + self.upconv[k].flops(at(k + 1)))
+            .sum();
+        self.upconv[4].flops(at(5))
+            + levels
+            + self.deconv_0.flops(at(0))
+            + self.depthconv_0.flops(at(0))
+    }
+
     /// Depth in metres from the five (possibly fused) skip features.
     ///
     /// # Shapes

@@ -136,6 +136,14 @@ impl EncoderConfig {
 }
 
 impl Encoder {
+    /// Forward FLOPs on an `hw` input (see `layers::conv_flops`).
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> f64 {
+        match self {
+            Encoder::ResNet(net) => net.flops(hw),
+            Encoder::MobileNetV2(net) => net.flops(hw),
+        }
+    }
+
     /// The five skip features `[feat0, ..., feat4]` at strides 2, 4, 8, 16, 32, with
     /// [`Backbone::channels`] channels.
     ///

@@ -10,7 +10,7 @@ use burn::nn::{BatchNorm, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, sigmoid};
 
-use crate::layers::batch_norm;
+use crate::layers::{batch_norm, conv_flops};
 
 /// Which fusion module (the reference's `--fusion`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -96,6 +96,13 @@ impl SeLayerConfig {
 }
 
 impl SeLayer {
+    /// Forward FLOPs of the two linear layers for one sample.
+    fn flops(&self) -> f64 {
+        let macs = self.fc1.weight.lazy_shape().num_elements()
+            + self.fc2.weight.lazy_shape().num_elements();
+        2.0 * macs as f64
+    }
+
     /// # Shapes
     /// - input and output: `[batch, channels, height, width]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
@@ -191,6 +198,19 @@ impl FusionConfig {
 }
 
 impl Fusion {
+    /// Forward FLOPs at an `hw` level (see `layers::conv_flops`).
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> f64 {
+        let f = |conv: &Conv2d| conv_flops(conv, hw).0;
+        match self {
+            Fusion::Cee(m) => {
+                let se = m.selayer.as_ref().map_or(0.0, SeLayer::flops);
+                f(&m.res_conv1) + f(&m.res_conv2) + f(&m.conv) + se
+            }
+            Fusion::Cat(m) => f(&m.conv),
+            Fusion::BiProj(m) => f(&m.conv_e2c) + f(&m.conv_c2e) + f(&m.conv_mask),
+        }
+    }
+
     /// Fuse the cube feature (already projected to the equirectangular grid) into the
     /// equirectangular one.
     ///

@@ -39,6 +39,11 @@ impl Conv3x3Config {
 }
 
 impl Conv3x3 {
+    /// Forward FLOPs on an `hw` input ([`conv_flops`]).
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> f64 {
+        conv_flops(&self.conv, hw).0
+    }
+
     /// # Shapes
     /// - input: `[batch, channels_in, height, width]`
     /// - output: `[batch, channels_out, height, width]`
@@ -73,6 +78,11 @@ impl ConvBlockConfig {
 }
 
 impl ConvBlock {
+    /// Forward FLOPs on an `hw` input ([`conv_flops`]).
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> f64 {
+        self.conv.flops(hw)
+    }
+
     /// # Shapes
     /// - input: `[batch, channels_in, height, width]`
     /// - output: `[batch, channels_out, height, width]`
@@ -123,6 +133,18 @@ pub(crate) fn encoder_conv(
         .with_bias(false)
         .with_initializer(KAIMING_FAN_OUT)
         .init(device)
+}
+
+/// FLOPs of `conv` on an `hw` input, as PyTorch's `torch.utils.flop_counter` counts them (two per
+/// multiply-add; bias, BatchNorm and activations are not counted), and its output size. Every
+/// convolution of these networks pads `k/2`, so the output is `ceil(hw / stride)`.
+pub(crate) fn conv_flops(conv: &Conv2d, hw: [usize; 2]) -> (f64, [usize; 2]) {
+    let out = [
+        hw[0].div_ceil(conv.stride[0]),
+        hw[1].div_ceil(conv.stride[1]),
+    ];
+    let macs_per_pixel = conv.weight.lazy_shape().num_elements();
+    (2.0 * macs_per_pixel as f64 * (out[0] * out[1]) as f64, out)
 }
 
 /// BatchNorm with PyTorch's settings (eps 1e-5, momentum 0.1, weight 1, bias 0; spec §1.2).

@@ -10,7 +10,7 @@ use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 use burn::tensor::activation::relu6;
 
-use crate::layers::{batch_norm, encoder_conv};
+use crate::layers::{batch_norm, conv_flops, encoder_conv};
 
 /// torchvision `Conv2dNormActivation` with ReLU6 (PyTorch keys `.0` conv, `.1` BN).
 #[derive(Module, Debug)]
@@ -101,6 +101,22 @@ impl InvertedResidualConfig {
 }
 
 impl InvertedResidual {
+    /// Forward FLOPs on an `hw` input ([`conv_flops`]) and the output size.
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> (f64, [usize; 2]) {
+        let (mut total, mut at) = (0.0, hw);
+        for layer in &self.conv {
+            let conv = match layer {
+                IrLayer::ConvBnRelu6(l) => &l.conv,
+                IrLayer::Conv(c) => c,
+                IrLayer::Norm(_) => continue,
+            };
+            let (flops, out) = conv_flops(conv, at);
+            total += flops;
+            at = out;
+        }
+        (total, at)
+    }
+
     /// # Shapes
     /// - input: `[batch, channels_in, height, width]`
     /// - output: `[batch, channels_out, height / stride, width / stride]`
@@ -180,6 +196,20 @@ impl MobileNetV2Config {
 }
 
 impl MobileNetV2 {
+    /// Forward FLOPs on an `hw` input ([`conv_flops`]).
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> f64 {
+        let (mut total, mut at) = (0.0, hw);
+        for layer in &self.features {
+            let (flops, out) = match layer {
+                MobileLayer::Stem(stem) => conv_flops(&stem.conv, at),
+                MobileLayer::Block(block) => block.flops(at),
+            };
+            total += flops;
+            at = out;
+        }
+        total
+    }
+
     /// The weight of the first convolution (`features.0.0`).
     #[cfg(test)]
     pub(crate) fn stem_weight(&self) -> Tensor<4> {

@@ -306,6 +306,32 @@ impl DepthNet {
         }
     }
 
+    /// Forward FLOPs of one sample at the network's size, as PyTorch's `torch.utils.flop_counter`
+    /// counts them: two per multiply-add of every convolution and linear layer (the six cube
+    /// faces included); BatchNorm, activations, upsampling and C2E/E2C resampling are not counted.
+    pub fn flops(&self) -> f64 {
+        match self {
+            DepthNet::Equi(n) => {
+                let hw = [n.height, n.width];
+                n.equi_encoder.flops(hw) + n.decoder.flops(hw)
+            }
+            DepthNet::UniFuse(n) => {
+                let hw = [n.height, n.width];
+                let face = n.height / 2;
+                let fusion: f64 = n
+                    .fusion
+                    .iter()
+                    .enumerate()
+                    .map(|(k, f)| f.flops(hw.map(|d| d >> (k + 1))))
+                    .sum();
+                n.equi_encoder.flops(hw)
+                    + 6.0 * n.cube_encoder.flops([face, face])
+                    + fusion
+                    + n.decoder.flops(hw)
+            }
+        }
+    }
+
     /// Trainable parameters as the paper counts them (spec §1.6): convolution and linear
     /// weights and biases and BatchNorm weights and biases, without BatchNorm running
     /// statistics, `max_depth` and the C2E maps. Does not initialise lazy parameters.
@@ -447,6 +473,25 @@ mod tests {
     /// Spec §1.6, every row (counts do not depend on the input size, so the networks are built
     /// at 64×128), plus the reference fixture's UniFuse MobileNetV2 Concat
     /// (`fixtures/unifuse_mv2_cat_256/info.json`).
+    /// GFLOP per sample counted by PyTorch's `torch.utils.flop_counter.FlopCounterMode` on the
+    /// reference modules of `tests/golden/pano_ref.py` (the issue quotes 124.6 for UniFuse R18).
+    #[test]
+    fn flops_match_pytorchs_flop_counter() {
+        let device = Device::flex();
+        for (config, gflop) in [
+            (NetConfig::unifuse_resnet18().with_size(512), 124.592),
+            (NetConfig::unifuse_resnet18().with_size(256), 31.148),
+            (NetConfig::equi(Backbone::ResNet18).with_size(512), 68.250),
+            (NetConfig::equi(Backbone::ResNet18).with_size(256), 17.062),
+        ] {
+            let got = config.init(&device).unwrap().flops() / 1e9;
+            assert!(
+                (got - gflop).abs() < 5e-4 * gflop,
+                "{config:?}: {got} GFLOP, PyTorch {gflop}"
+            );
+        }
+    }
+
     #[test]
     fn trainable_parameters_match_the_reference() {
         use Backbone::*;

@@ -11,7 +11,7 @@ use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
-use crate::layers::{batch_norm, encoder_conv};
+use crate::layers::{batch_norm, conv_flops, encoder_conv};
 
 /// The residual block type of a ResNet.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -128,6 +128,24 @@ impl BlockConfig {
 }
 
 impl Block {
+    /// Forward FLOPs on an `hw` input ([`conv_flops`]) and the output size.
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> (f64, [usize; 2]) {
+        let (convs, downsample) = match self {
+            Block::Basic(b) => (vec![&b.conv1, &b.conv2], &b.downsample),
+            Block::Bottleneck(b) => (vec![&b.conv1, &b.conv2, &b.conv3], &b.downsample),
+        };
+        let mut total = downsample
+            .as_ref()
+            .map_or(0.0, |d| conv_flops(&d.conv, hw).0);
+        let mut at = hw;
+        for conv in convs {
+            let (flops, out) = conv_flops(conv, at);
+            total += flops;
+            at = out;
+        }
+        (total, at)
+    }
+
     /// # Shapes
     /// - input: `[batch, channels_in, height, width]`
     /// - output: `[batch, width · expansion, height / stride, width / stride]`
@@ -209,6 +227,24 @@ impl ResNetConfig {
 }
 
 impl ResNet {
+    /// Forward FLOPs on an `hw` input ([`conv_flops`]).
+    pub(crate) fn flops(&self, hw: [usize; 2]) -> f64 {
+        let (mut total, stem) = conv_flops(&self.conv1, hw);
+        let mut at = stem.map(|n| n.div_ceil(2)); // maxpool 3×3 / 2
+        let blocks = self
+            .layer1
+            .iter()
+            .chain(&self.layer2)
+            .chain(&self.layer3)
+            .chain(&self.layer4);
+        for block in blocks {
+            let (flops, out) = block.flops(at);
+            total += flops;
+            at = out;
+        }
+        total
+    }
+
     /// The five skip features (spec §1.2).
     ///
     /// # Shapes
