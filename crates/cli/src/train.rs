@@ -12,7 +12,7 @@ use pano_model::{Backbone, FusionKind, NetKind};
 use pano_train::config::ExperimentConfig;
 use pano_train::metrics::DepthMetrics;
 use pano_train::run::{checkpoint_path, evaluate, loader, train};
-use pano_train::samples::{batch_image, triptych, write_ply};
+use pano_train::samples::save_sample;
 
 use crate::backend::Backend;
 
@@ -316,31 +316,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     let mean = evaluate(&net, &loader, args.median_align, |_, batch, pred| {
         if args.save_samples {
             for i in 0..pred.dims()[0] {
-                let dir = out.join(format!("{index:04}"));
-                std::fs::create_dir_all(&dir).map_err(|cause| pano_train::TrainError::Io {
-                    path: dir.clone(),
-                    cause,
-                })?;
-                let (rgb, gt, mask, p) = (
-                    batch_image(&batch.rgb, i),
-                    batch_image(&batch.depth, i),
-                    batch_image(&batch.mask, i),
-                    batch_image(pred, i),
-                );
-                pano_data::io::write_rgb(&dir.join("rgb.png"), &rgb)?;
-                pano_data::io::write_rgb(&dir.join("depth.png"), &triptych(&rgb, &gt, &mask, &p))?;
-                let gt_valid = pano_geometry::Image::new(
-                    gt.height,
-                    gt.width,
-                    1,
-                    gt.data
-                        .iter()
-                        .zip(&mask.data)
-                        .map(|(&d, &m)| if m > 0.5 { d } else { 0.0 })
-                        .collect(),
-                );
-                write_ply(&dir.join("gt.ply"), &gt_valid, &rgb)?;
-                write_ply(&dir.join("pred.ply"), &p, &rgb)?;
+                save_sample(&out.join(format!("{index:04}")), batch, pred, i)?;
                 index += 1;
             }
         }

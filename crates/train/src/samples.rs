@@ -6,6 +6,7 @@ use std::io::Write;
 use std::path::Path;
 
 use burn::prelude::*;
+use pano_data::Batch;
 use pano_data::colormap::colorize;
 use pano_data::io::write_rgb;
 use pano_geometry::{Erp, Image};
@@ -85,6 +86,23 @@ pub fn write_ply(path: &Path, depth: &Image, rgb: &Image) -> Result<()> {
     file.write_all(header.as_bytes())
         .and_then(|()| file.write_all(&body))
         .map_err(io_error(path))
+}
+
+/// Everything `eval --save-samples` writes for image `i` of a batch, into the folder `dir`:
+/// `rgb.png`, `depth.png` ([`triptych`]), and point clouds `gt.ply` (valid pixels only) and
+/// `pred.ply`.
+pub fn save_sample(dir: &Path, batch: &Batch, pred: &Tensor<4>, i: usize) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let (rgb, gt, mask, p) = (
+        batch_image(&batch.rgb, i),
+        batch_image(&batch.depth, i),
+        batch_image(&batch.mask, i),
+        batch_image(pred, i),
+    );
+    write_rgb(&dir.join("rgb.png"), &rgb)?;
+    write_rgb(&dir.join("depth.png"), &triptych(&rgb, &gt, &mask, &p))?;
+    write_ply(&dir.join("gt.ply"), &masked(&gt, &mask), &rgb)?;
+    write_ply(&dir.join("pred.ply"), &p, &rgb)
 }
 
 /// Save the triptych of every image of a batch as `dir/{prefix}{k}.png`.
