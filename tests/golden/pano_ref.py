@@ -1,20 +1,23 @@
-"""Reference PyTorch modules and helpers for the golden fixtures.
+"""PyTorch reference modules and the fixture-writing helpers of the golden cases.
 
-Written from /work/shared/spec/unifuse.md (sections 1 and 2) using only torch /
-torchvision primitives; no code of the original UniFuse repository is used.
+Provenance. The modules are written from the prose and formulas of the project's spec of the
+reference (`/work/shared/spec/unifuse.md`: §1 network, §2.2 C2E) and structured like the
+project's own Rust port (`crates/geometry/src/cube.rs`, `crates/model/src/{decoder,fusion,
+net}.rs`), using only torch, numpy and torchvision's `resnet*`, `mobilenet_v2` (`weights=None`),
+`BasicBlock`, `Bottleneck` and `InvertedResidual`. No code of the UniFuse repository
+(github.com/alibaba/UniFuse-Unidirectional-Fusion) is used: it was read only to make sure that
+these modules do not follow it. What the two necessarily share is what the spec fixes: the
+arithmetic, and the state-dict key names (spec §1.7), which the Rust import must read.
 
-Every case folder's export.py imports this file. Run them with the torch venv:
-    /root/venv-torch/bin/python tests/golden/<case>/export.py
-or all at once:
-    /root/venv-torch/bin/python tests/golden/export_all.py
+Every `<case>/export.py` imports this file; run them through `export_all.py`, which puts this
+folder on the module path (see README.md):
+    /root/venv-torch/bin/python tests/golden/export_all.py [case ...]
 """
 
 import json
 import math
 import os
-import sys
-
-sys.dont_write_bytecode = True
+from collections import namedtuple
 
 import numpy as np
 import torch
@@ -30,8 +33,13 @@ torch.set_num_threads(1)
 
 
 # --------------------------------------------------------------------------------------
-# Saving helpers
+# Writing fixtures
 # --------------------------------------------------------------------------------------
+
+
+def case_dir(export_py):
+    """The case folder of an `export.py` (pass `__file__`)."""
+    return os.path.dirname(os.path.abspath(export_py))
 
 
 def state_dict_tensors(module, prefix="weights."):
@@ -44,8 +52,8 @@ def state_dict_tensors(module, prefix="weights."):
     return out
 
 
-def save_fixture(case_dir, tensors, meta=None):
-    """Write `fixture.safetensors` (all float32, contiguous) into case_dir."""
+def save_fixture(folder, tensors, meta=None):
+    """Write `fixture.safetensors` (all float32, contiguous) into `folder`."""
     clean = {}
     for k, v in tensors.items():
         clean[k] = v.detach().to(torch.float32).contiguous().clone()
@@ -55,7 +63,7 @@ def save_fixture(case_dir, tensors, meta=None):
     # one metadata entry: safetensors writes a multi-entry metadata map in random order,
     # which would make the file bytes differ between runs.
     metadata = {"info": json.dumps(info, sort_keys=True)}
-    path = os.path.join(case_dir, "fixture.safetensors")
+    path = os.path.join(folder, "fixture.safetensors")
     save_file(clean, path, metadata=metadata)
     size = os.path.getsize(path)
     print(f"wrote {os.path.relpath(path, GOLDEN_DIR)} ({size / 1024:.1f} KiB, {len(clean)} tensors)")
@@ -75,372 +83,397 @@ def randomize_bn(module, gen):
                 m.num_batches_tracked.fill_(7)
 
 
-def randomize_params(module, gen, scale=1.0):
-    """Overwrite every conv/linear weight & bias with seeded normals scaled by 1/sqrt(fan_in)."""
+def randomize_params(module, gen):
+    """Overwrite every conv/linear weight & bias with seeded normals (weights ·sqrt(2/fan_in))."""
+    bn_params = {
+        f"{name}.{p}" for name, m in module.named_modules() if isinstance(m, nn.BatchNorm2d)
+        for p in ("weight", "bias")
+    }
     with torch.no_grad():
         for name, p in module.named_parameters():
             if p.dim() >= 2:
                 fan_in = p[0].numel()
-                p.copy_(scale * torch.randn(p.shape, generator=gen) * math.sqrt(2.0 / fan_in))
-            elif p.dim() == 1 and not _is_bn_param(module, name):
+                p.copy_(torch.randn(p.shape, generator=gen) * math.sqrt(2.0 / fan_in))
+            elif name not in bn_params:
                 p.copy_(0.1 * torch.randn(p.shape, generator=gen))
 
 
-def _is_bn_param(module, name):
-    mod_name = name.rsplit(".", 1)[0]
-    m = dict(module.named_modules())[mod_name]
-    return isinstance(m, nn.BatchNorm2d)
-
-
 def run_double(module, *inputs):
-    """Run an eval-mode module in float64 on float32 inputs; return float32 outputs."""
+    """Run an eval-mode module in float64 on float32 inputs; return its float32 output."""
     module = module.eval().double()
     with torch.no_grad():
-        out = module(*[x.double() for x in inputs])
-    if isinstance(out, (tuple, list)):
-        return [o.float() for o in out]
-    return out.float()
+        return module(*[x.double() for x in inputs]).float()
+
+
+# the inputs of every fusion-module case
+FUSION_INPUTS = {"equi": (2, 32, 4, 8), "c2e": (2, 32, 4, 8)}
+
+
+def export_module(export_py, module, seed, inputs):
+    """A module case: seeded weights, then BatchNorm statistics, then the `inputs` (name → shape,
+    seeded normals drawn in that order), all from one generator; the float64 eval-mode output
+    `output.y`; and the state dict under `weights.`."""
+    gen = torch.Generator().manual_seed(seed)
+    randomize_params(module, gen)
+    randomize_bn(module, gen)
+    xs = {name: torch.randn(*shape, generator=gen) for name, shape in inputs.items()}
+    tensors = {f"input.{name}": x for name, x in xs.items()}
+    tensors["output.y"] = run_double(module, *xs.values())
+    tensors.update(state_dict_tensors(module))
+    folder = case_dir(export_py)
+    save_fixture(folder, tensors, {"case": os.path.basename(folder)})
 
 
 # --------------------------------------------------------------------------------------
-# Common layers (spec 1.1)
+# Decoder pieces (spec 1.1); key names `conv.weight` / `conv.conv.weight` as in spec 1.7
 # --------------------------------------------------------------------------------------
 
 
 class Conv3x3(nn.Module):
-    """ZeroPad2d(1) + Conv2d(k=3, stride 1, pad 0). Keys: conv.weight / conv.bias."""
+    """3×3 convolution with bias on a zero-padded input (one pixel each side), stride 1."""
 
-    def __init__(self, cin, cout, bias=True):
+    def __init__(self, cin, cout):
         super().__init__()
-        self.pad = nn.ZeroPad2d(1)
-        self.conv = nn.Conv2d(cin, cout, 3, bias=bias)
+        self.conv = nn.Conv2d(cin, cout, 3)
 
     def forward(self, x):
-        return self.conv(self.pad(x))
+        return self.conv(F.pad(x, (1, 1, 1, 1)))
 
 
-class ConvBlock(nn.Module):
-    """Conv3x3 + ELU. Keys: conv.conv.weight / conv.conv.bias."""
+class ConvElu(nn.Module):
+    """`Conv3x3` then ELU(alpha=1); the decoder has no BatchNorm."""
 
     def __init__(self, cin, cout):
         super().__init__()
         self.conv = Conv3x3(cin, cout)
-        self.nonlin = nn.ELU(inplace=True)
 
     def forward(self, x):
-        return self.nonlin(self.conv(x))
+        return F.elu(self.conv(x))
 
 
 def upsample(x):
+    """Nearest-neighbour upsampling by 2."""
     return F.interpolate(x, scale_factor=2, mode="nearest")
 
 
 # --------------------------------------------------------------------------------------
-# Fusion modules (spec 1.5)
+# Fusion modules (spec 1.5); like crates/model/src/fusion.rs
 # --------------------------------------------------------------------------------------
 
+SE_REDUCTION = 16
 
-class SELayer(nn.Module):
-    def __init__(self, channel, reduction=16):
+
+class SqueezeExcite(nn.Module):
+    """Channel gate: sigmoid(W2·relu(W1·mean_hw(x))) scales each channel; W1 is
+    `width // 16 × width`, W2 its transpose shape, no biases. Keys `fc.0`, `fc.2`."""
+
+    def __init__(self, width):
         super().__init__()
-        self.avg_pool = nn.AdaptiveAvgPool2d(1)
+        hidden = width // SE_REDUCTION
         self.fc = nn.Sequential(
-            nn.Linear(channel, channel // reduction, bias=False),
-            nn.ReLU(inplace=True),
-            nn.Linear(channel // reduction, channel, bias=False),
-            nn.Sigmoid(),
+            nn.Linear(width, hidden, bias=False), nn.ReLU(), nn.Linear(hidden, width, bias=False)
         )
 
     def forward(self, x):
-        b, c, _, _ = x.shape
-        y = self.avg_pool(x).view(b, c)
-        y = self.fc(y).view(b, c, 1, 1)
-        return x * y
+        gate = torch.sigmoid(self.fc(F.adaptive_avg_pool2d(x, 1).flatten(1)))  # [b, width]
+        return x * gate[:, :, None, None]
 
 
-class CEELayer(nn.Module):
-    def __init__(self, channels, SE=True):
+class CeeFusion(nn.Module):
+    """CEE: the cube feature, modulated by a residual computed from both, is concatenated
+    after the equirect one, optionally gated by `SqueezeExcite`, and squeezed back to C:
+        r   = relu(bn1(conv1x1(cat[equi, c2e])))           # 2C -> C
+        x   = cat[equi, c2e + bn2(conv3x3(r))]             # 2C
+        out = relu(conv1x1(se(x) or x))                    # 2C -> C
+    All convolutions without bias."""
+
+    def __init__(self, channels, squeeze_excite):
         super().__init__()
         c = channels
-        self.res_conv1 = nn.Conv2d(2 * c, c, kernel_size=1, padding=0, bias=False)
+        self.res_conv1 = nn.Conv2d(2 * c, c, 1, bias=False)
         self.res_bn1 = nn.BatchNorm2d(c)
-        self.res_conv2 = nn.Conv2d(c, c, kernel_size=3, padding=1, bias=False)
+        self.res_conv2 = nn.Conv2d(c, c, 3, padding=1, bias=False)
         self.res_bn2 = nn.BatchNorm2d(c)
-        self.relu = nn.ReLU(inplace=True)
-        self.SE = SE
-        if SE:
-            self.selayer = SELayer(2 * c)
-        self.conv = nn.Conv2d(2 * c, c, 1, padding=0, bias=False)
+        self.selayer = SqueezeExcite(2 * c) if squeeze_excite else None
+        self.conv = nn.Conv2d(2 * c, c, 1, bias=False)
 
     def forward(self, equi, c2e):
-        x = torch.cat([equi, c2e], 1)
-        x = self.relu(self.res_bn1(self.res_conv1(x)))
-        sc = self.res_bn2(self.res_conv2(x))
-        x = c2e + sc
-        x = torch.cat([equi, x], 1)
-        if self.SE:
+        r = F.relu(self.res_bn1(self.res_conv1(torch.cat([equi, c2e], 1))))
+        x = torch.cat([equi, c2e + self.res_bn2(self.res_conv2(r))], 1)
+        if self.selayer is not None:
             x = self.selayer(x)
-        return self.relu(self.conv(x))
+        return F.relu(self.conv(x))
 
 
-class Concat(nn.Module):
-    def __init__(self, channels, **kwargs):
+class ConcatFusion(nn.Module):
+    """relu(conv1x1(cat[equi, c2e])), 2C -> C, no bias."""
+
+    def __init__(self, channels):
         super().__init__()
-        self.conv = nn.Conv2d(2 * channels, channels, 1, padding=0, bias=False)
-        self.relu = nn.ReLU(inplace=True)
+        self.conv = nn.Conv2d(2 * channels, channels, 1, bias=False)
 
     def forward(self, equi, c2e):
-        return self.relu(self.conv(torch.cat([equi, c2e], 1)))
+        return F.relu(self.conv(torch.cat([equi, c2e], 1)))
 
 
-class BiProj(nn.Module):
-    def __init__(self, channels, **kwargs):
+class BiProjFusion(nn.Module):
+    """The equirect half of BiFuse's bi-projection fusion:
+        e = relu(conv3x3_e2c(equi)),  c = relu(conv3x3_c2e(c2e))
+        out = equi + c · sigmoid(conv1x1_mask(cat[e, c]))
+    Convolutions with bias; keys `conv_c2e.0`, `conv_e2c.0`, `conv_mask.0` (spec 1.7),
+    registered in that order."""
+
+    def __init__(self, channels):
         super().__init__()
         c = channels
-        self.conv_c2e = nn.Sequential(nn.Conv2d(c, c, 3, padding=1), nn.ReLU(inplace=True))
-        self.conv_e2c = nn.Sequential(nn.Conv2d(c, c, 3, padding=1), nn.ReLU(inplace=True))
-        self.conv_mask = nn.Sequential(nn.Conv2d(2 * c, 1, 1, padding=0), nn.Sigmoid())
+        self.conv_c2e = nn.Sequential(nn.Conv2d(c, c, 3, padding=1))
+        self.conv_e2c = nn.Sequential(nn.Conv2d(c, c, 3, padding=1))
+        self.conv_mask = nn.Sequential(nn.Conv2d(2 * c, 1, 1))
 
     def forward(self, equi, c2e):
-        e = self.conv_e2c(equi)
-        c = self.conv_c2e(c2e)
-        m = self.conv_mask(torch.cat([e, c], 1))
-        return equi + c * m
+        e = F.relu(self.conv_e2c(equi))
+        c = F.relu(self.conv_c2e(c2e))
+        return equi + c * torch.sigmoid(self.conv_mask(torch.cat([e, c], 1)))
 
 
-def make_fusion(kind, channels, se):
+def fusion_module(kind, channels, squeeze_excite):
+    """The fusion module `kind` ("cee", "cat", "biproj"); only CEE uses `squeeze_excite`."""
     if kind == "cee":
-        return CEELayer(channels, SE=se)
+        return CeeFusion(channels, squeeze_excite)
     if kind == "cat":
-        return Concat(channels)
+        return ConcatFusion(channels)
     if kind == "biproj":
-        return BiProj(channels)
-    raise ValueError(kind)
+        return BiProjFusion(channels)
+    raise ValueError(f"unknown fusion {kind!r}")
 
 
 # --------------------------------------------------------------------------------------
-# Cube2Equirec (spec 2.2), the reference's own method: face map + uv + 5-D grid_sample
+# C2E (spec 2.2): face ids and face coordinates per ERP pixel, then 5-D grid_sample.
+# The per-pixel loops follow crates/geometry/src/cube.rs::{face_type, face_uv}.
 # --------------------------------------------------------------------------------------
 
-
-def equirect_facetype(h, w):
-    """Face id per equirect pixel (0..5 = F R B L U D), py360convert's method (spec 2.2 step 1)."""
-    tp = np.roll(np.arange(4).repeat(w // 4)[None, :].repeat(h, 0), 3 * w // 8, 1)
-    mask = np.zeros((h, w // 4), bool)
-    t = np.linspace(-np.pi, np.pi, w // 4) / 4
-    j = h // 2 - np.round(np.arctan(np.cos(t)) * h / np.pi).astype(int)
-    for col, jj in enumerate(j):
-        mask[:jj, col] = True
-    mask = np.roll(np.concatenate([mask] * 4, 1), 3 * w // 8, 1)
-    tp[mask] = 4
-    tp[np.flip(mask, 0)] = 5
-    return tp.astype(np.int64)
+UP, DOWN = 4, 5  # faces 0..3 are the side faces F R B L, at longitude k·90°
 
 
-def c2e_grid(face_w, equ_h, equ_w):
-    """Returns (tp [h,w] int, grid [1,1,h,w,3] float64) as in spec 2.2 steps 1-3."""
-    h, w = equ_h, equ_w
-    tp = equirect_facetype(h, w)
-    jj = np.arange(w, dtype=np.float64)
-    ii = np.arange(h, dtype=np.float64)
-    lon = ((jj + 0.5) / w - 0.5) * 2 * np.pi
-    lat = -((ii + 0.5) / h - 0.5) * np.pi
-    lon, lat = np.meshgrid(lon, lat)  # [h, w]
-    u = np.zeros((h, w))
-    v = np.zeros((h, w))
-    for k in range(4):
-        m = tp == k
-        u[m] = 0.5 * np.tan(lon[m] - np.pi * k / 2)
-        v[m] = -0.5 * np.tan(lat[m]) / np.cos(lon[m] - np.pi * k / 2)
-    m = tp == 4
-    c = 0.5 * np.tan(np.pi / 2 - lat[m])
-    u[m] = c * np.sin(lon[m])
-    v[m] = c * np.cos(lon[m])
-    m = tp == 5
-    c = 0.5 * np.tan(np.pi / 2 - np.abs(lat[m]))
-    u[m] = c * np.sin(lon[m])
-    v[m] = -c * np.cos(lon[m])
-    u = np.clip(u, -0.5, 0.5) * 2
-    v = np.clip(v, -0.5, 0.5) * 2
-    z = tp / 2.5 - 1
-    grid = np.stack([u, v, z], -1)[None, None]  # [1,1,h,w,3]
-    return tp, grid
+def face_ids(h, w):
+    """Face index (0..5 = F R B L U D) of every pixel of an h × w ERP grid, [h, w] int.
+
+    Column bands of width w/4 hold F R B L, shifted right by 3w/8 (integer division); a band
+    column at t = (−π + 2π·i/(w/4 − 1))/4 (i = its index in the band) has its U/D border
+    j = h/2 − round(atan(cos t)·h/π) (round half to even): rows above j are U, the mirrored
+    rows D (D wins where both hold)."""
+    band, shift = w // 4, 3 * w // 8
+    border = []
+    for i in range(band):
+        t = (-math.pi if band == 1 else -math.pi + 2 * math.pi * i / (band - 1)) / 4
+        border.append(h // 2 - round(math.atan(math.cos(t)) * h / math.pi))
+    ids = np.empty((h, w), dtype=np.int64)
+    for row in range(h):
+        for col in range(w):
+            unshifted = (col - shift) % w
+            j = border[unshifted % band]
+            if h - 1 - row < j:
+                ids[row, col] = DOWN
+            elif row < j:
+                ids[row, col] = UP
+            else:
+                ids[row, col] = unshifted // band
+    return ids
 
 
-class Cube2Equirec(nn.Module):
-    def __init__(self, face_w, equ_h, equ_w):
+def face_uv(ids):
+    """Face coordinates (u, v) in [−1, 1] of every pixel centre for the faces of `ids`, [h, w, 2].
+
+    lon = ((col + ½)/w − ½)·2π, lat = −((row + ½)/h − ½)·π; side face k, with a = lon − kπ/2:
+    (½·tan a, −½·tan(lat)/cos a); U: c = ½·tan(π/2 − lat), (c·sin lon, c·cos lon);
+    D: c = ½·tan(π/2 − |lat|), (c·sin lon, −c·cos lon); both clamped to [−½, ½], then doubled."""
+    h, w = ids.shape
+    uv = np.empty((h, w, 2))
+    for row in range(h):
+        lat = -((row + 0.5) / h - 0.5) * math.pi
+        for col in range(w):
+            lon = ((col + 0.5) / w - 0.5) * 2 * math.pi
+            face = int(ids[row, col])
+            if face == UP:
+                c = 0.5 * math.tan(math.pi / 2 - lat)
+                u, v = c * math.sin(lon), c * math.cos(lon)
+            elif face == DOWN:
+                c = 0.5 * math.tan(math.pi / 2 - abs(lat))
+                u, v = c * math.sin(lon), -c * math.cos(lon)
+            else:
+                a = lon - math.pi * face / 2
+                u, v = 0.5 * math.tan(a), -0.5 * math.tan(lat) / math.cos(a)
+            uv[row, col] = (min(max(u, -0.5), 0.5) * 2, min(max(v, -0.5), 0.5) * 2)
+    return uv
+
+
+class CubeToErp:
+    """C2E of a cube strip [B, C, n, 6n] (faces F R B L U D) to the ERP grid [B, C, 2n, 4n].
+
+    The strip is read as a volume [B, C, 6, n, n] (depth = face) and sampled trilinearly at
+    (u, v, face/2.5 − 1) with border padding and align_corners=True, which lands exactly on
+    the face's slice: bilinear sampling inside the face."""
+
+    def __init__(self, face_w):
+        self.face_w = face_w
+        self.face_id = face_ids(2 * face_w, 4 * face_w)
+        depth = self.face_id[..., None] / 2.5 - 1
+        self.grid = torch.from_numpy(np.concatenate([face_uv(self.face_id), depth], -1))  # f64
+
+    def __call__(self, strip):
+        b, c, n, width = strip.shape
+        assert n == self.face_w and width == 6 * n, (strip.shape, self.face_w)
+        volume = strip.reshape(b, c, n, 6, n).permute(0, 1, 3, 2, 4)  # [b, c, face, row, col]
+        grid = self.grid.to(strip.dtype).expand(b, 1, *self.grid.shape)
+        out = F.grid_sample(volume, grid, mode="bilinear", padding_mode="border", align_corners=True)
+        return out[:, :, 0]
+
+
+def faces_to_strip(faces, batch):
+    """[6B, C, n, n] (face-major batch, face·B + b) -> strip [B, C, n, 6n]."""
+    _, c, n, _ = faces.shape
+    return faces.reshape(6, batch, c, n, n).permute(1, 2, 3, 0, 4).reshape(batch, c, n, 6 * n)
+
+
+def strip_to_faces(strip):
+    """Strip [B, C, n, 6n] -> [6B, C, n, n] (face-major batch, face·B + b)."""
+    b, c, n, _ = strip.shape
+    return strip.reshape(b, c, n, 6, n).permute(3, 0, 1, 2, 4).reshape(6 * b, c, n, n)
+
+
+# --------------------------------------------------------------------------------------
+# Encoders (spec 1.2): torchvision backbones without their heads
+# --------------------------------------------------------------------------------------
+
+ENCODER_CHANNELS = {
+    "resnet18": (64, 64, 128, 256, 512),
+    "resnet34": (64, 64, 128, 256, 512),
+    "resnet50": (64, 256, 512, 1024, 2048),
+    "resnet101": (64, 256, 512, 1024, 2048),
+    "mobilenetv2": (16, 24, 32, 96, 320),
+}
+
+# MobileNetV2 `features` index where each skip feature's stage ends (spec 1.2 table)
+MOBILENET_STAGE_ENDS = (2, 4, 7, 14, 18)
+
+
+def encoder(backbone):
+    """A `ENCODER_CHANNELS` backbone (project names), without pretrained weights or head."""
+    if backbone == "mobilenetv2":
+        net = torchvision.models.mobilenet_v2(weights=None)
+        net.features = net.features[: MOBILENET_STAGE_ENDS[-1]]  # drop the 1×1 conv to 1280
+        del net.classifier
+    else:
+        net = getattr(torchvision.models, backbone)(weights=None)
+        del net.avgpool, net.fc
+    return net
+
+
+def skip_features(net, x):
+    """The five skip features feat0..feat4 (strides 2..32) of an `encoder` on x."""
+    if hasattr(net, "features"):
+        starts = (0,) + MOBILENET_STAGE_ENDS[:-1]
+        stages = [net.features[a:b] for a, b in zip(starts, MOBILENET_STAGE_ENDS)]
+    else:
+        stem = nn.Sequential(net.conv1, net.bn1, net.relu)  # feat0 is taken before the max-pool
+        stages = [stem, nn.Sequential(net.maxpool, net.layer1), net.layer2, net.layer3, net.layer4]
+    feats = []
+    for stage in stages:
+        x = stage(x)
+        feats.append(x)
+    return feats
+
+
+# --------------------------------------------------------------------------------------
+# Decoder and whole networks (spec 1.3, 1.4); like crates/model/src/{decoder,net}.rs
+# --------------------------------------------------------------------------------------
+
+DECODER_CHANNELS = (16, 32, 64, 128, 256)
+MAX_DEPTH = 10.0  # the reference's frozen `max_depth`; not in these state dicts
+
+Level = namedtuple("Level", "fusion deconv upconv")
+
+
+class Decoder(nn.ModuleList):
+    """The `equi_decoder` ModuleList: per level k = 4..0 (skip feature k), its fusion module
+    (UniFuse only), `deconv` on cat[x, skip] (k < 4) and `upconv`, then the full-resolution
+    `ConvElu(16, 16)` and the `Conv3x3(16, 1)` depth head. Appending in that order gives the
+    reference's indices (spec 1.7)."""
+
+    def __init__(self, enc, fusion=None, squeeze_excite=False):
         super().__init__()
-        self.face_w, self.equ_h, self.equ_w = face_w, equ_h, equ_w
-        _, grid = c2e_grid(face_w, equ_h, equ_w)
-        # Not part of the state dict here (the reference saves it as
-        # projectors.{i}.sample_grid; loaders skip it and regenerate).
-        self.register_buffer("sample_grid", torch.from_numpy(grid), persistent=False)  # float64
+        dec = DECODER_CHANNELS
+        self.levels = [None] * 5  # a plain list: the modules are not registered twice
+        for k in reversed(range(5)):
+            fuse = self._add(fusion_module(fusion, enc[k], squeeze_excite)) if fusion else None
+            deconv = self._add(ConvElu(dec[k + 1] + enc[k], dec[k + 1])) if k < 4 else None
+            upconv = self._add(ConvElu(dec[k + 1] if k < 4 else enc[4], dec[k]))
+            self.levels[k] = Level(fuse, deconv, upconv)
+        self.final = (self._add(ConvElu(dec[0], dec[0])), self._add(Conv3x3(dec[0], 1)))
 
-    def forward(self, cube_strip):
-        b, c, fw, w6 = cube_strip.shape
-        assert fw == self.face_w and w6 == 6 * fw, cube_strip.shape
-        # [B, C, fw, 6fw] -> [B, C, 6, fw, fw] (depth axis = face index)
-        cube5 = torch.stack(torch.split(cube_strip, fw, dim=-1), dim=2)
-        grid = self.sample_grid.to(cube5.dtype).expand(b, -1, -1, -1, -1)
-        out = F.grid_sample(cube5, grid, mode="bilinear", padding_mode="border", align_corners=True)
-        return out.squeeze(2)
+    def _add(self, module):
+        self.append(module)
+        return module
 
+    def fuse(self, k, equi, c2e):
+        return self.levels[k].fusion(equi, c2e)
 
-# --------------------------------------------------------------------------------------
-# Encoders (spec 1.2)
-# --------------------------------------------------------------------------------------
-
-
-def make_encoder(num_layers):
-    """torchvision ResNet / MobileNetV2 without head (weights=None); returns (module, num_ch_enc)."""
-    if num_layers == 2:
-        m = torchvision.models.mobilenet_v2(weights=None)
-        m.features = m.features[:18]  # drop features.18 (1x1 conv to 1280)
-        del m.classifier
-        return m, [16, 24, 32, 96, 320]
-    ctor = {18: torchvision.models.resnet18, 34: torchvision.models.resnet34,
-            50: torchvision.models.resnet50, 101: torchvision.models.resnet101}[num_layers]
-    m = ctor(weights=None)
-    del m.fc
-    del m.avgpool
-    ch = [64, 64, 128, 256, 512]
-    if num_layers > 34:
-        ch = [64, 256, 512, 1024, 2048]
-    return m, ch
+    def forward(self, skips):
+        """Depth in (0, MAX_DEPTH) from the five skip features."""
+        x = None
+        for k in reversed(range(5)):
+            level = self.levels[k]
+            x = skips[k] if x is None else level.deconv(torch.cat([x, skips[k]], 1))
+            x = upsample(level.upconv(x))
+        refine, head = self.final
+        return MAX_DEPTH * torch.sigmoid(head(refine(x)))
 
 
-def encode(enc, num_layers, x):
-    """Five skip features (spec 1.2 tables)."""
-    if num_layers == 2:
-        f = enc.features
-        f0 = f[1](f[0](x))
-        f1 = f[3](f[2](f0))
-        f2 = f[6](f[5](f[4](f1)))
-        f3 = f2
-        for i in range(7, 14):
-            f3 = f[i](f3)
-        f4 = f3
-        for i in range(14, 18):
-            f4 = f[i](f4)
-        return [f0, f1, f2, f3, f4]
-    f0 = enc.relu(enc.bn1(enc.conv1(x)))
-    f1 = enc.layer1(enc.maxpool(f0))
-    f2 = enc.layer2(f1)
-    f3 = enc.layer3(f2)
-    f4 = enc.layer4(f3)
-    return [f0, f1, f2, f3, f4]
+class EquiNet(nn.Module):
+    """The equirect baseline: encoder and decoder; forward(equi, cube) ignores `cube`.
+    Returns (depth, {"equi_feat4"})."""
 
-
-NUM_CH_DEC = [16, 32, 64, 128, 256]
-
-
-# --------------------------------------------------------------------------------------
-# Whole networks (spec 1.3 / 1.4)
-# --------------------------------------------------------------------------------------
-
-
-class Equi(nn.Module):
-    def __init__(self, num_layers, equi_h, equi_w, max_depth=10.0, **kwargs):
+    def __init__(self, backbone):
         super().__init__()
-        self.num_layers = num_layers
-        self.equi_encoder, ce = make_encoder(num_layers)
-        cd = NUM_CH_DEC
-        mods = [
-            ConvBlock(ce[4], cd[4]),          # 0 upconv_5
-            ConvBlock(cd[4] + ce[3], cd[4]),  # 1 deconv_4
-            ConvBlock(cd[4], cd[3]),          # 2 upconv_4
-            ConvBlock(cd[3] + ce[2], cd[3]),  # 3 deconv_3
-            ConvBlock(cd[3], cd[2]),          # 4 upconv_3
-            ConvBlock(cd[2] + ce[1], cd[2]),  # 5 deconv_2
-            ConvBlock(cd[2], cd[1]),          # 6 upconv_2
-            ConvBlock(cd[1] + ce[0], cd[1]),  # 7 deconv_1
-            ConvBlock(cd[1], cd[0]),          # 8 upconv_1
-            ConvBlock(cd[0], cd[0]),          # 9 deconv_0
-            Conv3x3(cd[0], 1),                # 10 depthconv_0
-        ]
-        self.equi_decoder = nn.ModuleList(mods)
-        self.max_depth = max_depth  # the reference's 0-dim Parameter (10.0); not set by the formula
-
-    def forward(self, equi, cube=None):
-        d = self.equi_decoder
-        f0, f1, f2, f3, f4 = encode(self.equi_encoder, self.num_layers, equi)
-        x = upsample(d[0](f4))
-        x = upsample(d[2](d[1](torch.cat([x, f3], 1))))
-        x = upsample(d[4](d[3](torch.cat([x, f2], 1))))
-        x = upsample(d[6](d[5](torch.cat([x, f1], 1))))
-        x = upsample(d[8](d[7](torch.cat([x, f0], 1))))
-        x = d[9](x)
-        return self.max_depth * torch.sigmoid(d[10](x)), {"equi_feat4": f4}
-
-
-class UniFuse(nn.Module):
-    def __init__(self, num_layers, equi_h, equi_w, max_depth=10.0, fusion_type="cee", se_in_fusion=True):
-        super().__init__()
-        self.num_layers = num_layers
-        self.equi_encoder, ce = make_encoder(num_layers)
-        self.cube_encoder, _ = make_encoder(num_layers)
-        cd = NUM_CH_DEC
-        fu = lambda c: make_fusion(fusion_type, c, se_in_fusion)  # noqa: E731
-        mods = [
-            fu(ce[4]),                        # 0 fusion_5
-            ConvBlock(ce[4], cd[4]),          # 1 upconv_5
-            fu(ce[3]),                        # 2 fusion_4
-            ConvBlock(cd[4] + ce[3], cd[4]),  # 3 deconv_4
-            ConvBlock(cd[4], cd[3]),          # 4 upconv_4
-            fu(ce[2]),                        # 5 fusion_3
-            ConvBlock(cd[3] + ce[2], cd[3]),  # 6 deconv_3
-            ConvBlock(cd[3], cd[2]),          # 7 upconv_3
-            fu(ce[1]),                        # 8 fusion_2
-            ConvBlock(cd[2] + ce[1], cd[2]),  # 9 deconv_2
-            ConvBlock(cd[2], cd[1]),          # 10 upconv_2
-            fu(ce[0]),                        # 11 fusion_1
-            ConvBlock(cd[1] + ce[0], cd[1]),  # 12 deconv_1
-            ConvBlock(cd[1], cd[0]),          # 13 upconv_1
-            ConvBlock(cd[0], cd[0]),          # 14 deconv_0
-            Conv3x3(cd[0], 1),                # 15 depthconv_0
-        ]
-        self.equi_decoder = nn.ModuleList(mods)
-        H, W = equi_h, equi_w
-        # levels 5,4,3,2,1
-        self.projectors = nn.ModuleList([
-            Cube2Equirec(H // 64, H // 32, W // 32),
-            Cube2Equirec(H // 32, H // 16, W // 16),
-            Cube2Equirec(H // 16, H // 8, W // 8),
-            Cube2Equirec(H // 8, H // 4, W // 4),
-            Cube2Equirec(H // 4, H // 2, W // 2),
-        ])
-        self.max_depth = max_depth
+        self.equi_encoder = encoder(backbone)
+        self.equi_decoder = Decoder(ENCODER_CHANNELS[backbone])
 
     def forward(self, equi, cube):
-        d = self.equi_decoder
-        B = equi.shape[0]
-        fw = cube.shape[2]
-        faces = torch.cat(torch.split(cube, fw, dim=-1), dim=0)  # [6B, 3, fw, fw], face*B + b
-        fe = encode(self.equi_encoder, self.num_layers, equi)
-        fc = encode(self.cube_encoder, self.num_layers, faces)
-        # per level: [6B,C,h,h] -> strip [B,C,h,6h] -> C2E [B,C,2h,4h]
-        c2e = []
-        for lvl in range(5):
-            strip = torch.cat(torch.split(fc[lvl], B, dim=0), dim=-1)
-            c2e.append(self.projectors[4 - lvl](strip))
-        f4 = d[0](fe[4], c2e[4])
-        x = upsample(d[1](f4))
-        f3 = d[2](fe[3], c2e[3])
-        x = upsample(d[4](d[3](torch.cat([x, f3], 1))))
-        f2 = d[5](fe[2], c2e[2])
-        x = upsample(d[7](d[6](torch.cat([x, f2], 1))))
-        f1 = d[8](fe[1], c2e[1])
-        x = upsample(d[10](d[9](torch.cat([x, f1], 1))))
-        f0 = d[11](fe[0], c2e[0])
-        x = upsample(d[13](d[12](torch.cat([x, f0], 1))))
-        x = d[14](x)
-        pred = self.max_depth * torch.sigmoid(d[15](x))
-        aux = {"equi_feat4": fe[4], "cube_feat4": fc[4], "c2e_feat4": c2e[4], "fused4": f4}
-        return pred, aux
+        feats = skip_features(self.equi_encoder, equi)
+        return self.equi_decoder(feats), {"equi_feat4": feats[4]}
+
+
+class UniFuseNet(nn.Module):
+    """UniFuse for h × 2h inputs: equirect and cube-face encoders; at each level k the cube
+    feature goes through C2E and is fused into the equirect one, which then replaces it as the
+    decoder's skip. forward(equi [B,3,h,2h], cube strip [B,3,h/2,3h]) returns (depth, aux)."""
+
+    def __init__(self, backbone, height, fusion, squeeze_excite):
+        super().__init__()
+        enc = ENCODER_CHANNELS[backbone]
+        self.equi_encoder = encoder(backbone)
+        self.cube_encoder = encoder(backbone)
+        self.equi_decoder = Decoder(enc, fusion, squeeze_excite)
+        # level k: faces of h/2 / 2^(k+1) pixels, projected to the size of equirect feature k
+        self.c2e = [CubeToErp(height >> (k + 2)) for k in range(5)]
+
+    def forward(self, equi, cube):
+        batch = equi.shape[0]
+        equi_feats = skip_features(self.equi_encoder, equi)
+        cube_feats = skip_features(self.cube_encoder, strip_to_faces(cube))
+        c2e = [proj(faces_to_strip(f, batch)) for proj, f in zip(self.c2e, cube_feats)]
+        fused = [self.equi_decoder.fuse(k, e, c) for k, (e, c) in enumerate(zip(equi_feats, c2e))]
+        aux = {"equi_feat4": equi_feats[4], "cube_feat4": cube_feats[4],
+               "c2e_feat4": c2e[4], "fused4": fused[4]}
+        return self.equi_decoder(fused), aux
+
+
+def trainable_params(model):
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
 # --------------------------------------------------------------------------------------
-# Deterministic weight formula for the whole-network fixtures
+# Deterministic weight formula for the whole-network fixtures (README "Weight formula")
 # --------------------------------------------------------------------------------------
 
 FORMULA_FREQ = 0.37
@@ -471,25 +504,20 @@ def formula_value(key, shape):
     return val.astype(np.float32).reshape(shape)
 
 
-def formula_skip(key):
-    return key.endswith("num_batches_tracked") or key == "max_depth" or key.endswith("sample_grid")
-
-
 def apply_formula(model):
     """Set every state-dict tensor by the formula; return [[key, shape], ...] in state-dict order."""
-    sd = model.state_dict()
     keys = []
     with torch.no_grad():
-        for k, v in sd.items():
-            if formula_skip(k):
+        for k, v in model.state_dict().items():
+            if k.endswith("num_batches_tracked"):
                 continue
             v.copy_(torch.from_numpy(formula_value(k, list(v.shape))))
             keys.append([k, list(v.shape)])
     return keys
 
 
-def write_keys_json(case_dir, keys):
-    path = os.path.join(case_dir, "keys.json")
+def write_keys_json(folder, keys):
+    path = os.path.join(folder, "keys.json")
     with open(path, "w") as f:
         f.write("[\n")
         f.write(",\n".join(json.dumps(k) for k in keys))
@@ -497,12 +525,10 @@ def write_keys_json(case_dir, keys):
     print(f"wrote {os.path.relpath(path, GOLDEN_DIR)} ({len(keys)} keys)")
 
 
-def count_trainable(model):
-    return sum(p.numel() for p in model.parameters() if p.requires_grad)
-
-
-def export_network(case_dir, model, seed, case):
-    """Whole-network fixture: formula weights, seeded inputs at 64x128, eval mode, float64 run."""
+def export_network(export_py, model, seed):
+    """Whole-network case: formula weights, seeded inputs at 64x128, eval mode, float64 run."""
+    folder = case_dir(export_py)
+    case = os.path.basename(folder)
     keys = apply_formula(model)
     gen = torch.Generator().manual_seed(seed)
     equi = torch.randn(1, 3, 64, 128, generator=gen)
@@ -520,5 +546,5 @@ def export_network(case_dir, model, seed, case):
     t = {"input.equi": equi, "input.cube": cube, "output.depth": d}
     for k, v in aux.items():
         t["output." + k] = v
-    write_keys_json(case_dir, keys)
-    save_fixture(case_dir, t, {"case": case, "params_set_by_formula": sum(int(np.prod(s)) for _, s in keys)})
+    write_keys_json(folder, keys)
+    save_fixture(folder, t, {"case": case, "params_set_by_formula": sum(int(np.prod(s)) for _, s in keys)})

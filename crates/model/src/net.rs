@@ -473,25 +473,6 @@ mod tests {
     /// Spec §1.6, every row (counts do not depend on the input size, so the networks are built
     /// at 64×128), plus the reference fixture's UniFuse MobileNetV2 Concat
     /// (`fixtures/unifuse_mv2_cat_256/info.json`).
-    /// GFLOP per sample counted by PyTorch's `torch.utils.flop_counter.FlopCounterMode` on the
-    /// reference modules of `tests/golden/pano_ref.py` (the issue quotes 124.6 for UniFuse R18).
-    #[test]
-    fn flops_match_pytorchs_flop_counter() {
-        let device = Device::flex();
-        for (config, gflop) in [
-            (NetConfig::unifuse_resnet18().with_size(512), 124.592),
-            (NetConfig::unifuse_resnet18().with_size(256), 31.148),
-            (NetConfig::equi(Backbone::ResNet18).with_size(512), 68.250),
-            (NetConfig::equi(Backbone::ResNet18).with_size(256), 17.062),
-        ] {
-            let got = config.init(&device).unwrap().flops() / 1e9;
-            assert!(
-                (got - gflop).abs() < 5e-4 * gflop,
-                "{config:?}: {got} GFLOP, PyTorch {gflop}"
-            );
-        }
-    }
-
     #[test]
     fn trainable_parameters_match_the_reference() {
         use Backbone::*;

@@ -1,20 +1,8 @@
-"""Golden fixture: torchvision MobileNetV2 InvertedResidual, expand_ratio 1, 32 -> 16, stride 1 (MobileNetV2 features.1, no residual)."""
-import os
-import sys
+"""Golden fixture: torchvision MobileNetV2 InvertedResidual, expand_ratio 1, 32 -> 16, stride 1
+(MobileNetV2 features.1, no residual)."""
+from torchvision.models.mobilenetv2 import InvertedResidual
 
-sys.dont_write_bytecode = True
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
-from pano_ref import *  # noqa: E402,F401,F403
+from pano_ref import export_module
 
-from torchvision.models.mobilenetv2 import InvertedResidual  # noqa: E402
-
-gen = torch.Generator().manual_seed(1004)
 block = InvertedResidual(32, 16, stride=1, expand_ratio=1)
-randomize_params(block, gen)
-randomize_bn(block, gen)
-x = torch.randn(2, 32, 8, 16, generator=gen)
-y = run_double(block, x)
-t = {"input.x": x, "output.y": y}
-t.update(state_dict_tensors(block))
-save_fixture(HERE, t, {"case": "inverted_residual_t1"})
+export_module(__file__, block, seed=1004, inputs={"x": (2, 32, 8, 16)})

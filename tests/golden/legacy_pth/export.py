@@ -20,13 +20,13 @@ then the plain values layers/height/width/dataset/net/fusion/se_in_fusion.
 """
 import json
 import os
-import sys
 from collections import OrderedDict
 
-sys.dont_write_bytecode = True
-HERE = os.path.dirname(os.path.abspath(__file__))
+import torch
 
-import torch  # noqa: E402
+from pano_ref import case_dir
+
+HERE = case_dir(__file__)
 
 gen = torch.Generator().manual_seed(3001)
 

@@ -1,11 +1,5 @@
 """Golden fixture: UniFuse R18, CEE fusion with SE (spec 1.4/1.5) at 64x128, batch 1, eval mode,
 weights by the README formula."""
-import os
-import sys
+from pano_ref import UniFuseNet, export_network
 
-sys.dont_write_bytecode = True
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
-from pano_ref import *  # noqa: E402,F401,F403
-
-export_network(HERE, UniFuse(18, 64, 128, fusion_type="cee", se_in_fusion=True), 2002, "unifuse_r18_cee_se_tiny")
+export_network(__file__, UniFuseNet("resnet18", 64, "cee", squeeze_excite=True), seed=2002)

@@ -2,7 +2,8 @@
 //! were made and the tolerances): one BasicBlock, one Bottleneck, both InvertedResidual kinds,
 //! every fusion module, C2E, and tiny (64×128) Equi R18, UniFuse R18 CEE+SE and UniFuse MV2
 //! Concat networks whose weights come from the README's formula. Every module's weights go
-//! through `pano_model::weights`, the same import path as the reference checkpoints.
+//! through `pano_model::weights`, the same import path as the reference checkpoints. Also the
+//! networks' FLOP counts against `flops/flops.json`.
 
 use burn::prelude::*;
 use pano_geometry::tensor::Resampler;
@@ -169,4 +170,50 @@ fn unifuse_mobilenetv2_cat_tiny() {
             .with_fusion(FusionKind::Cat)
             .with_se(false),
     );
+}
+
+/// Relative tolerance of the FLOP counts (both sides count exactly; this only absorbs the
+/// rounding of a sum of large f64 terms).
+const FLOP_TOLERANCE: f64 = 1e-9;
+
+/// `DepthNet::flops` (what `pano info` prints) against the forward FLOPs that PyTorch's
+/// `torch.utils.flop_counter.FlopCounterMode` counts on the reference networks
+/// (`tests/golden/flops/export.py` writes `flops.json`).
+#[test]
+fn flops_match_pytorchs_flop_counter() {
+    let path = golden_path("flops", "flops.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let doc: serde_json::Value =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let cases = doc["cases"].as_array().expect("`cases`: an array");
+    assert!(!cases.is_empty(), "{}: no cases", path.display());
+    let device = Device::flex();
+    for case in cases {
+        let text = |key: &str| {
+            case[key]
+                .as_str()
+                .unwrap_or_else(|| panic!("{case}: no string `{key}`"))
+        };
+        let number = |key: &str| {
+            case[key]
+                .as_u64()
+                .unwrap_or_else(|| panic!("{case}: no integer `{key}`"))
+        };
+        let net: NetKind = text("net").parse().unwrap_or_else(|e| panic!("{e}"));
+        let backbone: Backbone = text("backbone").parse().unwrap_or_else(|e| panic!("{e}"));
+        let mut config = NetConfig::new(net, backbone).with_size(number("height") as usize);
+        if net == NetKind::UniFuse {
+            let se = case["se"].as_bool().unwrap_or_else(|| panic!("{case}: no bool `se`"));
+            config = config
+                .with_fusion(text("fusion").parse().unwrap_or_else(|e| panic!("{e}")))
+                .with_se(se);
+        }
+        let want = number("flops") as f64;
+        let got = config.init(&device).unwrap().flops();
+        eprintln!("{case}: Burn {got} FLOPs");
+        assert!(
+            (got - want).abs() <= FLOP_TOLERANCE * want,
+            "{config:?}: {got} FLOPs, PyTorch {want}"
+        );
+    }
 }
