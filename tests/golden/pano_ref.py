@@ -125,7 +125,8 @@ def export_module(export_py, module, seed, inputs):
 
 
 # --------------------------------------------------------------------------------------
-# Decoder pieces (spec 1.1); key names `conv.weight` / `conv.conv.weight` as in spec 1.7
+# Decoder pieces: the behaviour of UniFuse `networks/layers.py::{Conv3x3, ConvBlock, upsample}`
+# (spec 1.1); key names `conv.weight` / `conv.conv.weight` as in spec 1.7
 # --------------------------------------------------------------------------------------
 
 
@@ -157,7 +158,8 @@ def upsample(x):
 
 
 # --------------------------------------------------------------------------------------
-# Fusion modules (spec 1.5); like crates/model/src/fusion.rs
+# Fusion modules: the behaviour of UniFuse `networks/layers.py::{SELayer, CEELayer, Concat,
+# BiProj}` (spec 1.5), structured like crates/model/src/fusion.rs
 # --------------------------------------------------------------------------------------
 
 SE_REDUCTION = 16
@@ -248,7 +250,8 @@ def fusion_module(kind, channels, squeeze_excite):
 
 
 # --------------------------------------------------------------------------------------
-# C2E (spec 2.2): face ids and face coordinates per ERP pixel, then 5-D grid_sample.
+# C2E: the behaviour of UniFuse `networks/layers.py::Cube2Equirec` (spec 2.2): face ids and
+# face coordinates per ERP pixel, then a 5-D grid_sample.
 # The per-pixel loops follow crates/geometry/src/cube.rs::{face_type, face_uv}.
 # --------------------------------------------------------------------------------------
 
@@ -342,7 +345,7 @@ def strip_to_faces(strip):
 
 
 # --------------------------------------------------------------------------------------
-# Encoders (spec 1.2): torchvision backbones without their heads
+# Encoders: as UniFuse `networks/{resnet,mobilenet}.py` split them (spec 1.2), from torchvision
 # --------------------------------------------------------------------------------------
 
 ENCODER_CHANNELS = {
@@ -385,7 +388,8 @@ def skip_features(net, x):
 
 
 # --------------------------------------------------------------------------------------
-# Decoder and whole networks (spec 1.3, 1.4); like crates/model/src/{decoder,net}.rs
+# Decoder and whole networks: the behaviour of UniFuse `networks/equi.py::Equi` and
+# `networks/unifuse.py::UniFuse` (spec 1.3, 1.4), structured like crates/model/src/{decoder,net}.rs
 # --------------------------------------------------------------------------------------
 
 DECODER_CHANNELS = (16, 32, 64, 128, 256)

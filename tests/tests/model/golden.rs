@@ -203,7 +203,9 @@ fn flops_match_pytorchs_flop_counter() {
         let backbone: Backbone = text("backbone").parse().unwrap_or_else(|e| panic!("{e}"));
         let mut config = NetConfig::new(net, backbone).with_size(number("height") as usize);
         if net == NetKind::UniFuse {
-            let se = case["se"].as_bool().unwrap_or_else(|| panic!("{case}: no bool `se`"));
+            let se = case["se"]
+                .as_bool()
+                .unwrap_or_else(|| panic!("{case}: no bool `se`"));
             config = config
                 .with_fusion(text("fusion").parse().unwrap_or_else(|e| panic!("{e}")))
                 .with_se(se);
