@@ -75,7 +75,7 @@ impl Resampler {
     /// - input: `[batch, channels, src_h, src_w]`
     /// - output: `[batch, channels, dst_h, dst_w]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let [b, c, h, w] = x.dims();
+        let [_, _, h, w] = x.dims();
         assert_eq!(
             [h, w],
             self.src_size(),
@@ -83,18 +83,12 @@ impl Resampler {
             self.src_height,
             self.src_width
         );
-        let n = self.dst_height * self.dst_width;
-        // Pixels-major, so each tap gathers `c` contiguous values.
-        let gathered = x
-            .reshape([b, c, h * w])
-            .swap_dims(1, 2) // [b, h·w, c]
-            .select(1, self.index.clone()) // [b, n·taps, c]
-            .reshape([b, n, self.taps, c]);
-        (gathered * self.weight.clone())
-            .sum_dim(2) // [b, n, 1, c]
-            .reshape([b, n, c])
-            .swap_dims(1, 2)
-            .reshape([b, c, self.dst_height, self.dst_width])
+        pano_kernels::resample(
+            x,
+            self.index.clone(),
+            self.weight.clone(),
+            [self.dst_height, self.dst_width],
+        )
     }
 }
 

@@ -9,6 +9,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, sigmoid};
+use pano_kernels::{Conv2dExt, conv_bn};
 
 use crate::layers::{batch_norm, conv_flops};
 
@@ -221,20 +222,20 @@ impl Fusion {
         match self {
             Fusion::Cee(m) => {
                 let x = Tensor::cat(vec![equi.clone(), c2e.clone()], 1); // [b, 2C, h, w]
-                let x = relu(m.res_bn1.forward(m.res_conv1.forward(x))); // [b, C, h, w]
-                let x = c2e + m.res_bn2.forward(m.res_conv2.forward(x)); // [b, C, h, w]
+                let x = relu(conv_bn(&m.res_conv1, &m.res_bn1, x)); // [b, C, h, w]
+                let x = c2e + conv_bn(&m.res_conv2, &m.res_bn2, x); // [b, C, h, w]
                 let x = Tensor::cat(vec![equi, x], 1); // [b, 2C, h, w]
                 let x = match &m.selayer {
                     Some(se) => se.forward(x),
                     None => x,
                 };
-                relu(m.conv.forward(x))
+                relu(m.conv.run(x))
             }
-            Fusion::Cat(m) => relu(m.conv.forward(Tensor::cat(vec![equi, c2e], 1))),
+            Fusion::Cat(m) => relu(m.conv.run(Tensor::cat(vec![equi, c2e], 1))),
             Fusion::BiProj(m) => {
-                let e = relu(m.conv_e2c.forward(equi.clone())); // [b, C, h, w]
-                let c = relu(m.conv_c2e.forward(c2e)); // [b, C, h, w]
-                let mask = sigmoid(m.conv_mask.forward(Tensor::cat(vec![e, c.clone()], 1))); // [b, 1, h, w]
+                let e = relu(m.conv_e2c.run(equi.clone())); // [b, C, h, w]
+                let c = relu(m.conv_c2e.run(c2e)); // [b, C, h, w]
+                let mask = sigmoid(m.conv_mask.run(Tensor::cat(vec![e, c.clone()], 1))); // [b, 1, h, w]
                 equi + c * mask
             }
         }

@@ -6,6 +6,7 @@ use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::module::interpolate;
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+use pano_kernels::{Conv2dExt, elu};
 
 /// `Conv3x3`: `ZeroPad2d(1)` then a 3×3 convolution with stride 1 (spec §1.1), i.e. a 3×3
 /// convolution with zero padding 1. PyTorch keys: `conv.weight`, `conv.bias`.
@@ -48,7 +49,7 @@ impl Conv3x3 {
     /// - input: `[batch, channels_in, height, width]`
     /// - output: `[batch, channels_out, height, width]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        self.conv.forward(x)
+        self.conv.run(x)
     }
 }
 
@@ -89,13 +90,6 @@ impl ConvBlock {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         elu(self.conv.forward(x))
     }
-}
-
-/// ELU with α = 1, `max(x, 0) + exp(min(x, 0)) − 1`, written so that no branch overflows: Burn's
-/// `activation::elu` evaluates `exp(x)` everywhere and masks it, so one activation above ~88
-/// gives `0 · ∞ = NaN` in the backward pass and poisons every weight.
-pub fn elu(x: Tensor<4>) -> Tensor<4> {
-    x.clone().clamp_min(0.0) + x.clamp_max(0.0).exp() - 1.0
 }
 
 /// `F.interpolate(x, scale_factor=2, mode="nearest")`: every pixel becomes a 2×2 block.

@@ -9,6 +9,7 @@ use burn::nn::BatchNorm;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 use burn::tensor::activation::relu6;
+use pano_kernels::{BatchNormExt, Conv2dExt, conv_bn};
 
 use crate::layers::{batch_norm, conv_flops, encoder_conv};
 
@@ -28,7 +29,7 @@ impl ConvBnRelu6 {
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        relu6(self.bn.forward(self.conv.forward(x)))
+        relu6(conv_bn(&self.conv, &self.bn, x))
     }
 }
 
@@ -124,8 +125,8 @@ impl InvertedResidual {
         let input = self.residual.then(|| x.clone());
         let y = self.conv.iter().fold(x, |y, layer| match layer {
             IrLayer::ConvBnRelu6(l) => l.forward(y),
-            IrLayer::Conv(c) => c.forward(y),
-            IrLayer::Norm(n) => n.forward(y),
+            IrLayer::Conv(c) => c.run(y),
+            IrLayer::Norm(n) => n.run(y),
         });
         match input {
             Some(x) => x + y,

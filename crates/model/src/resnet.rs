@@ -10,6 +10,7 @@ use burn::nn::conv::Conv2d;
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
+use pano_kernels::conv_bn;
 
 use crate::layers::{batch_norm, conv_flops, encoder_conv};
 
@@ -49,7 +50,7 @@ impl Downsample {
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        self.bn.forward(self.conv.forward(x))
+        conv_bn(&self.conv, &self.bn, x)
     }
 }
 
@@ -152,13 +153,13 @@ impl Block {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let (y, downsample) = match self {
             Block::Basic(b) => {
-                let y = relu(b.bn1.forward(b.conv1.forward(x.clone())));
-                (b.bn2.forward(b.conv2.forward(y)), &b.downsample)
+                let y = relu(conv_bn(&b.conv1, &b.bn1, x.clone()));
+                (conv_bn(&b.conv2, &b.bn2, y), &b.downsample)
             }
             Block::Bottleneck(b) => {
-                let y = relu(b.bn1.forward(b.conv1.forward(x.clone())));
-                let y = relu(b.bn2.forward(b.conv2.forward(y)));
-                (b.bn3.forward(b.conv3.forward(y)), &b.downsample)
+                let y = relu(conv_bn(&b.conv1, &b.bn1, x.clone()));
+                let y = relu(conv_bn(&b.conv2, &b.bn2, y));
+                (conv_bn(&b.conv3, &b.bn3, y), &b.downsample)
             }
         };
         let identity = match downsample {
@@ -252,7 +253,7 @@ impl ResNet {
     /// - output: strides 2, 4, 8, 16, 32; channels 64, 64·e, 128·e, 256·e, 512·e with
     ///   expansion e (1 for basic blocks, 4 for bottlenecks)
     pub fn forward(&self, x: Tensor<4>) -> [Tensor<4>; 5] {
-        let f0 = relu(self.bn1.forward(self.conv1.forward(x))); // [b, 64, h/2, w/2]
+        let f0 = relu(conv_bn(&self.conv1, &self.bn1, x)); // [b, 64, h/2, w/2]
         let run = |x: Tensor<4>, layer: &[Block]| layer.iter().fold(x, |x, b| b.forward(x));
         let f1 = run(self.maxpool.forward(f0.clone()), &self.layer1); // [b, 64e, h/4, w/4]
         let f2 = run(f1.clone(), &self.layer2); // [b, 128e, h/8, w/8]

@@ -1,0 +1,511 @@
+//! 2-D convolution (groups 1) on NCHW `f32` slices: forward, input gradient, weight gradient and
+//! bias gradient, as im2col tiles multiplied by the `gemm` crate's kernels.
+//!
+//! The tiles are whole output rows, sized to stay in a core's L2 cache; work is split across the
+//! rayon pool by (image, tile) or (image, channel block), and `gemm` threads a product itself
+//! only when there are too few of those to keep every core busy. Each piece writes disjoint
+//! memory, so no tile needs a lock, and partial weight gradients are summed at the end.
+
+use std::cell::RefCell;
+use std::ops::Range;
+
+use rayon::prelude::*;
+
+use crate::gemm::{Mat, MatMut, matmul};
+
+/// Floats of one im2col tile (1 MiB), so a tile and the weights' packed panel share L2.
+const TILE_FLOATS: usize = 1 << 18;
+/// The fewest output pixels per tile: narrower products waste the multiply kernels.
+const MIN_TILE_PIXELS: usize = 256;
+
+/// The shape of one convolution: `[batch, channels_in, height, width]` in,
+/// `[batch, channels_out, out[0], out[1]]` out, weights `[channels_out, channels_in, kernel]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvShape {
+    /// Images in the batch.
+    pub batch: usize,
+    /// Input channels.
+    pub channels_in: usize,
+    /// Input height and width.
+    pub input: [usize; 2],
+    /// Output channels.
+    pub channels_out: usize,
+    /// Kernel height and width.
+    pub kernel: [usize; 2],
+    /// Stride along height and width.
+    pub stride: [usize; 2],
+    /// Zero padding before the first row and column (the padding after is implied by `out`).
+    pub padding: [usize; 2],
+    /// Dilation along height and width.
+    pub dilation: [usize; 2],
+    /// Output height and width.
+    pub out: [usize; 2],
+}
+
+impl ConvShape {
+    /// Rows of the im2col matrix: `channels_in · kernel[0] · kernel[1]`.
+    fn taps(&self) -> usize {
+        self.channels_in * self.kernel[0] * self.kernel[1]
+    }
+
+    fn pixels_in(&self) -> usize {
+        self.input[0] * self.input[1]
+    }
+
+    fn pixels_out(&self) -> usize {
+        self.out[0] * self.out[1]
+    }
+
+    /// A 1×1 convolution with stride 1 and no padding: the image itself is the im2col matrix.
+    fn is_pointwise(&self) -> bool {
+        self.kernel == [1, 1]
+            && self.stride == [1, 1]
+            && self.padding == [0, 0]
+            && self.out == self.input
+    }
+
+    /// Output rows per im2col tile.
+    fn tile_rows(&self) -> usize {
+        let width = self.out[1].max(1);
+        let by_cache = TILE_FLOATS / (self.taps() * width).max(1);
+        let by_width = MIN_TILE_PIXELS.div_ceil(width);
+        by_cache.max(by_width).clamp(1, self.out[0].max(1))
+    }
+
+    /// The output row ranges of the tiles of one image.
+    fn tiles(&self) -> Vec<Range<usize>> {
+        let rows = self.tile_rows();
+        (0..self.out[0])
+            .step_by(rows)
+            .map(|r| r..(r + rows).min(self.out[0]))
+            .collect()
+    }
+
+    /// Output columns `q` whose input column `q·stride + offset − padding` lies in the image.
+    fn valid_columns(&self, offset: usize) -> Range<usize> {
+        let (s, p, w) = (self.stride[1], self.padding[1], self.input[1]);
+        let first = p.saturating_sub(offset).div_ceil(s);
+        let end = (w + p).saturating_sub(offset).div_ceil(s).min(self.out[1]);
+        first.min(end)..end
+    }
+
+    /// The input row of output row `r` and kernel row `i`, if inside the image.
+    fn input_row(&self, r: usize, i: usize) -> Option<usize> {
+        (r * self.stride[0] + i * self.dilation[0])
+            .checked_sub(self.padding[0])
+            .filter(|&h| h < self.input[0])
+    }
+}
+
+thread_local! {
+    /// Per-thread scratch, reused across calls so tiles do not fault in fresh pages each time.
+    static SCRATCH: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Run `f` on a per-thread scratch buffer of `len` floats (contents unspecified).
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    SCRATCH.with(|cell| {
+        // A nested call (none today) gets its own buffer rather than a borrow panic.
+        let Ok(mut buf) = cell.try_borrow_mut() else {
+            return f(&mut vec![0.0; len]);
+        };
+        if buf.len() < len {
+            buf.resize(len, 0.0);
+        }
+        f(&mut buf[..len])
+    })
+}
+
+/// Fill `col` (`taps × rows·out[1]`, row-major) with the input taps of output rows `rows` of
+/// one image `x` (`[channels_in, height, width]`); padding reads as zero.
+fn im2col(g: &ConvShape, x: &[f32], rows: Range<usize>, col: &mut [f32]) {
+    let (ow, [kh, kw]) = (g.out[1], g.kernel);
+    let width = rows.len() * ow;
+    for c in 0..g.channels_in {
+        let plane = &x[c * g.pixels_in()..][..g.pixels_in()];
+        for i in 0..kh {
+            for j in 0..kw {
+                let offset = j * g.dilation[1];
+                let valid = g.valid_columns(offset);
+                let tap = &mut col[((c * kh + i) * kw + j) * width..][..width];
+                for (seg, r) in tap.chunks_exact_mut(ow).zip(rows.clone()) {
+                    let Some(h) = g.input_row(r, i) else {
+                        seg.fill(0.0);
+                        continue;
+                    };
+                    let src = &plane[h * g.input[1]..][..g.input[1]];
+                    seg[..valid.start].fill(0.0);
+                    seg[valid.end..].fill(0.0);
+                    let first = valid.start * g.stride[1] + offset - g.padding[1];
+                    if g.stride[1] == 1 {
+                        seg[valid.clone()].copy_from_slice(&src[first..][..valid.len()]);
+                    } else {
+                        for (k, q) in valid.clone().enumerate() {
+                            seg[q] = src[first + k * g.stride[1]];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Add `col` (`taps × rows·out[1]`, restricted to the channels `channels`) back into the input
+/// gradient planes `dx` of those channels: the adjoint of [`im2col`].
+fn col2im_add(
+    g: &ConvShape,
+    col: &[f32],
+    rows: Range<usize>,
+    channels: Range<usize>,
+    dx: &mut [f32],
+) {
+    let (ow, [kh, kw]) = (g.out[1], g.kernel);
+    let width = rows.len() * ow;
+    for (cb, _) in channels.enumerate() {
+        let plane = &mut dx[cb * g.pixels_in()..][..g.pixels_in()];
+        for i in 0..kh {
+            for j in 0..kw {
+                let offset = j * g.dilation[1];
+                let valid = g.valid_columns(offset);
+                let tap = &col[((cb * kh + i) * kw + j) * width..][..width];
+                for (seg, r) in tap.chunks_exact(ow).zip(rows.clone()) {
+                    let Some(h) = g.input_row(r, i) else { continue };
+                    let dst = &mut plane[h * g.input[1]..][..g.input[1]];
+                    let first = valid.start * g.stride[1] + offset - g.padding[1];
+                    if g.stride[1] == 1 {
+                        for (d, s) in dst[first..][..valid.len()]
+                            .iter_mut()
+                            .zip(&seg[valid.clone()])
+                        {
+                            *d += s;
+                        }
+                    } else {
+                        for (k, q) in valid.clone().enumerate() {
+                            dst[first + k * g.stride[1]] += seg[q];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Whether `items` independent pieces keep the pool busy without threading each product.
+fn enough_pieces(items: usize) -> bool {
+    items >= 2 * rayon::current_num_threads()
+}
+
+/// Split `count` into about `parts` contiguous ranges.
+fn blocks(count: usize, parts: usize) -> Vec<Range<usize>> {
+    let size = count.div_ceil(parts.clamp(1, count.max(1))).max(1);
+    (0..count)
+        .step_by(size)
+        .map(|s| s..(s + size).min(count))
+        .collect()
+}
+
+/// Blocks of `count` channels so that `batch` images × blocks keep the pool busy.
+fn channel_blocks(count: usize, batch: usize) -> Vec<Range<usize>> {
+    let wanted = (2 * rayon::current_num_threads()).div_ceil(batch.max(1));
+    blocks(count, wanted)
+}
+
+/// `y = conv(x, w) + bias`. `x`: `[batch, channels_in, h, w]`, `w`: `[channels_out, channels_in,
+/// kh, kw]`, `y`: `[batch, channels_out, out[0], out[1]]`, all contiguous.
+pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+    let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
+    let weights = Mat {
+        data: w,
+        rows: o,
+        cols: k,
+        row_stride: k,
+        col_stride: 1,
+    };
+    let fill_bias = |out: &mut [f32], width: usize, channels: Range<usize>| match bias {
+        Some(b) => {
+            for (row, &v) in out.chunks_exact_mut(width).zip(&b[channels]) {
+                row.fill(v);
+            }
+        }
+        None => out.fill(0.0),
+    };
+    if g.is_pointwise() {
+        // y[n][oc] = w[oc] · x[n]: blocks of output channels, written in place.
+        let blocks = channel_blocks(o, g.batch);
+        let pieces: Vec<_> = y
+            .chunks_exact_mut(o * p)
+            .enumerate()
+            .flat_map(|(n, yn)| {
+                split_rows(yn, p, &blocks)
+                    .into_iter()
+                    .map(move |(r, s)| (n, r, s))
+            })
+            .collect();
+        let threaded = !enough_pieces(pieces.len());
+        pieces.into_par_iter().for_each(|(n, rows, out)| {
+            fill_bias(out, p, rows.clone());
+            let xn = &x[n * k * p..][..k * p];
+            matmul(
+                MatMut {
+                    data: out,
+                    rows: rows.len(),
+                    cols: p,
+                    row_stride: p,
+                    col_stride: 1,
+                },
+                true,
+                Mat {
+                    data: &w[rows.start * k..],
+                    rows: rows.len(),
+                    ..weights
+                },
+                Mat {
+                    data: xn,
+                    rows: k,
+                    cols: p,
+                    row_stride: p,
+                    col_stride: 1,
+                },
+                threaded,
+            );
+        });
+        return;
+    }
+    let tiles = g.tiles();
+    let ow = g.out[1];
+    // Each (image, tile) piece owns the tile's segment of every output-channel row.
+    let mut pieces: Vec<(usize, Range<usize>, Vec<&mut [f32]>)> = Vec::new();
+    for (n, yn) in y.chunks_exact_mut(o * p).enumerate() {
+        let mut segments: Vec<Vec<&mut [f32]>> =
+            tiles.iter().map(|_| Vec::with_capacity(o)).collect();
+        for row in yn.chunks_exact_mut(p) {
+            let mut rest = row;
+            for (t, tile) in tiles.iter().enumerate() {
+                let (seg, tail) = rest.split_at_mut(tile.len() * ow);
+                segments[t].push(seg);
+                rest = tail;
+            }
+        }
+        pieces.extend(
+            tiles
+                .iter()
+                .cloned()
+                .zip(segments)
+                .map(|(tile, segs)| (n, tile, segs)),
+        );
+    }
+    let threaded = !enough_pieces(pieces.len());
+    pieces.into_par_iter().for_each(|(n, tile, mut segments)| {
+        let width = tile.len() * ow;
+        with_scratch(k * width + o * width, |buf| {
+            let (col, out) = buf.split_at_mut(k * width);
+            im2col(
+                g,
+                &x[n * g.channels_in * g.pixels_in()..][..g.channels_in * g.pixels_in()],
+                tile,
+                col,
+            );
+            fill_bias(out, width, 0..o);
+            matmul(
+                MatMut {
+                    data: out,
+                    rows: o,
+                    cols: width,
+                    row_stride: width,
+                    col_stride: 1,
+                },
+                true,
+                weights,
+                Mat {
+                    data: col,
+                    rows: k,
+                    cols: width,
+                    row_stride: width,
+                    col_stride: 1,
+                },
+                threaded,
+            );
+            for (seg, row) in segments.iter_mut().zip(out.chunks_exact(width)) {
+                seg.copy_from_slice(row);
+            }
+        });
+    });
+}
+
+/// Split a row-major `[rows, width]` slice into the row blocks `blocks`.
+fn split_rows<'a>(
+    data: &'a mut [f32],
+    width: usize,
+    blocks: &[Range<usize>],
+) -> Vec<(Range<usize>, &'a mut [f32])> {
+    let mut rest = data;
+    blocks
+        .iter()
+        .map(|b| {
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut(b.len() * width);
+            rest = tail;
+            (b.clone(), head)
+        })
+        .collect()
+}
+
+/// The input gradient `dx` (`[batch, channels_in, h, w]`, overwritten) of [`forward`] for the
+/// output gradient `dy`.
+pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
+    let (k, p, o, c) = (g.taps(), g.pixels_out(), g.channels_out, g.channels_in);
+    let kk = g.kernel[0] * g.kernel[1];
+    let pin = g.pixels_in();
+    let blocks = channel_blocks(c, g.batch);
+    let pieces: Vec<_> = dx
+        .chunks_exact_mut(c * pin)
+        .enumerate()
+        .flat_map(|(n, dxn)| {
+            split_rows(dxn, pin, &blocks)
+                .into_iter()
+                .map(move |(r, s)| (n, r, s))
+        })
+        .collect();
+    let threaded = !enough_pieces(pieces.len());
+    // wᵀ restricted to the taps of channels `cb`: element (tap, oc) is w[oc·k + tap].
+    let weights_t = |cb: &Range<usize>| Mat {
+        data: &w[cb.start * kk..],
+        rows: cb.len() * kk,
+        cols: o,
+        row_stride: 1,
+        col_stride: k,
+    };
+    pieces.into_par_iter().for_each(|(n, cb, dxn)| {
+        let dyn_ = &dy[n * o * p..][..o * p];
+        if g.is_pointwise() {
+            matmul(
+                MatMut {
+                    data: dxn,
+                    rows: cb.len(),
+                    cols: p,
+                    row_stride: p,
+                    col_stride: 1,
+                },
+                false,
+                weights_t(&cb),
+                Mat {
+                    data: dyn_,
+                    rows: o,
+                    cols: p,
+                    row_stride: p,
+                    col_stride: 1,
+                },
+                threaded,
+            );
+            return;
+        }
+        dxn.fill(0.0);
+        for tile in g.tiles() {
+            let width = tile.len() * g.out[1];
+            let taps = cb.len() * kk;
+            with_scratch(taps * width, |col| {
+                matmul(
+                    MatMut {
+                        data: col,
+                        rows: taps,
+                        cols: width,
+                        row_stride: width,
+                        col_stride: 1,
+                    },
+                    false,
+                    weights_t(&cb),
+                    Mat {
+                        data: &dyn_[tile.start * g.out[1]..],
+                        rows: o,
+                        cols: width,
+                        row_stride: p,
+                        col_stride: 1,
+                    },
+                    threaded,
+                );
+                col2im_add(g, col, tile, cb.clone(), dxn);
+            });
+        }
+    });
+}
+
+/// The weight gradient (`[channels_out, channels_in, kh, kw]`) of [`forward`] for the output
+/// gradient `dy`, summed over the batch.
+pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
+    let xlen = g.channels_in * g.pixels_in();
+    let tiles = g.tiles();
+    let pieces: Vec<(usize, Range<usize>)> = (0..g.batch)
+        .flat_map(|n| tiles.iter().map(move |t| (n, t.clone())))
+        .collect();
+    let threaded = !enough_pieces(pieces.len());
+    let ow = g.out[1];
+    pieces
+        .into_par_iter()
+        .fold(
+            || vec![0.0f32; o * k],
+            |mut acc, (n, tile)| {
+                let width = tile.len() * ow;
+                let (xn, dyn_) = (&x[n * xlen..][..xlen], &dy[n * o * p..][..o * p]);
+                let grad = Mat {
+                    data: &dyn_[tile.start * ow..],
+                    rows: o,
+                    cols: width,
+                    row_stride: p,
+                    col_stride: 1,
+                };
+                let dst = MatMut {
+                    data: &mut acc,
+                    rows: o,
+                    cols: k,
+                    row_stride: k,
+                    col_stride: 1,
+                };
+                if g.is_pointwise() {
+                    let taps_t = Mat {
+                        data: &xn[tile.start * ow..],
+                        rows: width,
+                        cols: k,
+                        row_stride: 1,
+                        col_stride: p,
+                    };
+                    matmul(dst, true, grad, taps_t, threaded);
+                } else {
+                    with_scratch(k * width, |col| {
+                        im2col(g, xn, tile, col);
+                        let taps_t = Mat {
+                            data: col,
+                            rows: width,
+                            cols: k,
+                            row_stride: 1,
+                            col_stride: width,
+                        };
+                        matmul(dst, true, grad, taps_t, threaded);
+                    });
+                }
+                acc
+            },
+        )
+        .reduce_with(|mut a, b| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+            a
+        })
+        .unwrap_or_else(|| vec![0.0; o * k])
+}
+
+/// The bias gradient (`[channels_out]`): `dy` summed over the batch and the pixels.
+pub fn backward_bias(g: &ConvShape, dy: &[f32]) -> Vec<f32> {
+    let (p, o) = (g.pixels_out(), g.channels_out);
+    (0..o)
+        .into_par_iter()
+        .map(|oc| {
+            (0..g.batch)
+                .map(|n| {
+                    dy[(n * o + oc) * p..][..p]
+                        .iter()
+                        .map(|&v| f64::from(v))
+                        .sum::<f64>()
+                })
+                .sum::<f64>() as f32
+        })
+        .collect()
+}

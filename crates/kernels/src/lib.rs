@@ -1,0 +1,216 @@
+//! CPU kernels for pano's networks on Burn's flex backend: convolution (groups 1) and ELU, with
+//! hand-written backward passes, plugged in through Burn's backend-extension API.
+//!
+//! The functions here take and return ordinary `Tensor`s and run on any device: on flex (with
+//! or without autodiff) they use this crate's kernels, elsewhere (wgpu, ndarray, …) Burn's own
+//! operations, so library code stays backend-agnostic.
+
+mod conv;
+mod elu;
+mod gemm;
+mod norm;
+mod ops;
+mod resample;
+
+use burn::backend::{Dispatch, DispatchDevice};
+use burn::nn::conv::Conv2d;
+use burn::nn::{BatchNorm, PaddingConfig2d};
+use burn::prelude::*;
+use burn::tensor::ops::ConvOptions;
+
+pub use conv::ConvShape;
+pub use ops::PanoOps;
+
+/// Whether `device` is flex, with or without autodiff: the backend these kernels serve.
+pub fn runs_kernels(device: &Device) -> bool {
+    matches!(
+        device.clone().inner().as_dispatch(),
+        DispatchDevice::Flex(_)
+    )
+}
+
+/// `conv2d`, as `burn::tensor::module::conv2d`.
+///
+/// # Shapes
+/// - `x`: `[batch, channels_in, height, width]`
+/// - `weight`: `[channels_out, channels_in / groups, kh, kw]`, `bias`: `[channels_out]`
+pub fn conv2d(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<2>,
+) -> Tensor<4> {
+    if !runs_kernels(&x.device()) {
+        return burn::tensor::module::conv2d(x, weight, bias, options);
+    }
+    let (x, weight) = (x.into_dispatch(), weight.into_dispatch());
+    Tensor::from_dispatch(match bias {
+        Some(bias) => {
+            <Dispatch as PanoOps>::pano_conv2d_bias(x, weight, bias.into_dispatch(), options)
+        }
+        None => <Dispatch as PanoOps>::pano_conv2d(x, weight, options),
+    })
+}
+
+/// A fixed sparse resampling (bilinear C2E/E2C maps): `x` `[b, c, h, w]` to `[b, c, dst[0],
+/// dst[1]]`, output pixel `p` being `Σₜ weight[p·taps + t] · x[index[p·taps + t]]`, with `index`
+/// into the flattened `h·w` grid (`[dst·taps]`) and `weight` shaped `[1, dst, taps, 1]`.
+pub fn resample(
+    x: Tensor<4>,
+    index: Tensor<1, Int>,
+    weight: Tensor<4>,
+    dst: [usize; 2],
+) -> Tensor<4> {
+    if runs_kernels(&x.device()) && index.dtype() == burn::tensor::DType::I64 {
+        return Tensor::from_dispatch(<Dispatch as PanoOps>::pano_resample(
+            x.into_dispatch(),
+            index.into_dispatch(),
+            weight.into_dispatch(),
+            dst,
+        ));
+    }
+    resample_gather(x, index, weight, dst)
+}
+
+/// [`resample`] from Burn's operations: a channels-last gather, so that each tap copies `c`
+/// contiguous values.
+fn resample_gather(
+    x: Tensor<4>,
+    index: Tensor<1, Int>,
+    weight: Tensor<4>,
+    dst: [usize; 2],
+) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    let (n, taps) = (dst[0] * dst[1], weight.dims()[2]);
+    let gathered = x
+        .reshape([b, c, h * w])
+        .swap_dims(1, 2) // [b, h·w, c]
+        .select(1, index) // [b, n·taps, c]
+        .reshape([b, n, taps, c]);
+    (gathered * weight)
+        .sum_dim(2) // [b, n, 1, c]
+        .reshape([b, n, c])
+        .swap_dims(1, 2)
+        .reshape([b, c, dst[0], dst[1]])
+}
+
+/// ELU with α = 1, `x` where `x > 0` and `eˣ − 1` elsewhere, in one pass. Its gradient is computed
+/// from the output, so no branch can overflow (Burn's `activation::elu` evaluates `exp(x)`
+/// everywhere, and `0 · ∞ = NaN` in its backward pass for activations above ~88).
+pub fn elu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !runs_kernels(&x.device()) {
+        return x.clone().clamp_min(0.0) + x.clamp_max(0.0).exp() - 1.0;
+    }
+    Tensor::from_dispatch(<Dispatch as PanoOps>::pano_elu(x.into_dispatch()))
+}
+
+/// BatchNorm for Burn's `BatchNorm` module, as `BatchNorm::forward`: batch statistics (and an
+/// update of the running ones) on an autodiff device while the layer trains, the running
+/// statistics otherwise.
+pub trait BatchNormExt {
+    /// The module's forward pass, as `BatchNorm::forward`, through these kernels on flex.
+    fn run(&self, x: Tensor<4>) -> Tensor<4>;
+}
+
+impl BatchNormExt for BatchNorm {
+    fn run(&self, x: Tensor<4>) -> Tensor<4> {
+        let device = x.device();
+        if !runs_kernels(&device) {
+            return self.forward(x);
+        }
+        let channels = self.gamma.dims()[0];
+        let train = device.is_autodiff() && self.training.is_enabled();
+        let stats = if train {
+            let stats: Tensor<1> = Tensor::from_dispatch(
+                <Dispatch as PanoOps>::pano_channel_stats(x.clone().into_dispatch()),
+            );
+            let keep = 1.0 - self.momentum;
+            let [mean, var] = [0, 1].map(|i| stats.clone().narrow(0, i * channels, channels));
+            self.running_mean.update(
+                self.running_mean
+                    .value_sync()
+                    .to_device(&device)
+                    .mul_scalar(keep)
+                    .add(mean.mul_scalar(self.momentum))
+                    .detach(),
+            );
+            self.running_var.update(
+                self.running_var
+                    .value_sync()
+                    .to_device(&device)
+                    .mul_scalar(keep)
+                    .add(var.mul_scalar(self.momentum))
+                    .detach(),
+            );
+            stats
+        } else {
+            let [mean, var] =
+                [&self.running_mean, &self.running_var].map(|s| s.value().to_device(&device));
+            Tensor::cat(vec![mean, var], 0)
+        };
+        Tensor::from_dispatch(<Dispatch as PanoOps>::pano_batch_norm(
+            x.into_dispatch(),
+            self.gamma.val().into_dispatch(),
+            self.beta.val().into_dispatch(),
+            stats.into_dispatch(),
+            self.epsilon,
+            train,
+        ))
+    }
+}
+
+/// `bn(conv(x))`. Where BatchNorm uses its running statistics (inference, or a frozen layer) it
+/// is an affine map per output channel, folded into the convolution's weights and bias, so the
+/// pair is one convolution and no pass over its output.
+pub fn conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    if device.is_autodiff() && bn.training.is_enabled() {
+        return bn.run(conv.run(x));
+    }
+    let [mean, var] = [&bn.running_mean, &bn.running_var].map(|s| s.value().to_device(&device));
+    let scale = bn.gamma.val() / (var + bn.epsilon).sqrt(); // [out]
+    let shift = match &conv.bias {
+        Some(b) => b.val() - mean,
+        None => -mean,
+    };
+    let channels = scale.dims()[0];
+    let weight = conv.weight.val() * scale.clone().reshape([channels, 1, 1, 1]);
+    let bias = shift * scale + bn.beta.val();
+    conv2d(x, weight, Some(bias), conv_options(conv))
+}
+
+/// Burn's `Conv2d` options. `Same` padding, which depends on the input size, is not used by
+/// pano's networks.
+fn conv_options(conv: &Conv2d) -> ConvOptions<2> {
+    let (top, left, bottom, right) = match conv.padding {
+        PaddingConfig2d::Explicit(top, left, bottom, right) => (top, left, bottom, right),
+        PaddingConfig2d::Valid => (0, 0, 0, 0),
+        PaddingConfig2d::Same => panic!("pano's convolutions pad explicitly, not `Same`"),
+    };
+    ConvOptions::new_with_padding(
+        conv.stride,
+        [(top, bottom), (left, right)],
+        conv.dilation,
+        conv.groups,
+    )
+}
+
+/// [`conv2d`] for Burn's `Conv2d` module: the module's forward pass through these kernels.
+pub trait Conv2dExt {
+    /// The module's forward pass, as `Conv2d::forward`, through [`conv2d`].
+    fn run(&self, x: Tensor<4>) -> Tensor<4>;
+}
+
+impl Conv2dExt for Conv2d {
+    fn run(&self, x: Tensor<4>) -> Tensor<4> {
+        conv2d(
+            x,
+            self.weight.val(),
+            self.bias.as_ref().map(|b| b.val()),
+            conv_options(self),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,126 @@
+//! BatchNorm over NCHW `f32` slices in two passes each way: per-channel statistics, then one
+//! fused scale-and-shift; backward, per-channel sums of `dy` and `dy·x̂`, then one pass for `dx`.
+
+use rayon::prelude::*;
+
+/// Per-channel mean and biased variance of `x` (`[batch, channels, pixels]`), accumulated in
+/// `f64`: `[mean_0 … mean_c, var_0 … var_c]`.
+pub fn channel_stats(x: &[f32], batch: usize, channels: usize) -> Vec<f32> {
+    let pixels = x.len() / (batch * channels).max(1);
+    let count = (batch * pixels) as f64;
+    let sums: Vec<(f64, f64)> = (0..channels)
+        .into_par_iter()
+        .map(|c| {
+            (0..batch).fold((0.0, 0.0), |(s, q), n| {
+                let plane = &x[(n * channels + c) * pixels..][..pixels];
+                plane.iter().fold((s, q), |(s, q), &v| {
+                    let v = f64::from(v);
+                    (s + v, q + v * v)
+                })
+            })
+        })
+        .collect();
+    let mean = sums.iter().map(|&(s, _)| (s / count) as f32);
+    let var = sums.iter().map(|&(s, q)| {
+        let m = s / count;
+        (q / count - m * m).max(0.0) as f32
+    });
+    mean.chain(var).collect()
+}
+
+/// The per-channel affine map `y = a·x + b` of BatchNorm with statistics `stats` (as
+/// [`channel_stats`] lays them out).
+fn affine(gamma: &[f32], beta: &[f32], stats: &[f32], epsilon: f64) -> (Vec<f32>, Vec<f32>) {
+    let channels = gamma.len();
+    (0..channels)
+        .map(|c| {
+            let inv_std = 1.0 / (f64::from(stats[channels + c]) + epsilon).sqrt();
+            let a = f64::from(gamma[c]) * inv_std;
+            (
+                a as f32,
+                (f64::from(beta[c]) - f64::from(stats[c]) * a) as f32,
+            )
+        })
+        .unzip()
+}
+
+/// `y = γ·(x − mean)/√(var + ε) + β` per channel.
+pub fn forward(
+    x: &[f32],
+    batch: usize,
+    gamma: &[f32],
+    beta: &[f32],
+    stats: &[f32],
+    epsilon: f64,
+) -> Vec<f32> {
+    let channels = gamma.len();
+    let (a, b) = affine(gamma, beta, stats, epsilon);
+    let pixels = (x.len() / (batch * channels).max(1)).max(1);
+    let mut y = vec![0.0; x.len()];
+    y.par_chunks_mut(pixels)
+        .zip(x.par_chunks(pixels))
+        .enumerate()
+        .for_each(|(i, (y, x))| {
+            let (a, b) = (a[i % channels], b[i % channels]);
+            for (y, &x) in y.iter_mut().zip(x) {
+                *y = a * x + b;
+            }
+        });
+    y
+}
+
+/// Gradients of [`forward`]: `(dx, dγ, dβ)`. With `batch_stats` the statistics are those of `x`
+/// itself (training), and `dx` carries their dependence on `x`; otherwise they are constants
+/// (running statistics).
+pub fn backward(
+    x: &[f32],
+    batch: usize,
+    gamma: &[f32],
+    stats: &[f32],
+    epsilon: f64,
+    batch_stats: bool,
+    dy: &[f32],
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let channels = gamma.len();
+    let pixels = (x.len() / (batch * channels).max(1)).max(1);
+    let count = (batch * pixels) as f64;
+    let inv_std: Vec<f64> = (0..channels)
+        .map(|c| 1.0 / (f64::from(stats[channels + c]) + epsilon).sqrt())
+        .collect();
+    // Σ dy and Σ dy·x̂ per channel.
+    let sums: Vec<(f64, f64)> = (0..channels)
+        .into_par_iter()
+        .map(|c| {
+            let (mean, inv) = (stats[c], inv_std[c] as f32);
+            (0..batch).fold((0.0, 0.0), |(s, t), n| {
+                let at = (n * channels + c) * pixels;
+                let (xp, gp) = (&x[at..][..pixels], &dy[at..][..pixels]);
+                xp.iter().zip(gp).fold((s, t), |(s, t), (&x, &g)| {
+                    (s + f64::from(g), t + f64::from(g * (x - mean) * inv))
+                })
+            })
+        })
+        .collect();
+    let mut dx = vec![0.0; x.len()];
+    dx.par_chunks_mut(pixels)
+        .zip(x.par_chunks(pixels).zip(dy.par_chunks(pixels)))
+        .enumerate()
+        .for_each(|(i, (dx, (x, dy)))| {
+            let c = i % channels;
+            let scale = (f64::from(gamma[c]) * inv_std[c]) as f32;
+            if !batch_stats {
+                dx.iter_mut().zip(dy).for_each(|(d, &g)| *d = scale * g);
+                return;
+            }
+            let (mean, inv) = (stats[c], inv_std[c] as f32);
+            let mean_dy = (sums[c].0 / count) as f32;
+            let mean_dy_xhat = (sums[c].1 / count) as f32;
+            for ((d, &x), &g) in dx.iter_mut().zip(x).zip(dy) {
+                let xhat = (x - mean) * inv;
+                *d = scale * (g - mean_dy - xhat * mean_dy_xhat);
+            }
+        });
+    let dgamma = sums.iter().map(|&(_, t)| t as f32).collect();
+    let dbeta = sums.iter().map(|&(s, _)| s as f32).collect();
+    (dx, dgamma, dbeta)
+}

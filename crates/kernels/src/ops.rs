@@ -1,0 +1,503 @@
+//! The kernels as a Burn backend extension: a backend trait implemented for flex (forward) and
+//! for autodiff over flex (forward plus a hand-written backward node), following the pattern of
+//! Burn's book, "Backend Extension" (tracel-ai/burn `burn-book/src/advanced/backend-extension`).
+
+use burn::backend::autodiff::NodeId;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::backend::ops::{ConvOptions, FloatTensorOps, ModuleOps};
+use burn::backend::tensor::{FloatTensor, IntTensor};
+use burn::backend::{Autodiff, Backend, Flex, TensorMetadata, backend_extension};
+use burn::tensor::{DType, TensorData};
+
+use crate::conv::{self, ConvShape};
+use crate::{elu, norm, resample};
+
+/// The operations this crate implements for flex.
+#[backend_extension(Flex, Autodiff)]
+pub trait PanoOps: Backend {
+    /// `conv2d(x, weight, None, options)`, as Burn's `module::conv2d`.
+    fn pano_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self>;
+
+    /// `conv2d(x, weight, Some(bias), options)`, as Burn's `module::conv2d`.
+    fn pano_conv2d_bias(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self>;
+
+    /// ELU with α = 1.
+    fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self>;
+
+    /// The sparse resampling of [`crate::resample`]: `x` `[b, c, h, w]` to `[b, c, dst]`, each
+    /// output pixel `Σₜ weight[p, t] · x[index[p, t]]`.
+    fn pano_resample(
+        x: FloatTensor<Self>,
+        index: IntTensor<Self>,
+        weight: FloatTensor<Self>,
+        dst: [usize; 2],
+    ) -> FloatTensor<Self>;
+
+    /// Per-channel mean and biased variance of `x` (`[batch, channels, …]`) as one `[2·channels]`
+    /// tensor, means first; never differentiated.
+    fn pano_channel_stats(x: FloatTensor<Self>) -> FloatTensor<Self>;
+
+    /// BatchNorm of `x` with the statistics `stats` (laid out as
+    /// [`pano_channel_stats`](PanoOps::pano_channel_stats)); `batch_stats` says they are `x`'s
+    /// own, so that the gradient flows through them too.
+    fn pano_batch_norm(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        stats: FloatTensor<Self>,
+        epsilon: f64,
+        batch_stats: bool,
+    ) -> FloatTensor<Self>;
+}
+
+/// The kernel's view of a convolution, or `None` for what it does not cover (groups, other
+/// element types), which Burn's own operation then computes.
+fn conv_shape(x: &FlexTensor, weight: &FlexTensor, options: &ConvOptions<2>) -> Option<ConvShape> {
+    if options.groups != 1 || x.dtype() != DType::F32 || weight.dtype() != DType::F32 {
+        return None;
+    }
+    let [batch, channels_in, h, w] = x.shape().dims();
+    let [channels_out, wc, kh, kw] = weight.shape().dims();
+    assert_eq!(
+        wc, channels_in,
+        "conv2d: weight expects {wc} input channels, x has {channels_in}"
+    );
+    let out = |i: usize, size: usize, k: usize| {
+        let (begin, end) = options.padding[i];
+        (size + begin + end - options.dilation[i] * (k - 1) - 1) / options.stride[i] + 1
+    };
+    Some(ConvShape {
+        batch,
+        channels_in,
+        input: [h, w],
+        channels_out,
+        kernel: [kh, kw],
+        stride: options.stride,
+        padding: [options.padding[0].0, options.padding[1].0],
+        dilation: options.dilation,
+        out: [out(0, h, kh), out(1, w, kw)],
+    })
+}
+
+/// The values of a float32 tensor, contiguous.
+fn values(t: &FlexTensor) -> FlexTensor {
+    t.to_contiguous()
+}
+
+fn slice(t: &FlexTensor) -> &[f32] {
+    t.as_slice::<f32>().expect("a contiguous float32 tensor")
+}
+
+fn tensor(values: Vec<f32>, shape: impl Into<burn::tensor::Shape>) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(values, shape.into()))
+}
+
+fn conv_forward(
+    g: &ConvShape,
+    x: &FlexTensor,
+    weight: &FlexTensor,
+    bias: Option<&FlexTensor>,
+) -> FlexTensor {
+    let (x, weight, bias) = (values(x), values(weight), bias.map(values));
+    let mut y = vec![0.0; g.batch * g.channels_out * g.out[0] * g.out[1]];
+    conv::forward(
+        g,
+        slice(&x),
+        slice(&weight),
+        bias.as_ref().map(slice),
+        &mut y,
+    );
+    tensor(y, [g.batch, g.channels_out, g.out[0], g.out[1]])
+}
+
+fn elu_forward(x: &FlexTensor) -> FlexTensor {
+    let x = values(x);
+    tensor(elu::forward(slice(&x)), x.shape())
+}
+
+fn stats_forward(x: &FlexTensor) -> FlexTensor {
+    let x = values(x);
+    let [batch, channels] = [x.shape()[0], x.shape()[1]];
+    tensor(
+        norm::channel_stats(slice(&x), batch, channels),
+        [2 * channels],
+    )
+}
+
+fn norm_forward(
+    x: &FlexTensor,
+    gamma: &FlexTensor,
+    beta: &FlexTensor,
+    stats: &FlexTensor,
+    epsilon: f64,
+) -> FlexTensor {
+    let (x, gamma, beta, stats) = (values(x), values(gamma), values(beta), values(stats));
+    let y = norm::forward(
+        slice(&x),
+        x.shape()[0],
+        slice(&gamma),
+        slice(&beta),
+        slice(&stats),
+        epsilon,
+    );
+    tensor(y, x.shape())
+}
+
+/// The resampling map's index and weights as host slices' owners.
+fn resample_forward(
+    x: &FlexTensor,
+    index: &FlexTensor,
+    weight: &FlexTensor,
+    dst: [usize; 2],
+) -> FlexTensor {
+    let (x, index, weight) = (values(x), index.to_contiguous(), values(weight));
+    let [b, c, h, w] = x.shape().dims();
+    let taps = weight.shape().num_elements() / (dst[0] * dst[1]);
+    let index = index.as_slice::<i64>().expect("a contiguous int64 index");
+    tensor(
+        resample::forward(slice(&x), h * w, index, slice(&weight), taps),
+        [b, c, dst[0], dst[1]],
+    )
+}
+
+/// Whether the BatchNorm kernels cover these inputs (float32, rank ≥ 2).
+fn norm_supported(x: &FlexTensor) -> bool {
+    x.dtype() == DType::F32 && x.shape().num_dims() >= 2
+}
+
+fn flex_conv(
+    x: FlexTensor,
+    weight: FlexTensor,
+    bias: Option<FlexTensor>,
+    options: ConvOptions<2>,
+) -> FlexTensor {
+    match conv_shape(&x, &weight, &options) {
+        Some(g) => conv_forward(&g, &x, &weight, bias.as_ref()),
+        None => Flex::conv2d(x, weight, bias, options),
+    }
+}
+
+impl PanoOps for Flex {
+    fn pano_conv2d(x: FlexTensor, weight: FlexTensor, options: ConvOptions<2>) -> FlexTensor {
+        flex_conv(x, weight, None, options)
+    }
+
+    fn pano_conv2d_bias(
+        x: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        options: ConvOptions<2>,
+    ) -> FlexTensor {
+        flex_conv(x, weight, Some(bias), options)
+    }
+
+    fn pano_resample(
+        x: FlexTensor,
+        index: FlexTensor,
+        weight: FlexTensor,
+        dst: [usize; 2],
+    ) -> FlexTensor {
+        resample_forward(&x, &index, &weight, dst)
+    }
+
+    fn pano_channel_stats(x: FlexTensor) -> FlexTensor {
+        assert!(
+            norm_supported(&x),
+            "channel statistics of a float32 tensor of rank ≥ 2"
+        );
+        stats_forward(&x)
+    }
+
+    fn pano_batch_norm(
+        x: FlexTensor,
+        gamma: FlexTensor,
+        beta: FlexTensor,
+        stats: FlexTensor,
+        epsilon: f64,
+        _batch_stats: bool,
+    ) -> FlexTensor {
+        assert!(
+            norm_supported(&x),
+            "BatchNorm of a float32 tensor of rank ≥ 2"
+        );
+        norm_forward(&x, &gamma, &beta, &stats, epsilon)
+    }
+
+    fn pano_elu(x: FlexTensor) -> FlexTensor {
+        match x.dtype() {
+            DType::F32 => elu_forward(&x),
+            _ => Flex::float_sub_scalar(
+                Flex::float_add(
+                    Flex::float_clamp_min(x.clone(), 0.0.into()),
+                    Flex::float_exp(Flex::float_clamp_max(x, 0.0.into())),
+                ),
+                1.0.into(),
+            ),
+        }
+    }
+}
+
+/// The backward node of [`PanoOps::pano_conv2d`]; parents `[x, weight]` or `[x, weight, bias]`.
+#[derive(Debug)]
+struct ConvBackward;
+
+impl<const N: usize> Backward<Flex, N> for ConvBackward {
+    type State = (NodeId, NodeId, ConvShape);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, N>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let (x_id, weight_id, g) = ops.state;
+        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let x = values(&checkpointer.retrieve_node_output::<FlexTensor>(x_id));
+        let weight = values(&checkpointer.retrieve_node_output::<FlexTensor>(weight_id));
+        let [node_x, node_weight, node_bias] =
+            [0, 1, 2].map(|i| ops.parents.get(i).cloned().flatten());
+        if let Some(node) = node_x {
+            let mut dx = vec![0.0; x.shape().num_elements()];
+            conv::backward_input(&g, slice(&weight), slice(&dy), &mut dx);
+            grads.register::<Flex>(node.id, tensor(dx, x.shape()));
+        }
+        if let Some(node) = node_weight {
+            let dw = conv::backward_weight(&g, slice(&x), slice(&dy));
+            grads.register::<Flex>(node.id, tensor(dw, weight.shape()));
+        }
+        if let Some(node) = node_bias {
+            grads.register::<Flex>(
+                node.id,
+                tensor(conv::backward_bias(&g, slice(&dy)), [g.channels_out]),
+            );
+        }
+    }
+}
+
+/// Record the convolution on the tape (when any input is tracked) and run it.
+fn conv_tracked<C: CheckpointStrategy, const N: usize>(
+    g: ConvShape,
+    inputs: [FloatTensor<Autodiff<Flex, C>>; N],
+) -> FloatTensor<Autodiff<Flex, C>> {
+    let nodes = inputs.each_ref().map(|t| t.node());
+    let forward = |inputs: &[FloatTensor<Autodiff<Flex, C>>; N]| {
+        conv_forward(
+            &g,
+            inputs[0].primitive(),
+            inputs[1].primitive(),
+            inputs.get(2).map(|b| b.primitive()),
+        )
+    };
+    match ConvBackward.prepare::<C>(nodes).compute_bound().stateful() {
+        OpsKind::Tracked(mut prep) => {
+            let state = (prep.checkpoint(&inputs[0]), prep.checkpoint(&inputs[1]), g);
+            prep.finish(state, forward(&inputs))
+        }
+        OpsKind::UnTracked(prep) => prep.finish(forward(&inputs)),
+    }
+}
+
+/// The backward node of [`PanoOps::pano_elu`]; its state is the output.
+#[derive(Debug)]
+struct EluBackward;
+
+impl Backward<Flex, 1> for EluBackward {
+    type State = FlexTensor;
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let [Some(node)] = ops.parents else { return };
+        let y = ops.state;
+        grads.register::<Flex>(
+            node.id,
+            tensor(elu::backward(slice(&y), slice(&dy)), y.shape()),
+        );
+    }
+}
+
+/// The backward node of [`PanoOps::pano_batch_norm`]; parents `[x, gamma, beta]`.
+#[derive(Debug)]
+struct NormBackward;
+
+/// What [`NormBackward`] keeps: `x`'s checkpoint, γ, the statistics, ε and whether they are
+/// the batch's own.
+type NormState = (NodeId, FlexTensor, FlexTensor, f64, bool);
+
+impl Backward<Flex, 3> for NormBackward {
+    type State = NormState;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let (x_id, gamma, stats, epsilon, batch_stats) = ops.state;
+        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let x = values(&checkpointer.retrieve_node_output::<FlexTensor>(x_id));
+        let (gamma, stats) = (values(&gamma), values(&stats));
+        let (dx, dgamma, dbeta) = norm::backward(
+            slice(&x),
+            x.shape()[0],
+            slice(&gamma),
+            slice(&stats),
+            epsilon,
+            batch_stats,
+            slice(&dy),
+        );
+        let [node_x, node_gamma, node_beta] = ops.parents;
+        let channels = gamma.shape();
+        for (node, grad) in [
+            (node_x, tensor(dx, x.shape())),
+            (node_gamma, tensor(dgamma, channels.clone())),
+            (node_beta, tensor(dbeta, channels)),
+        ] {
+            if let Some(node) = node {
+                grads.register::<Flex>(node.id, grad);
+            }
+        }
+    }
+}
+
+/// The backward node of [`PanoOps::pano_resample`]; its state is the map and the input shape.
+#[derive(Debug)]
+struct ResampleBackward;
+
+impl Backward<Flex, 1> for ResampleBackward {
+    type State = (FlexTensor, FlexTensor, [usize; 4]);
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let [Some(node)] = ops.parents else { return };
+        let (index, weight, [b, c, h, w]) = ops.state;
+        let taps = weight.shape().num_elements() / (dy.shape().num_elements() / (b * c));
+        let index = index.as_slice::<i64>().expect("a contiguous int64 index");
+        let dx = resample::backward(slice(&dy), h * w, index, slice(&weight), taps);
+        grads.register::<Flex>(node.id, tensor(dx, [b, c, h, w]));
+    }
+}
+
+impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
+    fn pano_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        match conv_shape(x.primitive(), weight.primitive(), &options) {
+            Some(g) => conv_tracked::<C, 2>(g, [x, weight]),
+            None => <Self as ModuleOps<Self>>::conv2d(x, weight, None, options),
+        }
+    }
+
+    fn pano_conv2d_bias(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        match conv_shape(x.primitive(), weight.primitive(), &options) {
+            Some(g) => conv_tracked::<C, 3>(g, [x, weight, bias]),
+            None => <Self as ModuleOps<Self>>::conv2d(x, weight, Some(bias), options),
+        }
+    }
+
+    fn pano_resample(
+        x: FloatTensor<Self>,
+        index: IntTensor<Self>,
+        weight: FloatTensor<Self>,
+        dst: [usize; 2],
+    ) -> FloatTensor<Self> {
+        let weight = values(weight.primitive());
+        let index = index.to_contiguous();
+        match ResampleBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let shape: [usize; 4] = x.primitive().shape().dims();
+                let y = resample_forward(x.primitive(), &index, &weight, dst);
+                prep.finish((index, weight, shape), y)
+            }
+            OpsKind::UnTracked(prep) => {
+                prep.finish(resample_forward(x.primitive(), &index, &weight, dst))
+            }
+        }
+    }
+
+    fn pano_channel_stats(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        FloatTensor::<Self>::new(Flex::pano_channel_stats(x.into_primitive()))
+    }
+
+    fn pano_batch_norm(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        stats: FloatTensor<Self>,
+        epsilon: f64,
+        batch_stats: bool,
+    ) -> FloatTensor<Self> {
+        assert!(
+            norm_supported(x.primitive()),
+            "BatchNorm of a float32 tensor of rank ≥ 2"
+        );
+        let stats = stats.into_primitive();
+        let nodes = [x.node(), gamma.node(), beta.node()];
+        let forward = || {
+            norm_forward(
+                x.primitive(),
+                gamma.primitive(),
+                beta.primitive(),
+                &stats,
+                epsilon,
+            )
+        };
+        match NormBackward.prepare::<C>(nodes).compute_bound().stateful() {
+            OpsKind::Tracked(mut prep) => {
+                let y = forward();
+                let state = (
+                    prep.checkpoint(&x),
+                    gamma.primitive().clone(),
+                    stats.clone(),
+                    epsilon,
+                    batch_stats,
+                );
+                prep.finish(state, y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(forward()),
+        }
+    }
+
+    fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        if x.primitive().dtype() != DType::F32 {
+            let zero = 0.0.into();
+            let pos = Self::float_clamp_min(x.clone(), zero);
+            let neg = Self::float_exp(Self::float_clamp_max(x, zero));
+            return Self::float_sub_scalar(Self::float_add(pos, neg), 1.0.into());
+        }
+        match EluBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let y = elu_forward(x.primitive());
+                prep.finish(y.clone(), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(elu_forward(x.primitive())),
+        }
+    }
+}

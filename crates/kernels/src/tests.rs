@@ -1,0 +1,305 @@
+//! The kernels against Burn's stock operations on flex: forward and every gradient, at shapes
+//! that exercise each path (pointwise, strided, padded, one tile, many tiles, threaded products).
+
+use burn::nn::PaddingConfig2d;
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use burn::tensor::module;
+use burn::tensor::ops::ConvOptions;
+
+use crate::{conv2d, elu};
+
+/// `max |a − b| ≤ 1e-4 · max |b|`: agreement relative to the tensor's scale.
+fn assert_close<const D: usize>(what: &str, a: Tensor<D>, b: Tensor<D>) {
+    let a = a.into_data().try_to_vec::<f32>().unwrap();
+    let b = b.into_data().try_to_vec::<f32>().unwrap();
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let err = a
+        .iter()
+        .zip(&b)
+        .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+    assert!(
+        scale > 0.0,
+        "{what}: the reference is all zero, a useless comparison"
+    );
+    assert!(
+        err <= 1e-4 * scale,
+        "{what}: max error {err} against scale {scale}"
+    );
+}
+
+struct Case {
+    batch: usize,
+    channels: [usize; 2],
+    size: [usize; 2],
+    kernel: [usize; 2],
+    stride: usize,
+    /// (top, bottom), (left, right)
+    padding: [(usize, usize); 2],
+    dilation: usize,
+    bias: bool,
+}
+
+fn check(case: Case) {
+    let device = Device::flex().autodiff();
+    device.seed(7);
+    let [ci, co] = case.channels;
+    let rand =
+        |shape: Vec<usize>| Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+    let x = rand(vec![case.batch, ci, case.size[0], case.size[1]]).require_grad();
+    let w = rand(vec![co, ci, case.kernel[0], case.kernel[1]]).require_grad();
+    let b = case
+        .bias
+        .then(|| Tensor::<1>::random([co], Distribution::Normal(0.0, 1.0), &device).require_grad());
+    let options =
+        ConvOptions::new_with_padding([case.stride; 2], case.padding, [case.dilation; 2], 1);
+    let ours = conv2d(x.clone(), w.clone(), b.clone(), options.clone());
+    let stock = module::conv2d(x.clone(), w.clone(), b.clone(), options);
+    assert_eq!(ours.dims(), stock.dims(), "output shape");
+    let weights = Tensor::<4>::random(stock.dims(), Distribution::Normal(0.0, 1.0), &device);
+    let g_ours = (ours.clone() * weights.clone()).sum().backward();
+    let g_stock = (stock.clone() * weights).sum().backward();
+    assert_close("forward", ours.inner(), stock.inner());
+    assert_close("dx", x.grad(&g_ours).unwrap(), x.grad(&g_stock).unwrap());
+    assert_close("dw", w.grad(&g_ours).unwrap(), w.grad(&g_stock).unwrap());
+    if let Some(b) = b {
+        assert_close("db", b.grad(&g_ours).unwrap(), b.grad(&g_stock).unwrap());
+    }
+}
+
+fn case(channels: [usize; 2], size: [usize; 2], kernel: usize, stride: usize) -> Case {
+    let pad = kernel / 2;
+    Case {
+        batch: 3,
+        channels,
+        size,
+        kernel: [kernel; 2],
+        stride,
+        padding: [(pad, pad); 2],
+        dilation: 1,
+        bias: true,
+    }
+}
+
+#[test]
+fn conv_3x3_stride_1_odd_channels_batch_3() {
+    check(case([5, 7], [9, 11], 3, 1));
+}
+
+#[test]
+fn conv_3x3_stride_2_odd_sizes() {
+    check(case([6, 9], [9, 13], 3, 2));
+}
+
+#[test]
+fn conv_1x1_pointwise() {
+    check(Case {
+        bias: false,
+        ..case([13, 6], [7, 10], 1, 1)
+    });
+}
+
+#[test]
+fn conv_1x1_stride_2_downsample() {
+    check(Case {
+        bias: false,
+        ..case([11, 17], [9, 7], 1, 2)
+    });
+}
+
+#[test]
+fn conv_7x7_stride_2_stem() {
+    check(Case {
+        bias: false,
+        ..case([3, 8], [17, 23], 7, 2)
+    });
+}
+
+#[test]
+fn conv_on_a_1x1_image() {
+    check(case([9, 5], [1, 1], 3, 1));
+}
+
+#[test]
+fn conv_asymmetric_padding_and_dilation() {
+    check(Case {
+        padding: [(1, 0), (0, 2)],
+        dilation: 2,
+        ..case([4, 3], [12, 10], 3, 1)
+    });
+}
+
+#[test]
+fn conv_many_tiles_one_image() {
+    // 144 taps × 96 columns: tiles of 18 rows, several per image.
+    check(Case {
+        batch: 1,
+        ..case([16, 12], [64, 96], 3, 1)
+    });
+}
+
+#[test]
+fn conv_one_piece_threaded_product() {
+    // One image, one tile: the product itself is threaded.
+    check(Case {
+        batch: 1,
+        ..case([40, 48], [6, 8], 3, 1)
+    });
+}
+
+#[test]
+fn conv_groups_fall_back_to_burn() {
+    let device = Device::flex();
+    let x = Tensor::<4>::random([2, 4, 5, 6], Distribution::Normal(0.0, 1.0), &device);
+    let w = Tensor::<4>::random([4, 1, 3, 3], Distribution::Normal(0.0, 1.0), &device);
+    let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 4);
+    assert_close(
+        "depthwise",
+        conv2d(x.clone(), w.clone(), None, options.clone()),
+        module::conv2d(x, w, None, options),
+    );
+}
+
+#[test]
+fn conv_module_runs_through_the_kernels() {
+    use crate::Conv2dExt;
+    let device = Device::flex();
+    let conv = burn::nn::conv::Conv2dConfig::new([3, 5], [3, 3])
+        .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+        .init(&device);
+    let x = Tensor::<4>::random([2, 3, 6, 8], Distribution::Normal(0.0, 1.0), &device);
+    assert_close("Conv2d::run", conv.run(x.clone()), conv.forward(x));
+}
+
+#[test]
+fn elu_matches_burn_and_its_gradient() {
+    let device = Device::flex().autodiff();
+    let x = (Tensor::<4>::random([2, 3, 5, 7], Distribution::Normal(0.0, 1.0), &device) * 3.0)
+        .require_grad();
+    let ours = elu(x.clone());
+    let stock = burn::tensor::activation::elu(x.clone(), 1.0);
+    let g_ours = (ours.clone() * ours.clone()).sum().backward();
+    let g_stock = (stock.clone() * stock.clone()).sum().backward();
+    assert_close("elu", ours.inner(), stock.inner());
+    assert_close(
+        "elu dx",
+        x.grad(&g_ours).unwrap(),
+        x.grad(&g_stock).unwrap(),
+    );
+}
+
+#[test]
+fn elu_gradient_stays_finite_for_large_activations() {
+    let device = Device::flex().autodiff();
+    let x = Tensor::<1>::from_floats([100.0, -100.0, 0.5], &device).require_grad();
+    let grads = elu(x.clone()).sum().backward();
+    let dx = x
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    assert_eq!(dx[0], 1.0);
+    assert!(dx[1].abs() < 1e-30 && dx[1].is_finite());
+    assert_eq!(dx[2], 1.0);
+}
+
+fn batch_norm_pair(device: &Device) -> (burn::nn::BatchNorm, burn::nn::BatchNorm) {
+    let bn = burn::nn::BatchNormConfig::new(5).init(device);
+    let gamma = Tensor::<1>::from_floats([1.0, 0.5, 2.0, -1.0, 1.5], device);
+    let beta = Tensor::<1>::from_floats([0.0, 0.1, -0.3, 0.2, 1.0], device);
+    let bn = burn::nn::BatchNorm {
+        gamma: burn::module::Param::from_tensor(gamma),
+        beta: burn::module::Param::from_tensor(beta),
+        ..bn
+    };
+    (bn.clone(), bn)
+}
+
+#[test]
+fn batch_norm_training_matches_burn_with_gradients_and_running_stats() {
+    use crate::BatchNormExt;
+    let device = Device::flex().autodiff();
+    let (ours_bn, stock_bn) = batch_norm_pair(&device);
+    let x =
+        (Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.5, 2.0), &device)).require_grad();
+    let weights = Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.0, 1.0), &device);
+    let ours = ours_bn.run(x.clone());
+    let stock = stock_bn.forward(x.clone());
+    let g_ours = (ours.clone() * weights.clone()).sum().backward();
+    let g_stock = (stock.clone() * weights).sum().backward();
+    assert_close("bn forward", ours.inner(), stock.inner());
+    assert_close("bn dx", x.grad(&g_ours).unwrap(), x.grad(&g_stock).unwrap());
+    for (what, a, b) in [
+        ("dgamma", &ours_bn.gamma, &stock_bn.gamma),
+        ("dbeta", &ours_bn.beta, &stock_bn.beta),
+    ] {
+        assert_close(what, a.grad(&g_ours).unwrap(), b.grad(&g_stock).unwrap());
+    }
+    assert_close(
+        "running mean",
+        ours_bn.running_mean.value_sync(),
+        stock_bn.running_mean.value_sync(),
+    );
+    assert_close(
+        "running var",
+        ours_bn.running_var.value_sync(),
+        stock_bn.running_var.value_sync(),
+    );
+}
+
+#[test]
+fn batch_norm_inference_uses_the_running_stats() {
+    use crate::BatchNormExt;
+    let device = Device::flex().autodiff();
+    let (bn, _) = batch_norm_pair(&device);
+    // one training step moves the running statistics away from (0, 1)
+    let x = Tensor::<4>::random([2, 5, 3, 3], Distribution::Normal(1.0, 3.0), &device);
+    let _ = bn.forward(x.clone());
+    let bn = bn.valid();
+    let x = x.inner();
+    assert_close("bn inference", bn.run(x.clone()), bn.forward(x));
+}
+
+#[test]
+fn resample_matches_the_gather_with_its_gradient() {
+    let device = Device::flex().autodiff();
+    let (src, dst, taps) = ([5usize, 7usize], [4usize, 6usize], 4usize);
+    let n = dst[0] * dst[1];
+    // a deterministic map touching pixels more than once, with uneven weights
+    let index: Vec<i64> = (0..n * taps)
+        .map(|k| ((k * 13 + k / 3) % (src[0] * src[1])) as i64)
+        .collect();
+    let weight: Vec<f32> = (0..n * taps).map(|k| 0.1 + (k % 7) as f32 * 0.13).collect();
+    let index = Tensor::<1, Int>::from_data(TensorData::new(index, [n * taps]), &device);
+    let weight = Tensor::<4>::from_data(TensorData::new(weight, [1, n, taps, 1]), &device);
+    let x = Tensor::<4>::random(
+        [2, 3, src[0], src[1]],
+        Distribution::Normal(0.0, 1.0),
+        &device,
+    )
+    .require_grad();
+    let ours = crate::resample(x.clone(), index.clone(), weight.clone(), dst);
+    let stock = crate::resample_gather(x.clone(), index, weight, dst);
+    let r = Tensor::<4>::random(
+        [2, 3, dst[0], dst[1]],
+        Distribution::Normal(0.0, 1.0),
+        &device,
+    );
+    let g_ours = (ours.clone() * r.clone()).sum().backward();
+    let g_stock = (stock.clone() * r).sum().backward();
+    assert_close("resample", ours.inner(), stock.inner());
+    assert_close(
+        "resample dx",
+        x.grad(&g_ours).unwrap(),
+        x.grad(&g_stock).unwrap(),
+    );
+}
+
+#[test]
+fn flex_devices_run_the_kernels() {
+    // Without this, every comparison above would compare Burn with itself.
+    assert!(crate::runs_kernels(&Device::flex()));
+    assert!(crate::runs_kernels(&Device::flex().autodiff()));
+}
