@@ -5,6 +5,7 @@ mod backend;
 mod cubemap;
 mod data;
 mod info;
+mod panorama;
 mod predict;
 mod train;
 

@@ -1,36 +1,57 @@
 //! `pano predict`: depth of equirectangular panoramas with a checkpoint (ours or a reference
-//! `model.pth`), written as `.npy` metres, 16-bit PNG millimetres and a colour picture.
+//! `model.pth`), written as `.npy` metres, 16-bit PNG millimetres, a colour picture and a
+//! coloured PLY point cloud.
 //!
-//! Each input (PNG, JPEG or EXR, any 2:1 size) is resized to the network size (bilinear, as
-//! the reference's `cv2.resize`), normalised with the ImageNet mean and std, and its cube strip
-//! computed by the project's E2C in float on the device (spec §2.1, without the reference's
-//! rounding to 8 bit).
+//! Each input (PNG, JPEG or EXR, any 2:1 size; [`crate::panorama`]) is resized to the network
+//! size (bilinear, as the reference's `cv2.resize`), normalised with the ImageNet mean and std,
+//! and its cube strip computed by the project's E2C in float (without the reference's rounding
+//! to 8 bit). A folder is a pipeline of three threads: the next image is loaded, resized and
+//! cut into cube faces while the network runs on the current one, and the outputs of the
+//! previous one are written meanwhile; the model is loaded once.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
-use pano_data::io::{DepthFormat, read_rgb, write_depth, write_rgb};
+use pano_data::io::{DepthFormat, write_depth, write_rgb};
 use pano_data::resize::{Filter, resize};
 use pano_data::{IMAGENET_MEAN, IMAGENET_STD, colorize};
-use pano_geometry::Image;
+use pano_geometry::{Erp, Image, Interp, SampleMap};
 use pano_model::weights::load_checkpoint;
 use pano_model::{DepthNet, MAX_DEPTH};
+use pano_train::config::net_summary;
+use pano_train::ply::{PointCloud, write_ply};
+use pano_train::progress::Progress;
 use pano_train::run::checkpoint_path;
 
 use crate::backend::Backend;
+use crate::panorama::read_panorama;
 
-/// The size of the written depth.
+/// The size of the written depth and point cloud.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
 pub enum OutputSize {
     /// The network's input size (the checkpoint's height × width).
     #[default]
     Network,
-    /// The input image's size (depth upsampled bilinearly).
+    /// The input image's size (depth upsampled bilinearly, colours from the input).
     Input,
+}
+
+/// What `pano predict` writes for each panorama.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    /// `<stem>_depth.npy`: float32 metres, `[height, width]`.
+    Npy,
+    /// `<stem>_depth_mm.png`: 16-bit grey, millimetres.
+    Png16,
+    /// `<stem>_depth_0-<max>m.png`: colour picture (Turbo, 0 to --max-depth).
+    Colour,
+    /// `<stem>.ply`: coloured point cloud, binary little-endian PLY, metres.
+    Ply,
 }
 
 /// Arguments of `pano predict`.
@@ -46,12 +67,44 @@ pub struct PredictArgs {
     /// Output folder (created if needed).
     #[arg(short, long)]
     output: PathBuf,
-    /// Size of the written depth.
+    /// Size of the written depth and point cloud.
     #[arg(long, value_enum, default_value_t)]
     size: OutputSize,
+    /// Outputs, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_values = ["npy", "png16", "colour"])]
+    format: Vec<Format>,
+    /// Also write the point cloud (the same as adding `ply` to --format).
+    #[arg(long)]
+    ply: bool,
+    /// Metres at the red end of the colour picture (the blue end is 0).
+    #[arg(long, default_value_t = MAX_DEPTH, value_parser = parse_max_depth)]
+    max_depth: f32,
+    /// Leave out the rows within this many degrees of each pole (depth 0 in the maps, no
+    /// points): e.g. 23 for the ~13% of rows at each pole where Matterport3D has no depth, so
+    /// the network's guesses there do not end up in the point cloud. Off by default.
+    #[arg(long, value_name = "DEGREES", value_parser = parse_pole_degrees)]
+    mask_poles: Option<f64>,
     /// Compute backend.
     #[arg(long, value_enum, default_value_t)]
     backend: Backend,
+}
+
+fn parse_max_depth(s: &str) -> std::result::Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a positive number of metres (e.g. 10)"
+        )),
+    }
+}
+
+fn parse_pole_degrees(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v > 0.0 && v < 90.0 => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not an angle in degrees strictly between 0 and 90 (e.g. 23)"
+        )),
+    }
 }
 
 const IMAGE_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "exr"];
@@ -109,8 +162,8 @@ fn write_npy(path: &Path, depth: &Image) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
-/// HWC RGB in `[0, 1]` → ImageNet-normalised `[1, 3, h, w]`.
-fn network_input(rgb: &Image, device: &Device) -> Tensor<4> {
+/// HWC RGB in `[0, 1]` → ImageNet-normalised CHW values.
+fn normalised_chw(rgb: &Image) -> Vec<f32> {
     let n = rgb.height * rgb.width;
     let mut chw = vec![0f32; 3 * n];
     for (p, px) in rgb.data.chunks_exact(3).enumerate() {
@@ -118,54 +171,230 @@ fn network_input(rgb: &Image, device: &Device) -> Tensor<4> {
             chw[k * n + p] = (px[k] - IMAGENET_MEAN[k]) / IMAGENET_STD[k];
         }
     }
-    Tensor::from_data(TensorData::new(chw, [1, 3, rgb.height, rgb.width]), device)
+    chw
 }
 
-/// Depth of one panorama, at the network's size or the input's.
-fn predict(net: &DepthNet, path: &Path, size: OutputSize, device: &Device) -> Result<Image> {
-    let rgb = read_rgb(path)?;
-    let (h, w) = (rgb.height, rgb.width);
-    if w != 2 * h {
-        bail!(
-            "{} is {w}×{h}: an equirectangular panorama must be exactly twice as wide as it is \
-             high (2:1), and other aspect ratios cannot be resampled onto the sphere",
-            path.display()
-        );
-    }
-    let [nh, nw] = net.input_size();
-    let resized = if [h, w] == [nh, nw] {
-        rgb
+/// What the stages share: sizes, the cube map and the output options.
+pub struct Plan {
+    /// The network's `[height, width]`.
+    pub net_size: [usize; 2],
+    /// E2C map of the network size (UniFuse), or `None` (Equi needs no cube).
+    pub cube_map: Option<SampleMap>,
+    /// Size of the outputs.
+    pub size: OutputSize,
+    /// What to write.
+    pub formats: Vec<Format>,
+    /// The colour picture's range, metres.
+    pub max_depth: f32,
+    /// Degrees left out at each pole.
+    pub mask_poles: Option<f64>,
+    /// Output folder.
+    pub output: PathBuf,
+}
+
+/// A panorama on its way through the pipeline.
+pub struct Job {
+    file: PathBuf,
+    /// RGB at the output size: colours of the point cloud.
+    rgb: Image,
+    /// The input's `[height, width]`.
+    input_size: [usize; 2],
+}
+
+/// Network input of one panorama: normalised CHW equirectangular image and cube strip.
+pub struct NetInput {
+    /// `3·h·w` values.
+    pub equi: Vec<f32>,
+    /// `3·(h/2)·3h` values (UniFuse only).
+    pub cube: Option<Vec<f32>>,
+}
+
+/// Stage 1: read, resize, E2C.
+fn load(file: &Path, plan: &Plan) -> Result<(Job, NetInput)> {
+    let rgb = read_panorama(file)?;
+    let input_size = [rgb.height, rgb.width];
+    let [nh, nw] = plan.net_size;
+    let resized = if input_size == plan.net_size {
+        rgb.clone()
     } else {
         resize(&rgb, nh, nw, Filter::Linear)
     };
-    let depth = net.forward_equi(network_input(&resized, device)); // [1, 1, nh, nw]
-    let data = depth.into_data().try_to_vec::<f32>().expect("float depth");
-    let depth = Image::new(nh, nw, 1, data);
-    Ok(match size {
-        OutputSize::Input if [h, w] != [nh, nw] => resize(&depth, h, w, Filter::Linear),
+    let input = NetInput {
+        equi: normalised_chw(&resized),
+        cube: plan
+            .cube_map
+            .as_ref()
+            .map(|m| normalised_chw(&m.apply(&resized))),
+    };
+    let rgb = match plan.size {
+        OutputSize::Network => resized,
+        OutputSize::Input => rgb,
+    };
+    let job = Job {
+        file: file.to_path_buf(),
+        rgb,
+        input_size,
+    };
+    Ok((job, input))
+}
+
+/// Set the rows within `degrees` of either pole to 0 (no depth).
+fn mask_poles(depth: &mut Image, degrees: f64) {
+    let erp = Erp::new(depth.height, depth.width);
+    let limit = (90.0 - degrees).to_radians();
+    let w = depth.width;
+    for row in 0..depth.height {
+        if erp.pixel_centre(row, 0).lat.abs() > limit {
+            depth.data[row * w..(row + 1) * w].fill(0.0);
+        }
+    }
+}
+
+/// Stage 3: the outputs of one panorama from its depth at the network size.
+fn write_outputs(plan: &Plan, job: &Job, depth: Image) -> Result<()> {
+    let stem = job
+        .file
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .with_context(|| format!("{} has no usable file name", job.file.display()))?;
+    let [h, w] = job.input_size;
+    let mut depth = match plan.size {
+        OutputSize::Input if [h, w] != plan.net_size => resize(&depth, h, w, Filter::Linear),
         _ => depth,
+    };
+    if let Some(degrees) = plan.mask_poles {
+        mask_poles(&mut depth, degrees);
+    }
+    let dir = &plan.output;
+    for format in &plan.formats {
+        match format {
+            Format::Npy => write_npy(&dir.join(format!("{stem}_depth.npy")), &depth)?,
+            Format::Png16 => write_depth(
+                &dir.join(format!("{stem}_depth_mm.png")),
+                &depth,
+                DepthFormat::U16Png {
+                    per_metre: MM_PER_METRE,
+                },
+            )?,
+            // One fixed range for every picture, so colours compare; stated in the name.
+            Format::Colour => write_rgb(
+                &dir.join(format!("{stem}_depth_0-{}m.png", plan.max_depth)),
+                &colorize(&depth, 0.0, plan.max_depth),
+            )?,
+            Format::Ply => write_ply(
+                &dir.join(format!("{stem}.ply")),
+                &PointCloud::from_depth(&depth, &job.rgb),
+            )?,
+        }
+    }
+    Ok(())
+}
+
+/// Seconds spent in each stage, summed over the images, and the wall time.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Timing {
+    /// Images done.
+    pub images: usize,
+    /// Reading, resizing, E2C.
+    pub load: f64,
+    /// The network.
+    pub network: f64,
+    /// Writing the outputs.
+    pub write: f64,
+    /// From the start of the first load to the last write.
+    pub wall: f64,
+}
+
+/// Stage 2, on the calling thread: the network on each loaded panorama, in order. Returns when
+/// the inputs run out, at the first error, or when the writer has stopped (its error is
+/// reported by the caller); dropping the channels on return stops the other stages.
+fn network_stage(
+    loaded: Receiver<Result<(Job, NetInput)>>,
+    to_writer: SyncSender<(Job, Image)>,
+    predict: &mut impl FnMut(NetInput) -> Result<Image>,
+) -> Result<f64> {
+    let mut secs = 0.0;
+    for item in loaded {
+        let (job, input) = item?;
+        let start = Instant::now();
+        let depth = predict(input)?;
+        secs += start.elapsed().as_secs_f64();
+        if to_writer.send((job, depth)).is_err() {
+            break;
+        }
+    }
+    Ok(secs)
+}
+
+/// Run the three stages over `files`: load (a thread), `predict` (this thread: the network's
+/// depth at the network size from its input), write (a thread). The first error stops all.
+pub fn run_pipeline(
+    files: &[PathBuf],
+    plan: &Plan,
+    mut predict: impl FnMut(NetInput) -> Result<Image>,
+) -> Result<Timing> {
+    let start = Instant::now();
+    let (load_tx, load_rx) = sync_channel(1);
+    let (write_tx, write_rx) = sync_channel::<(Job, Image)>(1);
+    std::thread::scope(|scope| {
+        let loader = scope.spawn(move || {
+            let mut secs = 0.0;
+            for file in files {
+                let t = Instant::now();
+                let item = load(file, plan);
+                secs += t.elapsed().as_secs_f64();
+                let failed = item.is_err();
+                if load_tx.send(item).is_err() || failed {
+                    break;
+                }
+            }
+            secs
+        });
+        let writer = scope.spawn(move || -> Result<(usize, f64)> {
+            let mut progress = Progress::new("predict", files.len() as u64);
+            let (mut done, mut secs) = (0, 0.0);
+            for (job, depth) in write_rx {
+                let t = Instant::now();
+                write_outputs(plan, &job, depth)?;
+                secs += t.elapsed().as_secs_f64();
+                done += 1;
+                progress.inc(&job.file.display().to_string());
+            }
+            progress.finish(&format!("{done} panoramas"));
+            Ok((done, secs))
+        });
+        let network = network_stage(load_rx, write_tx, &mut predict);
+        let written = writer.join().expect("the writer thread does not panic");
+        let load = loader.join().expect("the loader thread does not panic");
+        let network = network?;
+        let (images, write) = written?;
+        Ok(Timing {
+            images,
+            load,
+            network,
+            write,
+            wall: start.elapsed().as_secs_f64(),
+        })
     })
 }
 
-/// Write `<stem>_depth.npy`, `<stem>_depth_mm.png` and `<stem>_depth_0-10m.png`.
-fn write_outputs(dir: &Path, input: &Path, depth: &Image) -> Result<()> {
-    let stem = input
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .with_context(|| format!("{} has no usable file name", input.display()))?;
-    write_npy(&dir.join(format!("{stem}_depth.npy")), depth)?;
-    let mm = dir.join(format!("{stem}_depth_mm.png"));
-    write_depth(
-        &mm,
-        depth,
-        DepthFormat::U16Png {
-            per_metre: MM_PER_METRE,
-        },
-    )?;
-    // Fixed range for every picture, so colours compare across images; stated in the name.
-    let picture = dir.join(format!("{stem}_depth_0-{MAX_DEPTH}m.png"));
-    write_rgb(&picture, &colorize(depth, 0.0, MAX_DEPTH))?;
-    Ok(())
+/// The network's depth `[h, w]` (metres) for one input on `device`.
+fn forward(net: &DepthNet, input: NetInput, device: &Device) -> Result<Image> {
+    let [h, w] = net.input_size();
+    let equi = Tensor::from_data(TensorData::new(input.equi, [1, 3, h, w]), device);
+    let depth = match input.cube {
+        Some(cube) => {
+            let cube = Tensor::from_data(TensorData::new(cube, [1, 3, h / 2, 3 * h]), device);
+            net.forward(equi, cube)
+        }
+        None => net.forward_equi(equi),
+    }; // [1, 1, h, w]
+    let data = depth
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("reading the depth back from the device: {e:?}"))?;
+    Ok(Image::new(h, w, 1, data))
 }
 
 pub fn run(args: PredictArgs) -> Result<()> {
@@ -173,34 +402,45 @@ pub fn run(args: PredictArgs) -> Result<()> {
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating output folder {}", args.output.display()))?;
     let device = args.backend.device()?;
-    let (config, net) = load_checkpoint(&checkpoint_path(&args.checkpoint), &device)?;
-    eprintln!(
-        "{}: {} {} {}×{}",
-        args.checkpoint.display(),
-        config.net,
-        config.backbone,
-        config.height,
-        config.width
-    );
-    let bar = ProgressBar::new(files.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} {elapsed} (eta {eta}) {msg}")
-            .expect("valid template"),
-    );
-    if files.len() < 2 {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    let ckpt = checkpoint_path(&args.checkpoint);
+    if !ckpt.exists() {
+        bail!(
+            "{} does not exist (a checkpoint: a run directory of `pano train`, its \
+             best/model.bpk, or a reference model.pth)",
+            ckpt.display()
+        );
     }
-    for file in &files {
-        bar.set_message(file.display().to_string());
-        let depth = predict(&net, file, args.size, &device)?;
-        write_outputs(&args.output, file, &depth)?;
-        bar.inc(1);
+    let (config, net) = load_checkpoint(&ckpt, &device)?;
+    eprintln!("{}: {}", ckpt.display(), net_summary(&config));
+    let net_size = net.input_size();
+    let mut formats = args.format.clone();
+    if args.ply && !formats.contains(&Format::Ply) {
+        formats.push(Format::Ply);
     }
-    bar.finish_and_clear();
+    let plan = Plan {
+        net_size,
+        cube_map: matches!(net, DepthNet::UniFuse(_))
+            .then(|| SampleMap::e2c(net_size[0], net_size[1], net_size[0] / 2, Interp::Bilinear)),
+        size: args.size,
+        formats,
+        max_depth: args.max_depth,
+        mask_poles: args.mask_poles,
+        output: args.output.clone(),
+    };
+    let t = run_pipeline(&files, &plan, |input| forward(&net, input, &device))?;
+    let per = |s: f64| s / t.images.max(1) as f64;
     eprintln!(
-        "wrote {} depth maps to {}",
-        files.len(),
-        args.output.display()
+        "wrote {} panoramas to {} in {:.1} s: {:.3} images/s at {}×{} (per image: loading {:.2} \
+         s, network {:.2} s, writing {:.2} s)",
+        t.images,
+        args.output.display(),
+        t.wall,
+        t.images as f64 / t.wall,
+        net_size[0],
+        net_size[1],
+        per(t.load),
+        per(t.network),
+        per(t.write)
     );
     Ok(())
 }
@@ -208,14 +448,23 @@ pub fn run(args: PredictArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pano_data::synthetic::Scene;
+    use pano_train::ply::read_ply;
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("pano-predict-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
 
     #[test]
     fn npy_header_is_aligned_and_data_follows() {
-        let path = std::env::temp_dir().join(format!("pano-npy-{}.npy", std::process::id()));
+        let dir = temp_dir("npy");
+        let path = dir.join("a.npy");
         let depth = Image::new(2, 3, 1, vec![0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
         write_npy(&path, &depth).unwrap();
         let bytes = std::fs::read(&path).unwrap();
-        std::fs::remove_file(&path).ok();
+        std::fs::remove_dir_all(&dir).ok();
         let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
         assert_eq!((10 + len) % 64, 0);
         let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
@@ -226,5 +475,116 @@ mod tests {
             .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
             .collect();
         assert_eq!(values, depth.data);
+    }
+
+    fn plan(dir: &Path, net_size: [usize; 2], size: OutputSize, poles: Option<f64>) -> Plan {
+        Plan {
+            net_size,
+            cube_map: Some(SampleMap::e2c(
+                net_size[0],
+                net_size[1],
+                net_size[0] / 2,
+                Interp::Bilinear,
+            )),
+            size,
+            formats: vec![Format::Npy, Format::Png16, Format::Colour, Format::Ply],
+            max_depth: 4.0,
+            mask_poles: poles,
+            output: dir.join("out"),
+        }
+    }
+
+    /// An empty synthetic room (walls, floor and ceiling only): its panorama on disk and its
+    /// true depth.
+    fn empty_room(dir: &Path, h: usize) -> (PathBuf, Scene, Image) {
+        let scene = Scene::empty_room([4.0, 2.8, 5.5], [1.3, 1.5, 3.2]);
+        let (rgb, depth) = scene.render(h, 2 * h);
+        let path = dir.join("room.png");
+        write_rgb(&path, &rgb).unwrap();
+        (path, scene, depth)
+    }
+
+    #[test]
+    fn a_room_predicted_as_its_true_depth_gives_points_on_its_walls() {
+        let dir = temp_dir("room");
+        let (file, scene, depth) = empty_room(&dir, 32);
+        let plan = plan(&dir, [32, 64], OutputSize::Network, None);
+        std::fs::create_dir_all(&plan.output).unwrap();
+        let t = run_pipeline(&[file], &plan, |input| {
+            assert_eq!(input.equi.len(), 3 * 32 * 64);
+            assert_eq!(input.cube.as_ref().map(Vec::len), Some(3 * 16 * 96));
+            Ok(depth.clone())
+        })
+        .unwrap();
+        assert_eq!(t.images, 1);
+        let cloud = read_ply(&plan.output.join("room.ply")).unwrap();
+        assert_eq!(cloud.len(), 32 * 64);
+        // File axes X left, Y up, Z front → room coordinates (x right) = camera + (−X, Y, Z).
+        let [sx, sy, sz] = scene.size;
+        let c = scene.camera;
+        for p in &cloud.points {
+            let q = [c[0] - p[0], c[1] + p[1], c[2] + p[2]];
+            let to_wall = [q[0], sx - q[0], q[1], sy - q[1], q[2], sz - q[2]]
+                .into_iter()
+                .map(f32::abs)
+                .fold(f32::INFINITY, f32::min);
+            assert!(to_wall < 1e-3, "point {q:?} is {to_wall} m from every wall");
+        }
+        for name in ["room_depth.npy", "room_depth_mm.png", "room_depth_0-4m.png"] {
+            assert!(plan.output.join(name).exists(), "{name}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_fixed_sphere_at_input_size_with_masked_poles() {
+        let dir = temp_dir("sphere");
+        let (file, _, _) = empty_room(&dir, 64);
+        // Network at 32×64, outputs at the input's 64×128, 45° left out at each pole.
+        let plan = plan(&dir, [32, 64], OutputSize::Input, Some(45.0));
+        std::fs::create_dir_all(&plan.output).unwrap();
+        run_pipeline(&[file], &plan, |_| {
+            Ok(Image::new(32, 64, 1, vec![2.5; 32 * 64]))
+        })
+        .unwrap();
+        let cloud = read_ply(&plan.output.join("room.ply")).unwrap();
+        // Rows 16..48 of 64 have |lat| < 45°: 32 rows of 128 points.
+        assert_eq!(cloud.len(), 32 * 128);
+        // The first point: row 16, col 0 → lat = −((16.5/64) − 0.5)·180° = 43.59375°,
+        // lon = (0.5/128 − 0.5)·360° = −178.59375°; file X = −cos(lat)·sin(lon).
+        let (lat, lon) = (43.59375f64.to_radians(), (-178.59375f64).to_radians());
+        let want = [
+            -2.5 * lat.cos() * lon.sin(),
+            2.5 * lat.sin(),
+            2.5 * lat.cos() * lon.cos(),
+        ];
+        for (got, want) in cloud.points[0].iter().zip(want) {
+            assert!(
+                (*got as f64 - want).abs() < 1e-5,
+                "{:?} vs {want:?}",
+                cloud.points[0]
+            );
+        }
+        for p in &cloud.points {
+            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            assert!((r - 2.5).abs() < 1e-5);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_bad_input_stops_the_pipeline_with_its_name() {
+        let dir = temp_dir("bad");
+        let (good, _, _) = empty_room(&dir, 32);
+        let bad = dir.join("broken.png");
+        std::fs::write(&bad, b"not a png").unwrap();
+        let plan = plan(&dir, [32, 64], OutputSize::Network, None);
+        std::fs::create_dir_all(&plan.output).unwrap();
+        let files = [good, bad, dir.join("never.png")];
+        let err = run_pipeline(&files, &plan, |_| Ok(Image::zeros(32, 64, 1)))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("broken.png"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -6,7 +6,7 @@
 //! RUN_DIR/
 //!   config.json               the experiment, written first
 //!   steps.csv  epochs.csv     per-step loss, per-epoch validation metrics
-//!   loss.png                  refreshed every epoch
+//!   training.png              loss and validation AbsRel, refreshed every epoch
 //!   samples/epoch-NNNN-*.png  validation predictions
 //!   checkpoints/epoch-NNNN/   model.bpk (Burn record), optim.bpk (Adam state), state.json
 //!   checkpoints/latest        name of the newest complete checkpoint

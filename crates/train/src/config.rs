@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use pano_data::DatasetKind;
-use pano_model::NetConfig;
+use pano_model::{FusionKind, NetConfig, NetKind};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError, io_error};
@@ -101,7 +101,35 @@ fn synthetic_sizes() -> [usize; 3] {
     [200, 16, 16]
 }
 
+/// One line naming a network, e.g. `UniFuse resnet18 (cee fusion, SE), 512×1024`.
+pub fn net_summary(m: &NetConfig) -> String {
+    let fusion = match m.net {
+        NetKind::UniFuse => format!(
+            " ({} fusion{})",
+            m.fusion,
+            if m.se && m.fusion == FusionKind::Cee {
+                ", SE"
+            } else {
+                ""
+            }
+        ),
+        NetKind::Equi => String::new(),
+    };
+    format!("{} {}{fusion}, {}×{}", m.net, m.backbone, m.height, m.width)
+}
+
 impl ExperimentConfig {
+    /// One line naming the network and the data, e.g. `UniFuse resnet18 (cee fusion, SE),
+    /// 64×128, on synthetic, batch 4`.
+    pub fn summary(&self) -> String {
+        format!(
+            "{} on {}, batch {}",
+            net_summary(&self.model),
+            self.data.dataset.name(),
+            self.batch_size
+        )
+    }
+
     /// Read and validate a config file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(io_error(path))?;

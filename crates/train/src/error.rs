@@ -21,6 +21,14 @@ pub enum TrainError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A file (e.g. a PLY point cloud) is not in the form expected.
+    #[error("{path}: {reason}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// A configuration value is missing or invalid.
     #[error("{source_name}: {field}: {reason}")]
     Config {

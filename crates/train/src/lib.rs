@@ -8,6 +8,7 @@ pub mod loss;
 pub mod metrics;
 pub mod optim;
 pub mod plot;
+pub mod ply;
 pub mod progress;
 pub mod run;
 pub mod samples;

@@ -1,165 +1,291 @@
-//! Loss curves as PNG-ready images: a line chart with axes and numeric labels drawn with a tiny
-//! built-in bitmap font, so no font files or plotting libraries are needed.
+//! The training figure of a run (`training.png`): a title, the training loss per step (and its
+//! epoch means) on top, the validation AbsRel after each epoch below, both against the training
+//! step. Drawn with plotters' in-memory bitmap backend and an embedded DejaVu Sans, so no
+//! system font or library is needed.
+
+use std::ops::Range;
+use std::sync::Once;
 
 use pano_geometry::Image;
+use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
 
-/// 3×5 glyphs for the characters axis labels need; each row is 3 bits, MSB left.
-fn glyph(c: char) -> [u8; 5] {
-    match c {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '.' => [0, 0, 0, 0, 2],
-        '-' => [0, 0, 7, 0, 0],
-        'e' => [0, 7, 7, 4, 7],
-        _ => [0; 5],
-    }
-}
+/// The font family name the figure's text asks for.
+const FONT: &str = "sans-serif";
 
-struct Canvas {
-    img: Image,
-}
-
-impl Canvas {
-    fn set(&mut self, x: i64, y: i64, rgb: [f32; 3]) {
-        let (w, h) = (self.img.width as i64, self.img.height as i64);
-        if (0..w).contains(&x) && (0..h).contains(&y) {
-            let k = (y * w + x) as usize * 3;
-            self.img.data[k..k + 3].copy_from_slice(&rgb);
-        }
-    }
-
-    fn line(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), rgb: [f32; 3]) {
-        let steps = (x1 - x0).abs().max((y1 - y0).abs()).ceil().max(1.0) as usize;
-        for s in 0..=steps {
-            let t = s as f64 / steps as f64;
-            let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
-            self.set(x.round() as i64, y.round() as i64, rgb);
-        }
-    }
-
-    /// Text with its top-left corner at (x, y), glyphs scaled 2×.
-    fn text(&mut self, x: i64, y: i64, s: &str, rgb: [f32; 3]) {
-        for (i, c) in s.chars().enumerate() {
-            for (row, bits) in glyph(c).iter().enumerate() {
-                for col in 0..3 {
-                    if bits >> (2 - col) & 1 == 1 {
-                        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                            self.set(
-                                x + i as i64 * 8 + col * 2 + dx,
-                                y + row as i64 * 2 + dy,
-                                rgb,
-                            );
-                        }
-                    }
-                }
+fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        for (style, bytes) in [
+            (FontStyle::Normal, dejavu::sans::regular()),
+            (FontStyle::Bold, dejavu::sans::bold()),
+        ] {
+            if register_font(FONT, style, bytes).is_err() {
+                panic!("the embedded DejaVu Sans is a valid TrueType font");
             }
         }
-    }
+    });
 }
 
-fn label(v: f64) -> String {
-    if v.fract() == 0.0 && v.abs() < 1e6 {
-        format!("{v:.0}")
-    } else if v != 0.0 && (v.abs() < 1e-2 || v.abs() >= 1e4) {
-        format!("{v:.1e}")
+/// What [`training_figure`] draws.
+#[derive(Clone, Copy, Debug)]
+pub struct TrainingCurves<'a> {
+    /// `(step, loss)` of every training step.
+    pub step_loss: &'a [(f64, f64)],
+    /// `(last step of the epoch, mean loss of the epoch)`.
+    pub epoch_loss: &'a [(f64, f64)],
+    /// `(step, validation AbsRel)`, step 0 being the validation before training.
+    pub abs_rel: &'a [(f64, f64)],
+}
+
+/// The finite points, and for a log axis the positive ones.
+fn usable(points: &[(f64, f64)], log: bool) -> Vec<(f64, f64)> {
+    points
+        .iter()
+        .copied()
+        .filter(|(x, y)| x.is_finite() && y.is_finite() && (!log || *y > 0.0))
+        .collect()
+}
+
+/// Whether values span at least a decade, so a log axis shows them better than a linear one.
+fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    hi >= 10.0 * lo
+}
+
+/// `lo..hi` of the values with a margin (8% of the span, or on a log axis a factor 1.3), never
+/// empty; a linear range of non-negative values starts at 0 or above.
+fn value_range(values: impl Iterator<Item = f64>, log: bool) -> Range<f64> {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    if lo > hi {
+        return if log { 0.1..1.0 } else { 0.0..1.0 };
+    }
+    if log {
+        lo / 1.3..hi * 1.3
     } else {
-        format!("{v:.3}")
+        let pad = ((hi - lo) * 0.08).max(hi.abs() * 0.02).max(1e-6);
+        (lo - pad).max(if lo >= 0.0 { 0.0 } else { f64::MIN })..hi + pad
     }
 }
 
-/// A curve: its `(x, y)` points and its RGB colour.
-pub type Series<'a> = (&'a [(f64, f64)], [f32; 3]);
+/// One line (thin) or marked (points with a line) series of a panel.
+struct Series<'a> {
+    label: &'a str,
+    points: Vec<(f64, f64)>,
+    colour: RGBColor,
+    marked: bool,
+}
 
-/// Draw one or more series (`(x, y)` points, each with a colour) on shared axes, `width × height`
-/// pixels, white background. The y-range covers all finite points; labels show both ends of
-/// both axes.
-pub fn line_chart(series: &[Series<'_>], width: usize, height: usize) -> Image {
-    let mut c = Canvas {
-        img: Image::new(height, width, 3, vec![1.0; width * height * 3]),
-    };
-    let pts = || {
-        series
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+fn panel<Y>(area: &Area<'_>, x: Range<f64>, y: Y, y_desc: &str, series: &[Series<'_>])
+where
+    Y: AsRangedCoord<Value = f64>,
+    Y::CoordDescType: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let drawn = "drawing into a memory buffer with a registered font";
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(12)
+        .margin_right(24)
+        .margin_top(8)
+        .margin_bottom(4)
+        .x_label_area_size(52)
+        .y_label_area_size(84)
+        .build_cartesian_2d::<Range<f64>, Y>(x, y)
+        .expect(drawn);
+    chart
+        .configure_mesh()
+        .x_desc("training step")
+        .y_desc(y_desc)
+        .label_style((FONT, 17))
+        .axis_desc_style((FONT, 19))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .x_labels(8)
+        .x_label_formatter(&|step| format!("{step:.0}"))
+        .y_labels(6)
+        .draw()
+        .expect(drawn);
+    for s in series {
+        let colour = s.colour;
+        let width = if s.marked { 3 } else { 1 };
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().copied(),
+                colour.stroke_width(width),
+            ))
+            .expect(drawn)
+            .label(s.label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
+            });
+        if s.marked {
+            chart
+                .draw_series(s.points.iter().map(|&p| Circle::new(p, 5, colour.filled())))
+                .expect(drawn);
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font((FONT, 17))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .expect(drawn);
+}
+
+/// The training figure, `width × height` pixels, RGB in `[0, 1]`. The loss panel has a log axis
+/// when the losses span a decade or more.
+pub fn training_figure(
+    title: &str,
+    curves: TrainingCurves<'_>,
+    width: usize,
+    height: usize,
+) -> Image {
+    register_fonts();
+    let mut buf = vec![255u8; width * height * 3];
+    {
+        let root =
+            BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
+        let root = root
+            .titled(title, (FONT, 26).into_font().style(FontStyle::Bold))
+            .expect("drawing the title");
+        let (top, bottom) = root.split_vertically(root.dim_in_pixel().1 as f64 * 0.55);
+        let x_max = curves
+            .step_loss
             .iter()
-            .flat_map(|(s, _)| s.iter())
-            .filter(|(x, y)| x.is_finite() && y.is_finite())
-    };
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in pts() {
-        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-    }
-    if x0 > x1 {
-        return c.img; // nothing to draw yet
-    }
-    if x1 == x0 {
-        x1 = x0 + 1.0;
-    }
-    if y1 == y0 {
-        y1 = y0 + 1.0;
-    }
-    let (left, right, top, bottom) = (70.0, width as f64 - 10.0, 10.0, height as f64 - 24.0);
-    let px = |x: f64| left + (x - x0) / (x1 - x0) * (right - left);
-    let py = |y: f64| bottom - (y - y0) / (y1 - y0) * (bottom - top);
-    let axis = [0.2, 0.2, 0.2];
-    c.line((left, top), (left, bottom), axis);
-    c.line((left, bottom), (right, bottom), axis);
-    c.text(2, top as i64, &label(y1), axis);
-    c.text(2, bottom as i64 - 10, &label(y0), axis);
-    c.text(left as i64, bottom as i64 + 6, &label(x0), axis);
-    let xl = label(x1);
-    c.text(
-        right as i64 - 8 * xl.len() as i64,
-        bottom as i64 + 6,
-        &xl,
-        axis,
-    );
-    for (s, rgb) in series {
-        let finite: Vec<_> = s
-            .iter()
-            .filter(|(x, y)| x.is_finite() && y.is_finite())
-            .collect();
-        for pair in finite.windows(2) {
-            c.line(
-                (px(pair[0].0), py(pair[0].1)),
-                (px(pair[1].0), py(pair[1].1)),
-                *rgb,
+            .chain(curves.abs_rel)
+            .map(|p| p.0)
+            .fold(1.0f64, f64::max);
+        let x = 0.0..x_max;
+        let log = spans_decades(curves.step_loss.iter().map(|p| p.1));
+        let loss = [
+            Series {
+                label: "each step",
+                points: usable(curves.step_loss, log),
+                colour: RGBColor(240, 150, 130),
+                marked: false,
+            },
+            Series {
+                label: "epoch mean",
+                points: usable(curves.epoch_loss, log),
+                colour: RGBColor(190, 30, 20),
+                marked: true,
+            },
+        ];
+        let values = || loss.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+        let y_desc = "training loss (BerHu)";
+        if log {
+            panel(
+                &top,
+                x.clone(),
+                value_range(values(), true).log_scale(),
+                y_desc,
+                &loss,
             );
+        } else {
+            let y: RangedCoordf64 = value_range(values(), false).into();
+            panel(&top, x.clone(), y, y_desc, &loss);
         }
-        if let [only] = finite.as_slice() {
-            c.set(px(only.0) as i64, py(only.1) as i64, *rgb);
-        }
+        let abs_rel = [Series {
+            label: "validation AbsRel (at step 0: before training)",
+            points: usable(curves.abs_rel, false),
+            colour: RGBColor(30, 80, 200),
+            marked: true,
+        }];
+        let y: RangedCoordf64 = value_range(abs_rel[0].points.iter().map(|p| p.1), false).into();
+        panel(&bottom, x, y, "validation AbsRel", &abs_rel);
+        root.present().expect("drawing into a memory buffer");
     }
-    c.img
+    Image::new(
+        height,
+        width,
+        3,
+        buf.into_iter().map(|v| v as f32 / 255.0).collect(),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_falling_curve_is_drawn_from_top_left_to_bottom_right() {
-        let pts: Vec<(f64, f64)> = (0..50)
-            .map(|i| (i as f64, 1.0 / (1.0 + i as f64)))
-            .collect();
-        let red = [1.0, 0.0, 0.0];
-        let img = line_chart(&[(&pts, red)], 200, 120);
-        let is_red = |x: usize, y: usize| img.data[(y * 200 + x) * 3..][..3] == red;
-        // First point at the top of the plot area, last at the bottom.
-        assert!(is_red(70, 10), "start of the curve");
-        assert!(is_red(190, 96), "end of the curve");
-        assert!(!is_red(190, 10), "no curve in the top-right corner");
+    const W: usize = 800;
+    const H: usize = 500;
+
+    fn is(img: &Image, x: usize, y: usize, rgb: [u8; 3]) -> bool {
+        let k = (y * img.width + x) * 3;
+        (0..3).all(|c| (img.data[k + c] * 255.0).round() as u8 == rgb[c])
+    }
+
+    fn rows_with(img: &Image, rgb: [u8; 3]) -> Vec<usize> {
+        (0..img.height)
+            .filter(|&y| (0..img.width).any(|x| is(img, x, y, rgb)))
+            .collect()
     }
 
     #[test]
-    fn empty_series_give_a_blank_image() {
-        let img = line_chart(&[(&[], [0.0; 3])], 40, 30);
-        assert!(img.data.iter().all(|&v| v == 1.0));
+    fn decades_choose_the_log_axis() {
+        assert!(spans_decades([0.5, 0.04].into_iter()));
+        assert!(!spans_decades([0.5, 0.06, f64::NAN, 0.0].into_iter()));
+        assert!(!spans_decades(std::iter::empty()));
+    }
+
+    #[test]
+    fn loss_on_top_abs_rel_below_title_above_both() {
+        let steps: Vec<(f64, f64)> = (1..=100).map(|i| (i as f64, 2.0 / i as f64)).collect();
+        let epochs: Vec<(f64, f64)> = (1..=4).map(|e| (25.0 * e as f64, 0.5 / e as f64)).collect();
+        let abs_rel: Vec<(f64, f64)> = (0..=4)
+            .map(|e| (25.0 * e as f64, 1.0 - 0.2 * e as f64))
+            .collect();
+        let curves = TrainingCurves {
+            step_loss: &steps,
+            epoch_loss: &epochs,
+            abs_rel: &abs_rel,
+        };
+        let img = training_figure("run test", curves, W, H);
+        let red = rows_with(&img, [190, 30, 20]);
+        let blue = rows_with(&img, [30, 80, 200]);
+        let split = (H as f64 * 0.55) as usize;
+        assert!(!red.is_empty() && !blue.is_empty());
+        assert!(
+            red.iter().all(|&y| y < split + 40),
+            "loss below the split: {red:?}"
+        );
+        assert!(
+            blue.iter().all(|&y| y > split - 40),
+            "AbsRel above the split: {blue:?}"
+        );
+        // The title's text is dark, in the top 40 rows, and centred.
+        let dark = |y: usize| (0..W).filter(|&x| img.data[(y * W + x) * 3] < 0.3).count();
+        assert!((0..40).map(dark).sum::<usize>() > 50, "no title");
+        // The AbsRel falls: its first marker (step 0) is higher than its last (step 100).
+        let cols = |x0: usize, x1: usize| -> Vec<usize> {
+            (split..H)
+                .filter(|&y| (x0..x1).any(|x| is(&img, x, y, [30, 80, 200])))
+                .collect()
+        };
+        let left = cols(0, W / 3);
+        let right = cols(2 * W / 3, W);
+        assert!(left.iter().min() < right.iter().min(), "{left:?} {right:?}");
+    }
+
+    #[test]
+    fn empty_runs_draw_axes_without_panicking() {
+        let curves = TrainingCurves {
+            step_loss: &[],
+            epoch_loss: &[],
+            abs_rel: &[(0.0, 0.9)],
+        };
+        let img = training_figure("empty", curves, 400, 300);
+        assert_eq!((img.width, img.height), (400, 300));
     }
 }

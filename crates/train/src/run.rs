@@ -1,7 +1,7 @@
 //! The training and evaluation loops.
 //!
 //! [`train`] validates before the first epoch and after each one, writes the per-step loss and
-//! per-epoch metrics as CSV, refreshes `loss.png`/`abs_rel.png` and a few validation pictures,
+//! per-epoch metrics as CSV, refreshes the figure `training.png` and a few validation pictures,
 //! keeps `best/model.bpk` by validation AbsRel, and writes a complete checkpoint every
 //! `save_every` epochs and after the last. Resuming continues exactly: an epoch's data order and
 //! augmentation depend only on (seed, epoch), and a checkpoint holds the model, Adam's state and
@@ -25,7 +25,7 @@ use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io_error};
 use crate::loss::berhu;
 use crate::metrics::{DepthMetrics, MetricMean};
-use crate::plot::line_chart;
+use crate::plot::{TrainingCurves, training_figure};
 use crate::progress::Progress;
 use crate::samples::save_batch_pictures;
 
@@ -251,18 +251,29 @@ fn save_best(run: &Path, cfg: &ExperimentConfig, net: &DepthNet) -> Result<()> {
     std::fs::rename(&tmp, &path).map_err(io_error(&path))
 }
 
-fn write_charts(run: &Path) -> Result<()> {
-    let loss = csv_points(&run.join("steps.csv"), 0, 2)?;
-    let abs_rel = csv_points(&run.join("epochs.csv"), 0, 5)?;
-    for (name, pts, rgb) in [
-        ("loss.png", loss, [0.85, 0.2, 0.1]),
-        ("abs_rel.png", abs_rel, [0.1, 0.3, 0.85]),
-    ] {
-        let path = run.join(name);
-        pano_data::io::write_rgb(&path, &line_chart(&[(&pts, rgb)], 640, 320))?;
-    }
-    Ok(())
+/// Refresh `training.png` from the run's CSV files (through a temporary file and a rename).
+fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
+    let step_loss = csv_points(&run.join("steps.csv"), 0, 2)?;
+    let epoch_loss = csv_points(&run.join("epochs.csv"), 1, 2)?;
+    let abs_rel = csv_points(&run.join("epochs.csv"), 1, 5)?;
+    let name = run.file_name().map_or_else(
+        || run.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let title = format!("run {name}: {}", cfg.summary());
+    let curves = TrainingCurves {
+        step_loss: &step_loss,
+        epoch_loss: &epoch_loss,
+        abs_rel: &abs_rel,
+    };
+    let tmp = run.join(".training.tmp.png");
+    pano_data::io::write_rgb(&tmp, &training_figure(&title, curves, 1000, 640))?;
+    let path = run.join(FIGURE);
+    std::fs::rename(&tmp, &path).map_err(io_error(&path))
 }
+
+/// The training figure in a run directory.
+pub const FIGURE: &str = "training.png";
 
 /// Train `cfg` in the run directory `run` (created; it must not hold a run already), or with
 /// `resume`, continue the run in `run` from its newest checkpoint with the config saved there.
@@ -398,7 +409,7 @@ pub fn train(
             state.best = Some((m.abs_rel, epoch));
             save_best(run, &cfg, &net)?;
         }
-        write_charts(run)?;
+        write_figure(run, &cfg)?;
         if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
             save_checkpoint(run, &net, &optim, &state, cfg.keep_checkpoints)?;
         }
