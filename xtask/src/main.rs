@@ -8,6 +8,7 @@
 //! cargo xtask ci                               fmt --check, clippy -D warnings, the test suite
 //! ```
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
@@ -31,6 +32,17 @@ fn cargo(args: &[&str]) -> Result<()> {
     Ok(())
 }
 
+/// Where cargo puts the release `pano` binary: `$CARGO_TARGET_DIR` or the workspace's `target/`.
+fn pano_binary() -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../target"),
+        PathBuf::from,
+    );
+    target
+        .join("release")
+        .join(format!("pano{}", std::env::consts::EXE_SUFFIX))
+}
+
 fn main() -> Result<()> {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
     let features = match args.iter().position(|a| a == "--features") {
@@ -52,6 +64,16 @@ fn main() -> Result<()> {
     }
     match task.as_str() {
         "train" | "eval" => {
+            // Build first, with cargo's progress showing: a first build takes minutes.
+            if !pano_binary().exists() {
+                eprintln!(
+                    "building the pano binary in release mode: the first build compiles Burn \
+                     and takes about 10 minutes on 2 cores (later builds take seconds)"
+                );
+            }
+            let mut build = vec!["build", "--release", "-p", "pano"];
+            build.extend(&feature_args);
+            cargo(&build)?;
             let mut cmd = vec!["run", "--release", "--quiet", "-p", "pano"];
             cmd.extend(&feature_args);
             cmd.extend(["--", task.as_str()]);

@@ -1,4 +1,4 @@
-//! The `pano` command line: cubemap conversion, and (as they land) prediction, data checks,
+//! The `pano` command line: cubemap conversion, prediction, point-cloud pictures, data checks,
 //! training and evaluation. Errors are printed as one line and give a non-zero exit.
 
 mod backend;
@@ -7,6 +7,7 @@ mod data;
 mod info;
 mod panorama;
 mod predict;
+mod render;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +32,8 @@ enum Command {
     Info(info::InfoArgs),
     /// Predict depth of panoramas with a checkpoint (ours or a reference `model.pth`).
     Predict(predict::PredictArgs),
+    /// Render a PLY point cloud to a PNG picture, seen from outside (a dollhouse view).
+    Render(render::RenderArgs),
     /// Train a network (default: UniFuse R18 on the embedded synthetic rooms, CPU, minutes).
     Train(Box<train::TrainArgs>),
     /// Evaluate a checkpoint or run: the nine metrics, per image, as the reference's evaluate.py.
@@ -44,6 +47,7 @@ fn main() {
         Command::C2e(args) => cubemap::c2e(args),
         Command::Info(args) => info::run(args),
         Command::Predict(args) => predict::run(args),
+        Command::Render(args) => render::run(args),
         Command::Train(args) => train::run_train(*args),
         Command::Eval(args) => train::run_eval(*args),
         Command::Data(args) => data::run(args),

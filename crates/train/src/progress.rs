@@ -61,6 +61,14 @@ impl Progress {
         }
     }
 
+    /// Print a line above the bar (or as a plain line off a terminal).
+    pub fn println(&self, line: &str) {
+        match &self.bar {
+            Some(bar) => bar.println(line),
+            None => eprintln!("{line}"),
+        }
+    }
+
     /// Close the display, leaving `msg` as its last word.
     pub fn finish(self, msg: &str) {
         match self.bar {

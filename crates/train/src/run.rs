@@ -275,6 +275,116 @@ fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
 /// The training figure in a run directory.
 pub const FIGURE: &str = "training.png";
 
+/// The name of a device's backend (`Flex`, `NdArray`, `Cube`, ...), from its dispatch variant.
+fn backend_name(device: &Device) -> String {
+    let dispatch = format!("{:?}", device.clone().without_autodiff().as_dispatch());
+    dispatch
+        .split(|c: char| !c.is_alphanumeric())
+        .next()
+        .unwrap_or("?")
+        .to_string()
+}
+
+/// What a run is about to do, before its first (long) step: network, data, schedule, backend,
+/// run folder.
+fn print_header(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    train: &Loader,
+    val: &Loader,
+    device: &Device,
+    done: usize,
+) {
+    let steps = train.len();
+    let resumed = if done > 0 {
+        format!(", resuming after epoch {done}")
+    } else {
+        String::new()
+    };
+    eprintln!(
+        "pano train  {}\n  data      {} training and {} validation panoramas{}\n  schedule  \
+         {} epochs × {steps} steps = {} steps{resumed}; validation before training and after \
+         each epoch\n  backend   {}\n  run       {} ({FIGURE}, samples/, best/model.bpk)\n  \
+         time      estimated after the first steps",
+        cfg.summary(),
+        train.dataset().len(),
+        val.dataset().len(),
+        if cfg.data.dataset == DatasetKind::Synthetic {
+            " (rendered on the fly)"
+        } else {
+            ""
+        },
+        cfg.epochs,
+        cfg.epochs * steps,
+        backend_name(device),
+        run.display(),
+    );
+}
+
+/// The remaining time of a run, printed once from the first timed training steps.
+struct Estimate {
+    /// Steps left when timing starts.
+    steps_left: usize,
+    /// Validation passes left (one per epoch still to train).
+    validations_left: usize,
+    /// Seconds of one validation pass, when one ran in this process.
+    validation: Option<f64>,
+    /// Steps timed so far, and when the timing started (after the first step, which pays for
+    /// allocations).
+    timed: usize,
+    since: Option<std::time::Instant>,
+}
+
+/// Steps timed for the estimate (after the first one).
+const TIMED_STEPS: usize = 3;
+
+impl Estimate {
+    fn new(cfg: &ExperimentConfig, done_epochs: usize, steps_per_epoch: usize) -> Self {
+        let epochs_left = cfg.epochs.saturating_sub(done_epochs);
+        Self {
+            steps_left: epochs_left * steps_per_epoch,
+            validations_left: epochs_left,
+            validation: None,
+            timed: 0,
+            since: None,
+        }
+    }
+
+    /// Count a finished step; after the timed ones, the line to print.
+    fn step_done(&mut self) -> Option<String> {
+        let Some(since) = self.since else {
+            self.since = Some(std::time::Instant::now());
+            return None;
+        };
+        self.timed += 1;
+        if self.timed != TIMED_STEPS {
+            return None;
+        }
+        let per_step = since.elapsed().as_secs_f64() / TIMED_STEPS as f64;
+        let left = self.steps_left.saturating_sub(TIMED_STEPS + 1);
+        let validation = self.validation.map_or(String::new(), |v| {
+            format!(" + {} validations × {v:.0} s", self.validations_left)
+        });
+        let total =
+            per_step * left as f64 + self.validation.unwrap_or(0.0) * self.validations_left as f64;
+        Some(format!(
+            "  time      about {} to go ({per_step:.2} s per step × {left} steps{validation})",
+            duration(total)
+        ))
+    }
+}
+
+/// A rough duration for people: seconds, minutes or hours.
+fn duration(secs: f64) -> String {
+    if secs < 90.0 {
+        format!("{secs:.0} s")
+    } else if secs < 5400.0 {
+        format!("{:.0} min", secs / 60.0)
+    } else {
+        format!("{:.1} h", secs / 3600.0)
+    }
+}
+
 /// Train `cfg` in the run directory `run` (created; it must not hold a run already), or with
 /// `resume`, continue the run in `run` from its newest checkpoint with the config saved there.
 pub fn train(
@@ -341,10 +451,14 @@ pub fn train(
             ),
         });
     }
+    print_header(&cfg, run, &train_loader, &val_loader, device, state.epoch);
     let mut initial = None;
     let mut last = None;
+    let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
     if state.epoch == 0 {
+        let start = std::time::Instant::now();
         let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
+        estimate.validation = Some(start.elapsed().as_secs_f64());
         let row = format!("0,0,,,{}", m.values().map(|v| format!("{v:.6}")).join(","));
         append_csv(&run.join("epochs.csv"), EPOCH_HEADER, &[row + ",0"])?;
         eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
@@ -377,6 +491,9 @@ pub fn train(
             count += 1;
             rows.push(format!("{},{epoch},{value:.6},{lr:e}", state.step));
             progress.inc(&format!("loss {value:.4}"));
+            if let Some(line) = estimate.step_done() {
+                progress.println(&line);
+            }
         }
         let bad = batches.skipped();
         skipped += empty + bad;

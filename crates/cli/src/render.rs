@@ -1,0 +1,300 @@
+//! `pano render`: a picture of a PLY point cloud (ours, or any with float x y z and uchar
+//! colours) seen from outside, so a cloud can be checked without a 3-D viewer.
+//!
+//! A pinhole camera orbits the cloud's centre (the median of each axis) at `--yaw` degrees about
+//! the vertical and `--pitch` degrees above the horizon, far enough to see most points
+//! (the 90th percentile of their distance from the centre fits the vertical field of view).
+//! Each point is a square splat of `--point-size` pixels with a depth buffer: the nearest wins.
+//! `--cut-above` drops the points higher than a height (metres, Y up) first, e.g. a room's
+//! ceiling for a view from above.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+use pano_data::io::write_rgb;
+use pano_geometry::Image;
+use pano_train::ply::{PointCloud, read_ply};
+
+/// Arguments of `pano render`.
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// The point cloud (binary little-endian PLY).
+    input: PathBuf,
+    /// The picture to write (PNG).
+    output: PathBuf,
+    /// Picture width in pixels.
+    #[arg(long, default_value_t = 960, value_parser = parse_pixels)]
+    width: usize,
+    /// Picture height in pixels.
+    #[arg(long, default_value_t = 540, value_parser = parse_pixels)]
+    height: usize,
+    /// Camera azimuth about the vertical, degrees (0: behind the cloud's front, +Z, looking
+    /// forward along it).
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true, value_parser = parse_yaw)]
+    yaw: f64,
+    /// Camera elevation above the horizon, degrees, in (−90, 90).
+    #[arg(long, default_value_t = 35.0, allow_negative_numbers = true, value_parser = parse_pitch)]
+    pitch: f64,
+    /// Vertical field of view, degrees, in (0, 180).
+    #[arg(long, default_value_t = 50.0, value_parser = parse_fov)]
+    fov: f64,
+    /// Drop the points higher than this (metres, Y up), e.g. a ceiling.
+    #[arg(long, value_name = "METRES", allow_negative_numbers = true, value_parser = parse_finite)]
+    cut_above: Option<f32>,
+    /// Side of each point's square, pixels.
+    #[arg(long, default_value_t = 2, value_parser = parse_pixels)]
+    point_size: usize,
+}
+
+fn parse_pixels(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(v) if (1..=8192).contains(&v) => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a whole number of pixels from 1 to 8192"
+        )),
+    }
+}
+
+fn parse_angle(s: &str, lo: f64, hi: f64) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v > lo && v < hi => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not an angle in degrees strictly between {lo} and {hi}"
+        )),
+    }
+}
+
+fn parse_yaw(s: &str) -> std::result::Result<f64, String> {
+    parse_angle(s, -360.0, 360.0)
+}
+
+fn parse_pitch(s: &str) -> std::result::Result<f64, String> {
+    parse_angle(s, -90.0, 90.0)
+}
+
+fn parse_fov(s: &str) -> std::result::Result<f64, String> {
+    parse_angle(s, 0.0, 180.0)
+}
+
+fn parse_finite(s: &str) -> std::result::Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(format!("`{s}` is not a finite number of metres")),
+    }
+}
+
+/// Where the camera is and what it sees.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// Picture size.
+    pub width: usize,
+    /// Picture size.
+    pub height: usize,
+    /// Azimuth, degrees.
+    pub yaw: f64,
+    /// Elevation, degrees.
+    pub pitch: f64,
+    /// Vertical field of view, degrees.
+    pub fov: f64,
+    /// Splat side, pixels.
+    pub point_size: usize,
+}
+
+/// Background grey of the picture.
+const BACKGROUND: f32 = 0.12;
+
+type V3 = [f64; 3];
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn unit(a: V3) -> V3 {
+    let n = dot(a, a).sqrt();
+    [a[0] / n, a[1] / n, a[2] / n]
+}
+
+/// The `q`-quantile of `values` (sorted in place; `values` is not empty).
+fn quantile(values: &mut [f64], q: f64) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[((values.len() - 1) as f64 * q).round() as usize]
+}
+
+/// The picture of `cloud` from `view` (RGB in `[0, 1]`; an empty cloud gives the background).
+pub fn render(cloud: &PointCloud, view: &View) -> Image {
+    let (w, h) = (view.width, view.height);
+    let mut img = Image::new(h, w, 3, vec![BACKGROUND; w * h * 3]);
+    if cloud.is_empty() {
+        return img;
+    }
+    let points: Vec<V3> = cloud.points.iter().map(|p| p.map(f64::from)).collect();
+    let centre: V3 = std::array::from_fn(|k| {
+        quantile(&mut points.iter().map(|p| p[k]).collect::<Vec<_>>(), 0.5)
+    });
+    let radius = quantile(
+        &mut points
+            .iter()
+            .map(|p| dot(sub(*p, centre), sub(*p, centre)).sqrt())
+            .collect::<Vec<_>>(),
+        0.9,
+    )
+    .max(1e-3);
+    let half_fov = (view.fov / 2.0).to_radians();
+    let distance = radius / half_fov.sin();
+    let (yaw, pitch) = (view.yaw.to_radians(), view.pitch.to_radians());
+    // Yaw 0, pitch 0: the camera on the −Z side of the centre, looking along +Z.
+    let back = [
+        -pitch.cos() * yaw.sin(),
+        pitch.sin(),
+        -pitch.cos() * yaw.cos(),
+    ];
+    let eye: V3 = std::array::from_fn(|k| centre[k] + distance * back[k]);
+    let forward = unit(sub(centre, eye));
+    // The file frame is right-handed (X left, Y up, Z front): right = forward × up.
+    let right = unit(cross(forward, [0.0, 1.0, 0.0]));
+    let up = cross(right, forward);
+    let focal = (h as f64 / 2.0) / half_fov.tan();
+    let mut zbuf = vec![f64::INFINITY; w * h];
+    let s = view.point_size as i64;
+    for (p, c) in points.iter().zip(&cloud.colours) {
+        let d = sub(*p, eye);
+        let z = dot(d, forward);
+        if z <= 1e-6 {
+            continue;
+        }
+        let u = w as f64 / 2.0 + focal * dot(d, right) / z;
+        let v = h as f64 / 2.0 - focal * dot(d, up) / z;
+        let (u0, v0) = (
+            (u - s as f64 / 2.0).round() as i64,
+            (v - s as f64 / 2.0).round() as i64,
+        );
+        for y in v0.max(0)..(v0 + s).min(h as i64) {
+            for x in u0.max(0)..(u0 + s).min(w as i64) {
+                let k = y as usize * w + x as usize;
+                if z < zbuf[k] {
+                    zbuf[k] = z;
+                    for ch in 0..3 {
+                        img.data[3 * k + ch] = c[ch] as f32 / 255.0;
+                    }
+                }
+            }
+        }
+    }
+    img
+}
+
+pub fn run(args: RenderArgs) -> Result<()> {
+    let mut cloud = read_ply(&args.input)?;
+    if let Some(top) = args.cut_above {
+        let (points, colours) = cloud
+            .points
+            .iter()
+            .zip(&cloud.colours)
+            .filter(|(p, _)| p[1] <= top)
+            .unzip();
+        cloud = PointCloud { points, colours };
+    }
+    let view = View {
+        width: args.width,
+        height: args.height,
+        yaw: args.yaw,
+        pitch: args.pitch,
+        fov: args.fov,
+        point_size: args.point_size,
+    };
+    write_rgb(&args.output, &render(&cloud, &view))?;
+    eprintln!(
+        "{}: {} points seen from yaw {}°, pitch {}° → {}",
+        args.input.display(),
+        cloud.len(),
+        args.yaw,
+        args.pitch,
+        args.output.display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const VIEW: View = View {
+        width: 64,
+        height: 48,
+        yaw: 0.0,
+        pitch: 0.0,
+        fov: 60.0,
+        point_size: 1,
+    };
+
+    fn colour_at(img: &Image, x: usize, y: usize) -> [f32; 3] {
+        std::array::from_fn(|c| img.get(y, x, c))
+    }
+
+    #[test]
+    fn nearer_points_hide_farther_ones_and_left_is_left() {
+        // Three points on the Z axis around the centre 0 and one to the left (+X).
+        let cloud = PointCloud {
+            points: vec![
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, -1.0],
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+            ],
+            colours: vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 255, 255]],
+        };
+        let img = render(&cloud, &VIEW);
+        // Yaw 0, pitch 0: the camera is on the −Z side looking along +Z, so the green point
+        // (Z = −1) is nearest and covers the centre pixel.
+        assert_eq!(colour_at(&img, 32, 24), [0.0, 1.0, 0.0]);
+        // +X is left in the file frame, so the white point is left of the centre, on its row.
+        let white: Vec<usize> = (0..64)
+            .filter(|&x| colour_at(&img, x, 24) == [1.0; 3])
+            .collect();
+        assert_eq!(white.len(), 1);
+        assert!(white[0] < 32, "{white:?}");
+        // From the other side (yaw 180) the red point is in front, and the white one is right.
+        let img = render(&cloud, &View { yaw: 180.0, ..VIEW });
+        assert_eq!(colour_at(&img, 32, 24), [1.0, 0.0, 0.0]);
+        assert!((33..64).any(|x| colour_at(&img, x, 24) == [1.0; 3]));
+    }
+
+    #[test]
+    fn looking_down_puts_the_front_at_the_top() {
+        // Pitch 80°: from above and slightly behind; the point at +Z (front) is seen higher
+        // in the picture than the one at −Z.
+        let cloud = PointCloud {
+            points: vec![[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]],
+            colours: vec![[255, 0, 0], [0, 255, 0]],
+        };
+        let img = render(
+            &cloud,
+            &View {
+                pitch: 80.0,
+                ..VIEW
+            },
+        );
+        let row = |rgb: [f32; 3]| {
+            (0..48)
+                .find(|&y| (0..64).any(|x| colour_at(&img, x, y) == rgb))
+                .unwrap()
+        };
+        assert!(row([1.0, 0.0, 0.0]) < row([0.0, 1.0, 0.0]));
+    }
+
+    #[test]
+    fn an_empty_cloud_is_the_background() {
+        let img = render(&PointCloud::default(), &VIEW);
+        assert!(img.data.iter().all(|&v| v == BACKGROUND));
+    }
+}
