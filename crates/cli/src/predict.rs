@@ -77,12 +77,12 @@ pub struct PredictArgs {
     #[arg(long)]
     ply: bool,
     /// Metres at the red end of the colour picture (the blue end is 0).
-    #[arg(long, default_value_t = MAX_DEPTH, value_parser = parse_max_depth)]
+    #[arg(long, default_value_t = MAX_DEPTH, allow_negative_numbers = true, value_parser = parse_max_depth)]
     max_depth: f32,
     /// Leave out the rows within this many degrees of each pole (depth 0 in the maps, no
     /// points): e.g. 23 for the ~13% of rows at each pole where Matterport3D has no depth, so
     /// the network's guesses there do not end up in the point cloud. Off by default.
-    #[arg(long, value_name = "DEGREES", value_parser = parse_pole_degrees)]
+    #[arg(long, value_name = "DEGREES", allow_negative_numbers = true, value_parser = parse_pole_degrees)]
     mask_poles: Option<f64>,
     /// Compute backend.
     #[arg(long, value_enum, default_value_t)]
@@ -399,9 +399,6 @@ fn forward(net: &DepthNet, input: NetInput, device: &Device) -> Result<Image> {
 
 pub fn run(args: PredictArgs) -> Result<()> {
     let files = expand_inputs(&args.inputs)?;
-    std::fs::create_dir_all(&args.output)
-        .with_context(|| format!("creating output folder {}", args.output.display()))?;
-    let device = args.backend.device()?;
     let ckpt = checkpoint_path(&args.checkpoint);
     if !ckpt.exists() {
         bail!(
@@ -410,6 +407,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
             ckpt.display()
         );
     }
+    let device = args.backend.device()?;
     let (config, net) = load_checkpoint(&ckpt, &device)?;
     eprintln!("{}: {}", ckpt.display(), net_summary(&config));
     let net_size = net.input_size();
@@ -427,6 +425,8 @@ pub fn run(args: PredictArgs) -> Result<()> {
         mask_poles: args.mask_poles,
         output: args.output.clone(),
     };
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("creating output folder {}", args.output.display()))?;
     let t = run_pipeline(&files, &plan, |input| forward(&net, input, &device))?;
     let per = |s: f64| s / t.images.max(1) as f64;
     eprintln!(
