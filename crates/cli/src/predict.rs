@@ -360,7 +360,7 @@ pub fn run_pipeline(
                 done += 1;
                 progress.inc(&job.file.display().to_string());
             }
-            progress.finish(&format!("{done} panoramas"));
+            progress.finish(&panoramas(done));
             Ok((done, secs))
         });
         let network = network_stage(load_rx, write_tx, &mut predict);
@@ -376,6 +376,15 @@ pub fn run_pipeline(
             wall: start.elapsed().as_secs_f64(),
         })
     })
+}
+
+/// "1 panorama", "3 panoramas".
+fn panoramas(n: usize) -> String {
+    if n == 1 {
+        "1 panorama".into()
+    } else {
+        format!("{n} panoramas")
+    }
 }
 
 /// The network's depth `[h, w]` (metres) for one input on `device`.
@@ -430,9 +439,9 @@ pub fn run(args: PredictArgs) -> Result<()> {
     let t = run_pipeline(&files, &plan, |input| forward(&net, input, &device))?;
     let per = |s: f64| s / t.images.max(1) as f64;
     eprintln!(
-        "wrote {} panoramas to {} in {:.1} s: {:.3} images/s at {}×{} (per image: loading {:.2} \
-         s, network {:.2} s, writing {:.2} s)",
-        t.images,
+        "wrote {} to {} in {:.1} s: {:.3} images/s at {}×{} (per image: loading {:.2} s, \
+         network {:.2} s, writing {:.2} s)",
+        panoramas(t.images),
         args.output.display(),
         t.wall,
         t.images as f64 / t.wall,

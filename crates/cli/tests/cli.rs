@@ -178,3 +178,53 @@ fn bad_option_values_are_refused_with_what_was_expected() {
     refused(&with(&["--cut-above", "nan"]), &["--cut-above", "finite"]);
     refused(&render, &["a.ply"]);
 }
+
+/// The float32 values of a C-order `.npy` file.
+fn npy_values(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00", "{}", path.display());
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
+    assert!(header.contains("'descr': '<f4'"), "{header}");
+    bytes[10 + len..]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect()
+}
+
+#[test]
+fn predict_with_the_reference_checkpoint_gives_the_reference_depth() {
+    // The pipeline (E2C on the loader thread, then the network) against the depth the
+    // unmodified reference computes (`../shared/fixtures/README.md`).
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures");
+    let case = fixtures.join("unifuse_mv2_cat_256");
+    if !case.join("model.pth").is_file() {
+        eprintln!(
+            "skipped: {} is not there (the shared fixtures are outside the repository)",
+            case.display()
+        );
+        return;
+    }
+    let dir = temp_dir("reference");
+    let run = pano(&[
+        "predict",
+        "--checkpoint",
+        s(&case.join("model.pth")),
+        s(&fixtures.join("input_256.png")),
+        "-o",
+        s(&dir),
+        "--format",
+        "npy",
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let ours = npy_values(&dir.join("input_256_depth.npy"));
+    let reference = npy_values(&case.join("pred.npy"));
+    assert_eq!(ours.len(), 256 * 512);
+    let worst = ours
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-3, "max difference {worst} m");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
