@@ -5,8 +5,12 @@
 //! the vertical and `--pitch` degrees above the horizon, far enough to see most points
 //! (the 90th percentile of their distance from the centre fits the vertical field of view).
 //! Each point is a square splat of `--point-size` pixels with a depth buffer: the nearest wins.
-//! `--cut-above` drops the points higher than a height (metres, Y up) first, e.g. a room's
-//! ceiling for a view from above.
+//!
+//! A panorama's cloud is seen from its camera at the origin, so from outside the near walls and
+//! the ceiling would hide the room. The points are culled like back faces: with the surface at
+//! a point facing the origin (its normal along the ray), a point is drawn only where the viewer
+//! is on the origin's side, `p · (eye − p) < 0`; this cuts the room open like a dollhouse.
+//! `--all-points` turns it off (for clouds not seen from the origin).
 
 use std::path::PathBuf;
 
@@ -39,9 +43,9 @@ pub struct RenderArgs {
     /// Vertical field of view, degrees, in (0, 180).
     #[arg(long, default_value_t = 50.0, value_parser = parse_fov)]
     fov: f64,
-    /// Drop the points higher than this (metres, Y up), e.g. a ceiling.
-    #[arg(long, value_name = "METRES", allow_negative_numbers = true, value_parser = parse_finite)]
-    cut_above: Option<f32>,
+    /// Draw every point (no culling of surfaces that face away from the viewer).
+    #[arg(long)]
+    all_points: bool,
     /// Side of each point's square, pixels.
     #[arg(long, default_value_t = 2, value_parser = parse_pixels)]
     point_size: usize,
@@ -77,13 +81,6 @@ fn parse_fov(s: &str) -> std::result::Result<f64, String> {
     parse_angle(s, 0.0, 180.0)
 }
 
-fn parse_finite(s: &str) -> std::result::Result<f32, String> {
-    match s.parse::<f32>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(format!("`{s}` is not a finite number of metres")),
-    }
-}
-
 /// Where the camera is and what it sees.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct View {
@@ -99,6 +96,8 @@ pub struct View {
     pub fov: f64,
     /// Splat side, pixels.
     pub point_size: usize,
+    /// Leave out the points whose surface faces away from the viewer (see the module docs).
+    pub cull: bool,
 }
 
 /// Background grey of the picture.
@@ -169,7 +168,8 @@ pub fn render(cloud: &PointCloud, view: &View) -> Image {
     for (p, c) in points.iter().zip(&cloud.colours) {
         let d = sub(*p, eye);
         let z = dot(d, forward);
-        if z <= 1e-6 {
+        // p · (eye − p) = −p · d.
+        if z <= 1e-6 || (view.cull && dot(*p, d) < 0.0) {
             continue;
         }
         let u = w as f64 / 2.0 + focal * dot(d, right) / z;
@@ -194,16 +194,7 @@ pub fn render(cloud: &PointCloud, view: &View) -> Image {
 }
 
 pub fn run(args: RenderArgs) -> Result<()> {
-    let mut cloud = read_ply(&args.input)?;
-    if let Some(top) = args.cut_above {
-        let (points, colours) = cloud
-            .points
-            .iter()
-            .zip(&cloud.colours)
-            .filter(|(p, _)| p[1] <= top)
-            .unzip();
-        cloud = PointCloud { points, colours };
-    }
+    let cloud = read_ply(&args.input)?;
     let view = View {
         width: args.width,
         height: args.height,
@@ -211,6 +202,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         pitch: args.pitch,
         fov: args.fov,
         point_size: args.point_size,
+        cull: !args.all_points,
     };
     write_rgb(&args.output, &render(&cloud, &view))?;
     eprintln!(
@@ -235,6 +227,7 @@ mod tests {
         pitch: 0.0,
         fov: 60.0,
         point_size: 1,
+        cull: false,
     };
 
     fn colour_at(img: &Image, x: usize, y: usize) -> [f32; 3] {
@@ -290,6 +283,19 @@ mod tests {
                 .unwrap()
         };
         assert!(row([1.0, 0.0, 0.0]) < row([0.0, 1.0, 0.0]));
+    }
+
+    #[test]
+    fn culling_opens_the_near_wall_and_keeps_the_far_one() {
+        // Two walls of a room around the origin: Z = −1 (near the viewer at −Z) and Z = +1.
+        let cloud = PointCloud {
+            points: vec![[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]],
+            colours: vec![[0, 255, 0], [255, 0, 0]],
+        };
+        let open = render(&cloud, &View { cull: true, ..VIEW });
+        assert_eq!(colour_at(&open, 32, 24), [1.0, 0.0, 0.0]);
+        let closed = render(&cloud, &VIEW);
+        assert_eq!(colour_at(&closed, 32, 24), [0.0, 1.0, 0.0]);
     }
 
     #[test]

@@ -99,8 +99,8 @@ fn predict_writes_every_format_and_a_masked_point_cloud_at_the_input_size() {
         "80",
         "--height",
         "60",
-        "--cut-above",
-        "0.5",
+        "--pitch",
+        "-20",
     ]);
     assert!(run.status.success(), "{}", stderr(&run));
     let img = image::open(&picture).unwrap();
@@ -175,7 +175,7 @@ fn bad_option_values_are_refused_with_what_was_expected() {
     );
     refused(&with(&["--fov", "0"]), &["--fov", "between 0 and 180"]);
     refused(&with(&["--width", "0"]), &["--width", "from 1 to 8192"]);
-    refused(&with(&["--cut-above", "nan"]), &["--cut-above", "finite"]);
+    refused(&with(&["--yaw", "400"]), &["--yaw", "between -360 and 360"]);
     refused(&render, &["a.ply"]);
 }
 

@@ -112,6 +112,7 @@ where
         .x_labels(8)
         .x_label_formatter(&|step| format!("{step:.0}"))
         .y_labels(6)
+        .y_label_formatter(&|v| tick_label(*v))
         .draw()
         .expect(drawn);
     for s in series {
@@ -143,6 +144,58 @@ where
         .expect(drawn);
 }
 
+/// Ticks 1, 2, 5 × 10^k inside `range` (positive).
+fn log_ticks(range: &Range<f64>) -> Vec<f64> {
+    let mut ticks = Vec::new();
+    let mut decade = 10f64.powf(range.start.log10().floor());
+    while decade <= range.end {
+        for m in [1.0, 2.0, 5.0] {
+            let v = m * decade;
+            if range.contains(&v) {
+                ticks.push(v);
+            }
+        }
+        decade *= 10.0;
+    }
+    ticks
+}
+
+/// A panel of `series` with a log value axis when the values span a decade or more (the
+/// points a log axis cannot show, ≤ 0, are left out), else a linear one.
+fn axes_and_panel(area: &Area<'_>, x: Range<f64>, y_desc: &str, series: &[Series<'_>]) {
+    let log = spans_decades(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
+    let series: Vec<Series<'_>> = series
+        .iter()
+        .map(|s| Series {
+            label: s.label,
+            points: usable(&s.points, log),
+            colour: s.colour,
+            marked: s.marked,
+        })
+        .collect();
+    let values = || series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+    let range = value_range(values(), log);
+    if log {
+        let ticks = log_ticks(&range);
+        panel(
+            area,
+            x,
+            range.log_scale().with_key_points(ticks),
+            y_desc,
+            &series,
+        );
+    } else {
+        let y: RangedCoordf64 = range.into();
+        panel(area, x, y, y_desc, &series);
+    }
+}
+
+/// A tick value with at most three decimals and no trailing zeros.
+fn tick_label(v: f64) -> String {
+    let s = format!("{v:.3}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
 /// The training figure, `width × height` pixels, RGB in `[0, 1]`. The loss panel has a log axis
 /// when the losses span a decade or more.
 pub fn training_figure(
@@ -167,43 +220,28 @@ pub fn training_figure(
             .map(|p| p.0)
             .fold(1.0f64, f64::max);
         let x = 0.0..x_max;
-        let log = spans_decades(curves.step_loss.iter().map(|p| p.1));
         let loss = [
             Series {
                 label: "each step",
-                points: usable(curves.step_loss, log),
+                points: curves.step_loss.to_vec(),
                 colour: RGBColor(240, 150, 130),
                 marked: false,
             },
             Series {
                 label: "epoch mean",
-                points: usable(curves.epoch_loss, log),
+                points: curves.epoch_loss.to_vec(),
                 colour: RGBColor(190, 30, 20),
                 marked: true,
             },
         ];
-        let values = || loss.iter().flat_map(|s| s.points.iter().map(|p| p.1));
-        let y_desc = "training loss (BerHu)";
-        if log {
-            panel(
-                &top,
-                x.clone(),
-                value_range(values(), true).log_scale(),
-                y_desc,
-                &loss,
-            );
-        } else {
-            let y: RangedCoordf64 = value_range(values(), false).into();
-            panel(&top, x.clone(), y, y_desc, &loss);
-        }
+        axes_and_panel(&top, x.clone(), "training loss (BerHu)", &loss);
         let abs_rel = [Series {
             label: "validation AbsRel (at step 0: before training)",
-            points: usable(curves.abs_rel, false),
+            points: curves.abs_rel.to_vec(),
             colour: RGBColor(30, 80, 200),
             marked: true,
         }];
-        let y: RangedCoordf64 = value_range(abs_rel[0].points.iter().map(|p| p.1), false).into();
-        panel(&bottom, x, y, "validation AbsRel", &abs_rel);
+        axes_and_panel(&bottom, x, "validation AbsRel", &abs_rel);
         root.present().expect("drawing into a memory buffer");
     }
     Image::new(
@@ -230,6 +268,14 @@ mod tests {
         (0..img.height)
             .filter(|&y| (0..img.width).any(|x| is(img, x, y, rgb)))
             .collect()
+    }
+
+    #[test]
+    fn log_ticks_are_1_2_5_and_labels_are_short() {
+        assert_eq!(log_ticks(&(0.25..9.0)), [0.5, 1.0, 2.0, 5.0]);
+        assert_eq!(log_ticks(&(0.04..0.3)), [0.05, 0.1, 0.2]);
+        let labels: Vec<String> = [0.5, 1.0, 0.05, 20.0, 0.125].map(tick_label).to_vec();
+        assert_eq!(labels, ["0.5", "1", "0.05", "20", "0.125"]);
     }
 
     #[test]
