@@ -9,7 +9,6 @@
 //! cut into cube faces while the network runs on the current one, and the outputs of the
 //! previous one are written meanwhile; the model is loaded once.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::time::Instant;
@@ -23,6 +22,7 @@ use pano_data::{IMAGENET_MEAN, IMAGENET_STD, colorize};
 use pano_geometry::{Erp, Image, Interp, SampleMap};
 use pano_model::weights::load_checkpoint;
 use pano_model::{DepthNet, MAX_DEPTH};
+use pano_train::checkpoint::write_atomic;
 use pano_train::config::net_summary;
 use pano_train::ply::{PointCloud, write_ply};
 use pano_train::progress::Progress;
@@ -157,9 +157,20 @@ fn write_npy(path: &Path, depth: &Image) -> Result<()> {
     for v in &depth.data {
         bytes.extend_from_slice(&v.to_le_bytes());
     }
-    std::fs::File::create(path)
-        .and_then(|mut f| f.write_all(&bytes))
-        .with_context(|| format!("writing {}", path.display()))
+    Ok(write_atomic(path, &bytes)?)
+}
+
+/// Write `path` by `write` to a temporary name beside it (same extension, so the format is
+/// kept), then rename: an interrupted run never leaves a truncated file under the real name.
+fn write_then_rename(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
+    let tmp = match name.rsplit_once('.') {
+        Some((stem, ext)) => path.with_file_name(format!(".{stem}.tmp.{ext}")),
+        None => path.with_file_name(format!(".{name}.tmp")),
+    };
+    write(&tmp)?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
 }
 
 /// HWC RGB in `[0, 1]` → ImageNet-normalised CHW values.
@@ -269,17 +280,18 @@ fn write_outputs(plan: &Plan, job: &Job, depth: Image) -> Result<()> {
     for format in &plan.formats {
         match format {
             Format::Npy => write_npy(&dir.join(format!("{stem}_depth.npy")), &depth)?,
-            Format::Png16 => write_depth(
-                &dir.join(format!("{stem}_depth_mm.png")),
-                &depth,
-                DepthFormat::U16Png {
+            Format::Png16 => {
+                let mm = DepthFormat::U16Png {
                     per_metre: MM_PER_METRE,
-                },
-            )?,
+                };
+                write_then_rename(&dir.join(format!("{stem}_depth_mm.png")), |tmp| {
+                    Ok(write_depth(tmp, &depth, mm)?)
+                })?
+            }
             // One fixed range for every picture, so colours compare; stated in the name.
-            Format::Colour => write_rgb(
+            Format::Colour => write_then_rename(
                 &dir.join(format!("{stem}_depth_0-{}m.png", plan.max_depth)),
-                &colorize(&depth, 0.0, plan.max_depth),
+                |tmp| Ok(write_rgb(tmp, &colorize(&depth, 0.0, plan.max_depth))?),
             )?,
             Format::Ply => write_ply(
                 &dir.join(format!("{stem}.ply")),
