@@ -137,6 +137,19 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
             files.push(input.clone());
         }
     }
+    // Outputs are named by the file stem: two inputs with one stem would overwrite each other.
+    let mut seen = std::collections::HashMap::new();
+    for file in &files {
+        if let Some(other) = seen.insert(file.file_stem(), file) {
+            bail!(
+                "{} and {} would both write their outputs as {}_*: rename one, or predict them \
+                 into different folders",
+                other.display(),
+                file.display(),
+                file.file_stem().unwrap_or_default().to_string_lossy()
+            );
+        }
+    }
     Ok(files)
 }
 
@@ -476,6 +489,26 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("pano-predict-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir
+    }
+
+    #[test]
+    fn inputs_with_one_stem_are_refused() {
+        let dir = temp_dir("stems");
+        for name in ["a/room.png", "b/room.jpg", "b/hall.png"] {
+            let path = dir.join(name);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, b"").unwrap();
+        }
+        let err = expand_inputs(&[dir.join("a"), dir.join("b")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("room.png and ") && err.contains("room.jpg would both"),
+            "{err}"
+        );
+        let files = expand_inputs(&[dir.join("b")]).unwrap();
+        assert_eq!(files, [dir.join("b/hall.png"), dir.join("b/room.jpg")]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
