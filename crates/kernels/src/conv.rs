@@ -509,3 +509,49 @@ pub fn backward_bias(g: &ConvShape, dy: &[f32]) -> Vec<f32> {
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_3x3_convolution_by_hand() {
+        // x = [[1, 2, 3], [4, 5, 6]] (one channel), w = all ones 3×3, padding 1, bias 0.5:
+        // every output is the sum of its 3×3 neighbourhood (zeros outside), plus 0.5.
+        let g = ConvShape {
+            batch: 1,
+            channels_in: 1,
+            input: [2, 3],
+            channels_out: 1,
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1, 1],
+            dilation: [1, 1],
+            out: [2, 3],
+        };
+        let x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let mut y = [0.0; 6];
+        forward(&g, &x, &[1.0; 9], Some(&[0.5]), &mut y);
+        assert_eq!(y, [12.5, 21.5, 16.5, 12.5, 21.5, 16.5]);
+        // stride 2: output (1, 2) samples the centres (0, 0) and (0, 2)
+        let g2 = ConvShape {
+            stride: [2, 2],
+            out: [1, 2],
+            ..g
+        };
+        let mut y2 = [0.0; 2];
+        forward(&g2, &x, &[1.0; 9], None, &mut y2);
+        assert_eq!(y2, [12.0, 16.0]);
+        // the weight gradient of a 1×1 output-gradient at (0, 0) is the padded 3×3 patch there
+        let mut dy = [0.0; 6];
+        dy[0] = 1.0;
+        assert_eq!(
+            backward_weight(&g, &x, &dy),
+            [0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 0.0, 4.0, 5.0]
+        );
+        let mut dx = [0.0; 6];
+        backward_input(&g, &[1.0; 9], &dy, &mut dx);
+        assert_eq!(dx, [1.0, 1.0, 0.0, 1.0, 1.0, 0.0]);
+        assert_eq!(backward_bias(&g, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), [21.0]);
+    }
+}

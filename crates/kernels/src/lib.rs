@@ -16,6 +16,7 @@ use burn::backend::{Dispatch, DispatchDevice};
 use burn::nn::conv::Conv2d;
 use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
+use burn::tensor::DType;
 use burn::tensor::ops::ConvOptions;
 
 pub use conv::ConvShape;
@@ -61,7 +62,8 @@ pub fn resample(
     weight: Tensor<4>,
     dst: [usize; 2],
 ) -> Tensor<4> {
-    if runs_kernels(&x.device()) && index.dtype() == burn::tensor::DType::I64 {
+    let int = index.dtype();
+    if runs_kernels(&x.device()) && matches!(int, DType::I32 | DType::I64) {
         return Tensor::from_dispatch(<Dispatch as PanoOps>::pano_resample(
             x.into_dispatch(),
             index.into_dispatch(),

@@ -156,21 +156,40 @@ fn norm_forward(
     tensor(y, x.shape())
 }
 
-/// The resampling map's index and weights as host slices' owners.
+/// Run `f` on the resampling index as a slice of its integer type (int32 or int64).
+fn with_index<R>(index: &FlexTensor, f: impl FnOnce(IndexSlice<'_>) -> R) -> R {
+    let index = index.to_contiguous();
+    match index.dtype() {
+        DType::I32 => f(IndexSlice::I32(
+            index.as_slice::<i32>().expect("contiguous"),
+        )),
+        DType::I64 => f(IndexSlice::I64(
+            index.as_slice::<i64>().expect("contiguous"),
+        )),
+        other => panic!("a resampling index of int32 or int64, not {other:?}"),
+    }
+}
+
+/// A resampling index in either integer width.
+enum IndexSlice<'a> {
+    I32(&'a [i32]),
+    I64(&'a [i64]),
+}
+
 fn resample_forward(
     x: &FlexTensor,
     index: &FlexTensor,
     weight: &FlexTensor,
     dst: [usize; 2],
 ) -> FlexTensor {
-    let (x, index, weight) = (values(x), index.to_contiguous(), values(weight));
+    let (x, weight) = (values(x), values(weight));
     let [b, c, h, w] = x.shape().dims();
     let taps = weight.shape().num_elements() / (dst[0] * dst[1]);
-    let index = index.as_slice::<i64>().expect("a contiguous int64 index");
-    tensor(
-        resample::forward(slice(&x), h * w, index, slice(&weight), taps),
-        [b, c, dst[0], dst[1]],
-    )
+    let y = with_index(index, |index| match index {
+        IndexSlice::I32(i) => resample::forward(slice(&x), h * w, i, slice(&weight), taps),
+        IndexSlice::I64(i) => resample::forward(slice(&x), h * w, i, slice(&weight), taps),
+    });
+    tensor(y, [b, c, dst[0], dst[1]])
 }
 
 /// Whether the BatchNorm kernels cover these inputs (float32, rank ≥ 2).
@@ -384,8 +403,10 @@ impl Backward<Flex, 1> for ResampleBackward {
         let [Some(node)] = ops.parents else { return };
         let (index, weight, [b, c, h, w]) = ops.state;
         let taps = weight.shape().num_elements() / (dy.shape().num_elements() / (b * c));
-        let index = index.as_slice::<i64>().expect("a contiguous int64 index");
-        let dx = resample::backward(slice(&dy), h * w, index, slice(&weight), taps);
+        let dx = with_index(&index, |index| match index {
+            IndexSlice::I32(i) => resample::backward(slice(&dy), h * w, i, slice(&weight), taps),
+            IndexSlice::I64(i) => resample::backward(slice(&dy), h * w, i, slice(&weight), taps),
+        });
         grads.register::<Flex>(node.id, tensor(dx, [b, c, h, w]));
     }
 }
@@ -499,5 +520,22 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
             }
             OpsKind::UnTracked(prep) => prep.finish(elu_forward(x.primitive())),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn float32_convolutions_with_one_group_take_the_kernel_path() {
+        let x = tensor(vec![0.0; 2 * 3 * 5 * 6], [2, 3, 5, 6]);
+        let w = tensor(vec![0.0; 4 * 3 * 3 * 3], [4, 3, 3, 3]);
+        let options = ConvOptions::new_with_padding([2, 1], [(1, 0), (1, 1)], [1, 1], 1);
+        let g = conv_shape(&x, &w, &options).expect("the kernel covers it");
+        // (5 + 1 + 0 − 3) / 2 + 1 = 2 rows, (6 + 2 − 3) + 1 = 6 columns
+        assert_eq!((g.out, g.padding), ([2, 6], [1, 1]));
+        let grouped = ConvOptions::new([1, 1], [1, 1], [1, 1], 3);
+        assert!(conv_shape(&x, &tensor(vec![0.0; 4 * 9], [3, 1, 3, 3]), &grouped).is_none());
     }
 }

@@ -5,9 +5,21 @@
 
 use rayon::prelude::*;
 
-/// `y[plane][p] = Σₜ weight[p·taps + t] · x[plane][index[p·taps + t]]` for `planes` planes of
+/// An index of the map as a position (maps are built by the geometry crate, never negative).
+#[inline(always)]
+fn at<I: Into<i64>>(i: I) -> usize {
+    i.into() as usize
+}
+
+/// `y[plane][p] = Σₜ weight[p·taps + t] · x[plane][index[p·taps + t]]` for the planes of
 /// `src` input and `index.len() / taps` output pixels.
-pub fn forward(x: &[f32], src: usize, index: &[i64], weight: &[f32], taps: usize) -> Vec<f32> {
+pub fn forward<I: Copy + Into<i64> + Sync>(
+    x: &[f32],
+    src: usize,
+    index: &[I],
+    weight: &[f32],
+    taps: usize,
+) -> Vec<f32> {
     let dst = index.len() / taps;
     let planes = x.len() / src;
     let mut y = vec![0.0; planes * dst];
@@ -19,14 +31,20 @@ pub fn forward(x: &[f32], src: usize, index: &[i64], weight: &[f32], taps: usize
                 .zip(index.chunks_exact(taps))
                 .zip(weight.chunks_exact(taps))
             {
-                *y = idx.iter().zip(w).map(|(&i, &w)| w * x[i as usize]).sum();
+                *y = idx.iter().zip(w).map(|(&i, &w)| w * x[at(i)]).sum();
             }
         });
     y
 }
 
 /// The input gradient of [`forward`]: `dx[plane][index[p·taps + t]] += weight[…] · dy[plane][p]`.
-pub fn backward(dy: &[f32], src: usize, index: &[i64], weight: &[f32], taps: usize) -> Vec<f32> {
+pub fn backward<I: Copy + Into<i64> + Sync>(
+    dy: &[f32],
+    src: usize,
+    index: &[I],
+    weight: &[f32],
+    taps: usize,
+) -> Vec<f32> {
     let dst = index.len() / taps;
     let planes = dy.len() / dst;
     let mut dx = vec![0.0; planes * src];
@@ -39,7 +57,7 @@ pub fn backward(dy: &[f32], src: usize, index: &[i64], weight: &[f32], taps: usi
                 .zip(weight.chunks_exact(taps))
             {
                 for (&i, &w) in idx.iter().zip(w) {
-                    dx[i as usize] += w * g;
+                    dx[at(i)] += w * g;
                 }
             }
         });

@@ -273,6 +273,12 @@ fn resample_matches_the_gather_with_its_gradient() {
         .collect();
     let weight: Vec<f32> = (0..n * taps).map(|k| 0.1 + (k % 7) as f32 * 0.13).collect();
     let index = Tensor::<1, Int>::from_data(TensorData::new(index, [n * taps]), &device);
+    // flex's default integer type: the kernel path takes it
+    assert_eq!(
+        index.dtype(),
+        burn::tensor::DType::I32,
+        "flex stores the index as int32"
+    );
     let weight = Tensor::<4>::from_data(TensorData::new(weight, [1, n, taps, 1]), &device);
     let x = Tensor::<4>::random(
         [2, 3, src[0], src[1]],
