@@ -536,6 +536,6 @@ mod tests {
         // (5 + 1 + 0 − 3) / 2 + 1 = 2 rows, (6 + 2 − 3) + 1 = 6 columns
         assert_eq!((g.out, g.padding), ([2, 6], [1, 1]));
         let grouped = ConvOptions::new([1, 1], [1, 1], [1, 1], 3);
-        assert!(conv_shape(&x, &tensor(vec![0.0; 4 * 9], [3, 1, 3, 3]), &grouped).is_none());
+        assert!(conv_shape(&x, &tensor(vec![0.0; 3 * 9], [3, 1, 3, 3]), &grouped).is_none());
     }
 }
