@@ -11,7 +11,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use crate::gemm::{Mat, MatMut, matmul};
+use crate::gemm::{Mat, MatMut, matmul, split_columns};
 
 /// Floats of one im2col tile (1 MiB), so a tile and the weights' packed panel share L2.
 const TILE_FLOATS: usize = 1 << 18;
@@ -273,48 +273,31 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
     }
     let tiles = g.tiles();
     let ow = g.out[1];
-    // Each (image, tile) piece owns the tile's segment of every output-channel row.
-    let mut pieces: Vec<(usize, Range<usize>, Vec<&mut [f32]>)> = Vec::new();
-    for (n, yn) in y.chunks_exact_mut(o * p).enumerate() {
-        let mut segments: Vec<Vec<&mut [f32]>> =
-            tiles.iter().map(|_| Vec::with_capacity(o)).collect();
-        for row in yn.chunks_exact_mut(p) {
-            let mut rest = row;
-            for (t, tile) in tiles.iter().enumerate() {
-                let (seg, tail) = rest.split_at_mut(tile.len() * ow);
-                segments[t].push(seg);
-                rest = tail;
-            }
-        }
-        pieces.extend(
+    let columns: Vec<Range<usize>> = tiles.iter().map(|t| t.start * ow..t.end * ow).collect();
+    // Each (image, tile) piece owns the tile's columns of the image's `[channels_out, pixels]`.
+    let pieces: Vec<_> = y
+        .chunks_exact_mut(o * p)
+        .enumerate()
+        .flat_map(|(n, yn)| {
+            let blocks = split_columns(yn, o, p, &columns);
             tiles
                 .iter()
                 .cloned()
-                .zip(segments)
-                .map(|(tile, segs)| (n, tile, segs)),
-        );
-    }
+                .zip(blocks)
+                .map(move |(tile, block)| (n, tile, block))
+        })
+        .collect();
     let threaded = !enough_pieces(pieces.len());
-    pieces.into_par_iter().for_each(|(n, tile, mut segments)| {
+    let image = g.channels_in * g.pixels_in();
+    pieces.into_par_iter().for_each(|(n, tile, mut out)| {
         let width = tile.len() * ow;
-        with_scratch(k * width + o * width, |buf| {
-            let (col, out) = buf.split_at_mut(k * width);
-            im2col(
-                g,
-                &x[n * g.channels_in * g.pixels_in()..][..g.channels_in * g.pixels_in()],
-                tile,
-                col,
-            );
-            fill_bias(out, width, 0..o);
-            matmul(
-                MatMut {
-                    data: out,
-                    rows: o,
-                    cols: width,
-                    row_stride: width,
-                    col_stride: 1,
-                },
-                true,
+        if let Some(b) = bias {
+            (0..o).for_each(|oc| out.row(oc).fill(b[oc]));
+        }
+        with_scratch(k * width, |col| {
+            im2col(g, &x[n * image..][..image], tile, col);
+            out.matmul(
+                bias.is_some(),
                 weights,
                 Mat {
                     data: col,
@@ -325,9 +308,6 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
                 },
                 threaded,
             );
-            for (seg, row) in segments.iter_mut().zip(out.chunks_exact(width)) {
-                seg.copy_from_slice(row);
-            }
         });
     });
 }

@@ -3,6 +3,9 @@
 
 #![allow(unsafe_code)]
 
+use std::marker::PhantomData;
+use std::ops::Range;
+
 use gemm::Parallelism;
 
 /// A read-only strided matrix view: element `(i, j)` is `data[i·row_stride + j·col_stride]`.
@@ -123,6 +126,122 @@ pub(crate) fn matmul(
     }
 }
 
+/// A block of columns of a row-major matrix, written by one thread while other threads write
+/// the other blocks of the same matrix (see [`split_columns`]).
+#[derive(Debug)]
+pub(crate) struct ColumnBlock<'a> {
+    /// The block's first element, `(0, columns.start)` of the matrix.
+    ptr: *mut f32,
+    rows: usize,
+    cols: usize,
+    row_stride: usize,
+    _borrow: PhantomData<&'a mut [f32]>,
+}
+
+// SAFETY: a block is an exclusive borrow of elements no other block holds (`split_columns`), so
+// it may move to another thread like the `&mut [f32]` it stands for.
+unsafe impl Send for ColumnBlock<'_> {}
+
+/// Split the row-major `rows × width` matrix `data` into the column blocks `blocks`, which
+/// must be sorted, disjoint and inside `0..width`.
+pub(crate) fn split_columns<'a>(
+    data: &'a mut [f32],
+    rows: usize,
+    width: usize,
+    blocks: &[Range<usize>],
+) -> Vec<ColumnBlock<'a>> {
+    assert!(
+        data.len() >= rows * width,
+        "a {rows}×{width} matrix in {} values",
+        data.len()
+    );
+    let mut end = 0;
+    for b in blocks {
+        assert!(
+            b.start >= end && b.start <= b.end && b.end <= width,
+            "column blocks overlap or leave the matrix"
+        );
+        end = b.end;
+    }
+    let base = data.as_mut_ptr();
+    blocks
+        .iter()
+        .map(|b| ColumnBlock {
+            // SAFETY: `b.start ≤ width ≤ data.len()` (checked above), so the offset stays
+            // inside the allocation (or one past its end for an empty block).
+            ptr: unsafe { base.add(b.start.min(data.len())) },
+            rows,
+            cols: b.len(),
+            row_stride: width,
+            _borrow: PhantomData,
+        })
+        .collect()
+}
+
+impl ColumnBlock<'_> {
+    /// Row `r` of the block.
+    pub(crate) fn row(&mut self, r: usize) -> &mut [f32] {
+        assert!(r < self.rows, "row {r} of {}", self.rows);
+        // SAFETY: the row's `cols` elements lie inside the matrix (`split_columns` checked the
+        // block against its width and the matrix against the slice) and belong to this block
+        // alone; `&mut self` keeps the returned slice unique.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(r * self.row_stride), self.cols) }
+    }
+
+    /// `block ← lhs · rhs`, or `block ← block + lhs · rhs` with `accumulate`, as [`matmul`].
+    pub(crate) fn matmul(&mut self, accumulate: bool, lhs: Mat<'_>, rhs: Mat<'_>, threaded: bool) {
+        let (m, n, k) = (self.rows, self.cols, lhs.cols);
+        assert!(
+            lhs.rows == m && rhs.rows == k && rhs.cols == n,
+            "block product dimensions"
+        );
+        assert!(
+            fits(lhs.data.len(), m, k, lhs.row_stride, lhs.col_stride),
+            "lhs view out of bounds"
+        );
+        assert!(
+            fits(rhs.data.len(), k, n, rhs.row_stride, rhs.col_stride),
+            "rhs view out of bounds"
+        );
+        if m == 0 || n == 0 || k == 0 {
+            if !accumulate {
+                (0..m).for_each(|r| self.row(r).fill(0.0));
+            }
+            return;
+        }
+        let parallelism = if threaded {
+            Parallelism::Rayon(0)
+        } else {
+            Parallelism::None
+        };
+        // SAFETY: as in `matmul`: the block's elements are its own (`split_columns`), rows of
+        // `cols < row_stride` elements never alias, and the inputs fit their slices.
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                self.ptr,
+                1,
+                self.row_stride as isize,
+                accumulate,
+                lhs.data.as_ptr(),
+                lhs.col_stride as isize,
+                lhs.row_stride as isize,
+                rhs.data.as_ptr(),
+                rhs.col_stride as isize,
+                rhs.row_stride as isize,
+                1.0,
+                1.0,
+                false,
+                false,
+                false,
+                parallelism,
+            );
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,6 +286,41 @@ mod tests {
         };
         matmul(dst, true, lhs, rhs, true);
         assert_eq!(d, [5.0, 11.0, 6.0, 12.0]);
+    }
+
+    #[test]
+    fn column_blocks_write_their_own_columns() {
+        // [[1, 2], [3, 4]] · [[1, 0, 2], [0, 1, 1]] = [[1, 2, 4], [3, 4, 10]], in blocks 0..1, 1..3
+        let a = [1.0, 2.0, 3.0, 4.0];
+        let b = [1.0, 0.0, 2.0, 0.0, 1.0, 1.0];
+        let mut c = [0.0; 6];
+        let mut blocks = split_columns(&mut c, 2, 3, &[0..1, 1..3]);
+        let lhs = Mat {
+            data: &a,
+            rows: 2,
+            cols: 2,
+            row_stride: 2,
+            col_stride: 1,
+        };
+        for (blk, cols) in blocks.iter_mut().zip([0..1usize, 1..3]) {
+            let rhs = Mat {
+                data: &b[cols.start..],
+                rows: 2,
+                cols: cols.len(),
+                row_stride: 3,
+                col_stride: 1,
+            };
+            blk.row(1).fill(100.0);
+            blk.matmul(true, lhs, rhs, false);
+        }
+        assert_eq!(c, [1.0, 2.0, 4.0, 103.0, 104.0, 110.0]);
+    }
+
+    #[test]
+    #[should_panic(expected = "overlap")]
+    fn overlapping_column_blocks_are_refused() {
+        let mut c = [0.0; 6];
+        split_columns(&mut c, 2, 3, &[0..2, 1..3]);
     }
 
     #[test]
