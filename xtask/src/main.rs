@@ -4,7 +4,7 @@
 //! ```text
 //! cargo xtask train [--features F] [ARGS...]   = cargo run --release -p pano [--features F] -- train ARGS
 //! cargo xtask eval  [--features F] [ARGS...]   = cargo run --release -p pano [--features F] -- eval ARGS
-//! cargo xtask bench geometry|model|data|train|backends
+//! cargo xtask bench geometry|model|data|prepare|train|backends
 //! cargo xtask ci                               fmt --check, clippy -D warnings, the test suite
 //! ```
 
@@ -15,7 +15,7 @@ use anyhow::{Context, Result, bail};
 const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci> [--features F] [ARGS...]
   train   train a model (all ARGS go to `pano train`, see `cargo xtask train --help`)
   eval    evaluate a checkpoint (ARGS go to `pano eval`)
-  bench   geometry | model | data | train | backends (backends also builds the ndarray backend)
+  bench   geometry | model | data | prepare | train | backends (backends also builds ndarray)
   ci      cargo fmt --check, cargo clippy -D warnings, and the README's test command
   --features F   extra Cargo features of the pano binary, e.g. wgpu or ndarray";
 
@@ -60,8 +60,12 @@ fn main() -> Result<()> {
         }
         "bench" => {
             let name = match rest.as_slice() {
-                [name @ ("geometry" | "model" | "data" | "train" | "backends")] => *name,
-                _ => bail!("bench takes one of geometry, model, data, train, backends\n{HELP}"),
+                [name @ ("geometry" | "model" | "data" | "prepare" | "train" | "backends")] => {
+                    *name
+                }
+                _ => bail!(
+                    "bench takes one of geometry, model, data, prepare, train, backends\n{HELP}"
+                ),
             };
             let mut cmd = vec!["bench", "-p", "pano-tests", "--bench", name];
             if name == "backends" && features.is_none() {

@@ -1,8 +1,11 @@
-//! `pano data check` (what is wrong with a dataset copy) and `pano data preview` (pictures of
-//! what the loader produces: RGB, network input, colour depth, cube strip).
+//! `pano data check` (what is wrong with a dataset copy), `pano data preview` (pictures of
+//! what the loader produces: RGB, network input, colour depth, cube strip), `pano data
+//! synthesize` (stand-in copies) and `pano data prepare` (the official downloads turned into
+//! the files the reference's split lists name).
 
 use std::io::Write;
 use std::path::PathBuf;
+use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
@@ -15,6 +18,7 @@ use pano_data::{
     SplitSel, SyntheticSplits, open,
 };
 use pano_geometry::Image;
+use pano_train::progress::Progress;
 
 /// Arguments of `pano data`.
 #[derive(Args, Debug)]
@@ -34,6 +38,98 @@ enum DataCommand {
     /// Write rendered rooms in a dataset's file formats and layout, one per line of a split
     /// list: a stand-in copy for trying `data check`, training and evaluation without the data.
     Synthesize(SynthesizeArgs),
+    /// Make the files the reference's split lists name from an official download: the
+    /// Matterport3D panoramas (stitched from skybox faces and depth views) or the Stanford2D3D
+    /// RGB with filled poles. No MATLAB or Python needed.
+    Prepare(PrepareArgs),
+}
+
+/// Arguments of `pano data prepare`.
+#[derive(Args, Debug)]
+struct PrepareArgs {
+    #[command(subcommand)]
+    dataset: PrepareDataset,
+}
+
+#[derive(Subcommand, Debug)]
+enum PrepareDataset {
+    /// Stitch `<scan>/pano_skybox_color/<uuid>.jpg` (skybox faces → ERP) and
+    /// `<scan>/pano_depth/<uuid>.png` (18 undistorted depth views → ERP, uint16 m × 4000) for
+    /// every panorama, as the reference's `stitch.m` does.
+    #[command(name = "matterport3d")]
+    Matterport3d(MatterportArgs),
+    /// Fill the black poles of the RGB into `<area>/rgb_/` (the authors'
+    /// `preprocess_s2d3d.py`, Telea inpainting) and put the depth beside it in `<area>/depth/`.
+    #[command(name = "stanford2d3d")]
+    Stanford2d3d(StanfordArgs),
+}
+
+/// Options of every `pano data prepare`.
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Panoramas prepared at once; each holds one panorama's inputs in memory (about 150 MB
+    /// for Matterport3D). Default: the number of CPUs.
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Leave panoramas whose outputs all exist alone (to continue an interrupted run).
+    #[arg(long)]
+    skip_existing: bool,
+    /// Report bad panoramas (missing or unreadable files, bad poses, a `.conf` out of order)
+    /// at the end and go on, instead of stopping at the first.
+    #[arg(long)]
+    skip_bad: bool,
+}
+
+impl RunArgs {
+    fn options(&self) -> pano_data::prepare::RunOptions {
+        let default = pano_data::prepare::RunOptions::default();
+        pano_data::prepare::RunOptions {
+            workers: self.workers.unwrap_or(default.workers).max(1),
+            skip_existing: self.skip_existing,
+            skip_bad: self.skip_bad,
+        }
+    }
+}
+
+/// Arguments of `pano data prepare matterport3d`.
+#[derive(Args, Debug)]
+struct MatterportArgs {
+    /// The download: a folder of scans (`<scan>/<folder>.zip` as download_mp.py saves them,
+    /// or unpacked as `<scan>/<folder>/` or `<scan>/<scan>/<folder>/`; a `v1/scans` inside is
+    /// found).
+    #[arg(long)]
+    raw: PathBuf,
+    /// Output root (`--data-path` of training).
+    #[arg(long)]
+    out: PathBuf,
+    /// Only these scans (comma-separated), e.g. the 90 of the reference's split lists.
+    #[arg(long, value_delimiter = ',')]
+    scans: Option<Vec<String>>,
+    /// Output width (height is half); the reference's is 2048.
+    #[arg(long, default_value_t = 2048)]
+    width: usize,
+    /// JPEG quality of the RGB (MATLAB's default, 75, as in the reference).
+    #[arg(long, default_value_t = 75, value_parser = clap::value_parser!(u8).range(1..=100))]
+    jpeg_quality: u8,
+    /// Convert z-depth to the exact Euclidean distance instead of the reference's
+    /// approximation (up to 3.6 % short at the view edges). Off by default, for parity.
+    #[arg(long)]
+    exact_depth: bool,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// Arguments of `pano data prepare stanford2d3d`.
+#[derive(Args, Debug)]
+struct StanfordArgs {
+    /// The download: `area_N/pano/rgb/*_rgb.png` (official) or `area_N/rgb/*_rgb.png`.
+    #[arg(long)]
+    raw: PathBuf,
+    /// Output root, getting `area_N/rgb_/` and `area_N/depth/` (default: in place, `--raw`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 /// Arguments of `pano data synthesize`.
@@ -107,6 +203,7 @@ pub fn run(args: DataArgs) -> Result<()> {
     match args.command {
         DataCommand::Check(a) => check(a),
         DataCommand::Preview(a) => preview(a),
+        DataCommand::Prepare(a) => prepare(a),
         DataCommand::Synthesize(a) => {
             ensure!(
                 a.height >= 2 && a.height.is_multiple_of(2),
@@ -129,6 +226,62 @@ pub fn run(args: DataArgs) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn prepare(args: PrepareArgs) -> Result<()> {
+    use pano_data::prepare::{Done, Outcome, matterport3d, stanford2d3d};
+    let (label, summary) = match args.dataset {
+        PrepareDataset::Matterport3d(a) => {
+            let options = matterport3d::Options {
+                width: a.width,
+                jpeg_quality: a.jpeg_quality,
+                exact_depth: a.exact_depth,
+            };
+            let run = a.run.options();
+            let plan =
+                matterport3d::plan(&a.raw, a.scans.as_deref(), &a.out, options, run.skip_bad)?;
+            let progress = Mutex::new(Progress::new("matterport3d", plan.jobs.len() as u64));
+            let on_done = |d: &Done| on_panorama(&progress, d);
+            let summary = matterport3d::run(plan, &run, &on_done)?;
+            finish(progress, &summary);
+            ("matterport3d", summary)
+        }
+        PrepareDataset::Stanford2d3d(a) => {
+            let out = a.out.as_deref().unwrap_or(&a.raw);
+            let jobs = stanford2d3d::plan(&a.raw, out)?;
+            let progress = Mutex::new(Progress::new("stanford2d3d", jobs.len() as u64));
+            let on_done = |d: &Done| on_panorama(&progress, d);
+            let summary = stanford2d3d::run(&jobs, &a.run.options(), &on_done)?;
+            finish(progress, &summary);
+            ("stanford2d3d", summary)
+        }
+    };
+    fn on_panorama(progress: &Mutex<Progress>, d: &Done) {
+        let what = match d.outcome {
+            Outcome::Written => "written",
+            Outcome::Skipped => "skipped (exists)",
+            Outcome::Failed(_) => "FAILED",
+        };
+        let mut p = progress.lock().expect("progress lock");
+        p.inc(&format!("{} {what}", d.name));
+    }
+    fn finish(progress: Mutex<Progress>, summary: &pano_data::prepare::Summary) {
+        let p = progress.into_inner().expect("progress lock");
+        p.finish(&format!(
+            "{} written, {} skipped, {} failed",
+            summary.written,
+            summary.skipped,
+            summary.failed.len()
+        ));
+    }
+    writeln!(std::io::stderr(), "{label}: {summary}")?;
+    if !summary.failed.is_empty() {
+        bail!(
+            "{} {label} panoramas or scans failed (listed above)",
+            summary.failed.len()
+        );
+    }
+    Ok(())
 }
 
 fn check(args: CheckArgs) -> Result<()> {

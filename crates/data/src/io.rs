@@ -33,14 +33,20 @@ fn jpeg_is_complete(bytes: &[u8]) -> bool {
 
 fn decode(path: &Path) -> Result<DynamicImage, DataError> {
     let bytes = std::fs::read(path).map_err(|e| io_error(path, e))?;
-    let reader = ImageReader::new(std::io::Cursor::new(&bytes))
+    decode_bytes(path, &bytes)
+}
+
+/// Decode an image held in memory (e.g. read from a zip archive); `path` names it in errors.
+/// A JPEG without its end-of-image marker is a decode error, as for files.
+pub(crate) fn decode_bytes(path: &Path, bytes: &[u8]) -> Result<DynamicImage, DataError> {
+    let reader = ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| io_error(path, e))?;
     let corrupt = |cause| DataError::Decode {
         path: path.to_path_buf(),
         cause,
     };
-    if reader.format() == Some(ImageFormat::Jpeg) && !jpeg_is_complete(&bytes) {
+    if reader.format() == Some(ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
         return Err(corrupt(ImageError::Decoding(DecodingError::new(
             ImageFormatHint::Exact(ImageFormat::Jpeg),
             "truncated JPEG (no end-of-image marker)",

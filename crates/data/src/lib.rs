@@ -40,6 +40,7 @@ mod error;
 pub mod io;
 mod loader;
 pub mod mock;
+pub mod prepare;
 pub mod resize;
 mod rng;
 pub mod split;

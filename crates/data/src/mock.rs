@@ -1,6 +1,9 @@
 //! Synthetic stand-ins for the real datasets: rendered rooms written in a dataset's exact file
 //! formats and folder layout, one per line of a split list. For trying the pipeline,
-//! `pano data check` and training scripts without the real data (`pano data synthesize`).
+//! `pano data check` and training scripts without the real data (`pano data synthesize`), and a
+//! raw Matterport3D scan for `pano data prepare` ([`matterport_raw`]).
+
+pub mod matterport_raw;
 
 use std::path::Path;
 

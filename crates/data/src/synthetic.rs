@@ -903,13 +903,36 @@ impl Scene {
     /// from the camera centre to the first surface, for every pixel centre.
     pub fn render(&self, height: usize, width: usize) -> (Image, Image) {
         let (mut rgb, depth) = self.render_linear(height, width);
-        let lut = gamma_lut();
-        let top = (lut.len() - 1) as f32;
         for v in &mut rgb.data {
-            *v = lut[(v.clamp(0.0, 1.0) * top + 0.5) as usize];
+            *v = display(*v);
         }
         (rgb, depth)
     }
+
+    /// RGB (as [`Scene::render`] makes it) and the ray length in metres along each of `dirs`
+    /// (any length, not zero) from `origin` instead of the camera: other cameras in the same
+    /// room, e.g. the perspective views and skybox faces of a Matterport3D-like rig.
+    pub fn render_rays(&self, origin: [f32; 3], dirs: &[[f32; 3]]) -> (Vec<[f32; 3]>, Vec<f32>) {
+        let scene = Scene {
+            camera: origin,
+            ..self.clone()
+        };
+        let tracer = scene.tracer();
+        dirs.par_iter()
+            .map(|&d| {
+                let n = dot(d, d).sqrt();
+                let (c, t) = scene.shade(&tracer, d.map(|x| x / n));
+                (c.map(|v| display(v * scene.exposure)), t)
+            })
+            .unzip()
+    }
+}
+
+/// Linear radiance (times exposure) → display value `x^(1/2.2)`, clipped to `[0, 1]` and
+/// rounded to 8-bit levels.
+fn display(v: f32) -> f32 {
+    let lut = gamma_lut();
+    lut[(v.clamp(0.0, 1.0) * (lut.len() - 1) as f32 + 0.5) as usize]
 }
 
 /// Linear `[0, 1]` (in 4096 steps) → display value `x^(1/2.2)` rounded to 8-bit levels.
