@@ -1006,6 +1006,27 @@ mod tests {
         assert!((depth.get(15, 32, 0) - 1.5 / (c * c)).abs() < 1e-4);
     }
 
+    /// Rays cast from the camera along the ERP pixel centres give what `render` gives.
+    #[test]
+    fn render_rays_from_the_camera_is_render() {
+        let scene = Scene::generate(2, 5);
+        let (rgb, depth) = scene.render(16, 32);
+        let erp = Erp::new(16, 32);
+        let dirs: Vec<V3> = (0..16 * 32)
+            .map(|k| {
+                let d = erp.pixel_centre(k / 32, k % 32).dir();
+                [d.x as f32, d.y as f32, d.z as f32]
+            })
+            .collect();
+        let (c, t) = scene.render_rays(scene.camera, &dirs);
+        for k in 0..16 * 32 {
+            assert!((t[k] - depth.data[k]).abs() < 1e-4, "pixel {k}");
+            for ch in 0..3 {
+                assert!((c[k][ch] - rgb.data[3 * k + ch]).abs() <= 1.0 / 255.0 + 1e-6);
+            }
+        }
+    }
+
     #[test]
     fn a_cylinder_in_front_is_at_its_analytic_distance() {
         let mut scene = Scene::empty_room([4.0, 3.0, 6.0], [1.0, 1.5, 2.0]);

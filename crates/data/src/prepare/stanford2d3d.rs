@@ -133,7 +133,7 @@ impl Default for PoleMaps {
                         (-d.y, d.x / -d.y, d.z / d.y)
                     };
                     let half = VIEW as f64 / 2.0;
-                    (axis >= MIN_AXIS).then(|| (x * half + half - 1.0, y * half + half - 1.0))
+                    (axis >= MIN_AXIS).then_some((x * half + half - 1.0, y * half + half - 1.0))
                 })
                 .collect(),
         });
@@ -481,5 +481,65 @@ mod tests {
         assert!((x - (half - 1.0)).abs() < 2.0, "{x}");
         assert!(y > half, "{y}");
         assert!(maps.from_view[0].at[(HEIGHT / 2) * WIDTH].is_none());
+    }
+
+    /// The official layout in, the reference's out: `area_N/pano/rgb` → `area_N/rgb_` with the
+    /// depth copied beside it; a panorama without its depth is an error naming the file, and
+    /// with `skip_bad` the others are still made.
+    #[test]
+    fn official_layout_to_the_lists_layout() {
+        let root = std::env::temp_dir().join(format!("pano-s2d3d-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (raw, out) = (root.join("raw"), root.join("out"));
+        let pano = raw.join("area_3/pano");
+        std::fs::create_dir_all(pano.join("rgb")).unwrap();
+        std::fs::create_dir_all(pano.join("depth")).unwrap();
+        let rgb = RgbImage::from_raw(WIDTH as u32, HEIGHT as u32, panorama()).unwrap();
+        let names = [
+            "camera_a_office_1_frame_equirectangular_domain",
+            "camera_b_hall_2_frame_equirectangular_domain",
+        ];
+        for name in names {
+            rgb.save(pano.join(format!("rgb/{name}_rgb.png"))).unwrap();
+        }
+        let depth = ImageBuffer::<Luma<u16>, _>::from_raw(8, 4, vec![512u16; 32]).unwrap();
+        depth
+            .save(pano.join(format!("depth/{}_depth.png", names[0])))
+            .unwrap();
+        let jobs = plan(&raw, &out).unwrap();
+        assert_eq!(jobs.len(), 2);
+        let opts = RunOptions {
+            workers: 2,
+            skip_existing: false,
+            skip_bad: false,
+        };
+        let err = crate::prepare::describe(&run(&jobs, &opts, &|_| {}).unwrap_err());
+        assert!(
+            err.starts_with("scan area_3, panorama camera_b_hall_2_frame_equirectangular_domain: ")
+                && err.ends_with("camera_b_hall_2_frame_equirectangular_domain_depth.png: missing"),
+            "{err}"
+        );
+        let s = run(
+            &jobs,
+            &RunOptions {
+                skip_bad: true,
+                ..opts
+            },
+            &|_| {},
+        )
+        .unwrap();
+        assert_eq!((s.written, s.failed.len()), (1, 1));
+        let done = out.join("area_3");
+        let filled = image::open(done.join(format!("rgb_/{}_rgb.png", names[0]))).unwrap();
+        assert_eq!(
+            (filled.width(), filled.height()),
+            (WIDTH as u32, HEIGHT as u32)
+        );
+        assert_eq!(
+            std::fs::read(done.join(format!("depth/{}_depth.png", names[0]))).unwrap(),
+            std::fs::read(pano.join(format!("depth/{}_depth.png", names[0]))).unwrap()
+        );
+        assert!(!done.join(format!("rgb_/{}_rgb.png", names[1])).exists());
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -519,3 +519,32 @@ fn a_conf_out_of_order_names_the_line() {
         ],
     );
 }
+
+/// The picture in `crates/data/doc/`: a furnished synthetic room's scan stitched by `prepare`,
+/// RGB above the depth (Turbo, 0–8 m, no depth black). Run by hand:
+/// `cargo test --release -p pano-data -- --ignored write_doc_picture`.
+#[test]
+#[ignore = "writes crates/data/doc/matterport3d_stitched.png; run by hand"]
+fn write_doc_picture() {
+    let scene = Scene::generate(21, 4);
+    let c = scene.camera.map(f64::from);
+    let rig = Rig::at([c[0], c[2], c[1]], 0.7, 0.02);
+    let uuid = "0123456789abcdef0123456789abcdef";
+    let raw = temp_dir("doc-raw");
+    // Skybox faces at their real size: below it, the reference's field of view π/2 + 0.001
+    // no longer reaches a face's edge pixels and the seams show dots of no colour.
+    let sizes = Sizes {
+        skybox: 1024,
+        ..Sizes::reduced(2)
+    };
+    write_scan(&raw, SCAN, &scene, &[(uuid.into(), rig)], sizes).unwrap();
+    let out = temp_dir("doc-out");
+    prepare(&raw, &out, options(false), run_opts(false)).unwrap();
+    let (rgb, depth) = read_pair(&out, uuid);
+    let depth = crate::colormap::colorize(&depth, 0.0, 8.0);
+    let mut both = Image::zeros(2 * rgb.height, rgb.width, 3);
+    both.paste(&rgb, 0, 0);
+    both.paste(&depth, rgb.height, 0);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("doc/matterport3d_stitched.png");
+    crate::io::write_rgb(&path, &both).unwrap();
+}
