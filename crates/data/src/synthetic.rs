@@ -903,13 +903,36 @@ impl Scene {
     /// from the camera centre to the first surface, for every pixel centre.
     pub fn render(&self, height: usize, width: usize) -> (Image, Image) {
         let (mut rgb, depth) = self.render_linear(height, width);
-        let lut = gamma_lut();
-        let top = (lut.len() - 1) as f32;
         for v in &mut rgb.data {
-            *v = lut[(v.clamp(0.0, 1.0) * top + 0.5) as usize];
+            *v = display(*v);
         }
         (rgb, depth)
     }
+
+    /// RGB (as [`Scene::render`] makes it) and the ray length in metres along each of `dirs`
+    /// (any length, not zero) from `origin` instead of the camera: other cameras in the same
+    /// room, e.g. the perspective views and skybox faces of a Matterport3D-like rig.
+    pub fn render_rays(&self, origin: [f32; 3], dirs: &[[f32; 3]]) -> (Vec<[f32; 3]>, Vec<f32>) {
+        let scene = Scene {
+            camera: origin,
+            ..self.clone()
+        };
+        let tracer = scene.tracer();
+        dirs.par_iter()
+            .map(|&d| {
+                let n = dot(d, d).sqrt();
+                let (c, t) = scene.shade(&tracer, d.map(|x| x / n));
+                (c.map(|v| display(v * scene.exposure)), t)
+            })
+            .unzip()
+    }
+}
+
+/// Linear radiance (times exposure) → display value `x^(1/2.2)`, clipped to `[0, 1]` and
+/// rounded to 8-bit levels.
+fn display(v: f32) -> f32 {
+    let lut = gamma_lut();
+    lut[(v.clamp(0.0, 1.0) * (lut.len() - 1) as f32 + 0.5) as usize]
 }
 
 /// Linear `[0, 1]` (in 4096 steps) → display value `x^(1/2.2)` rounded to 8-bit levels.
@@ -981,6 +1004,27 @@ mod tests {
         });
         let (_, depth) = scene.render(32, 64);
         assert!((depth.get(15, 32, 0) - 1.5 / (c * c)).abs() < 1e-4);
+    }
+
+    /// Rays cast from the camera along the ERP pixel centres give what `render` gives.
+    #[test]
+    fn render_rays_from_the_camera_is_render() {
+        let scene = Scene::generate(2, 5);
+        let (rgb, depth) = scene.render(16, 32);
+        let erp = Erp::new(16, 32);
+        let dirs: Vec<V3> = (0..16 * 32)
+            .map(|k| {
+                let d = erp.pixel_centre(k / 32, k % 32).dir();
+                [d.x as f32, d.y as f32, d.z as f32]
+            })
+            .collect();
+        let (c, t) = scene.render_rays(scene.camera, &dirs);
+        for k in 0..16 * 32 {
+            assert!((t[k] - depth.data[k]).abs() < 1e-4, "pixel {k}");
+            for ch in 0..3 {
+                assert!((c[k][ch] - rgb.data[3 * k + ch]).abs() <= 1.0 / 255.0 + 1e-6);
+            }
+        }
     }
 
     #[test]
