@@ -60,6 +60,7 @@ fn run_case(backend: &str, device: &Device, case: usize) {
 }
 
 fn main() {
+    pano_kernels::keep_freed_memory(); // as the `pano` binary does
     if let Ok(spec) = std::env::var(CASE_VAR) {
         let (backend, case) = spec.split_once(':').expect("backend:case");
         let case: usize = case.parse().expect("a case index");

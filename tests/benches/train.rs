@@ -46,6 +46,7 @@ fn bench(name: &str, device: Device, b: usize, h: usize) {
 }
 
 fn main() {
+    pano_kernels::keep_freed_memory(); // as the `pano` binary does
     for (b, h) in [(2, 256), (1, 512)] {
         bench("flex", Device::flex(), b, h);
         #[cfg(feature = "ndarray")]

@@ -45,6 +45,7 @@ fn predict(ckpt: &Path, inputs: &Path, out: &Path) -> (f64, String) {
 }
 
 fn main() {
+    pano_kernels::keep_freed_memory(); // as the `pano` binary does
     let dir = std::env::temp_dir().join(format!("pano-bench-predict-{}", std::process::id()));
     let (one, many) = (dir.join("one"), dir.join("many"));
     std::fs::create_dir_all(&one).unwrap();

@@ -41,6 +41,8 @@ enum Command {
 }
 
 fn main() {
+    // Before the first tensor: large tensors reuse freed memory instead of fresh pages.
+    pano_kernels::keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::E2c(args) => cubemap::e2c(args),

@@ -11,7 +11,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use crate::gemm::{Mat, MatMut, matmul, split_columns};
+use crate::raw::gemm::{Mat, MatMut, matmul, split_columns};
 
 /// Floats of one im2col tile (1 MiB), so a tile and the weights' packed panel share L2.
 const TILE_FLOATS: usize = 1 << 18;

@@ -7,9 +7,9 @@
 
 mod conv;
 mod elu;
-mod gemm;
 mod norm;
 mod ops;
+mod raw;
 mod resample;
 
 use burn::backend::{Dispatch, DispatchDevice};
@@ -21,6 +21,7 @@ use burn::tensor::ops::ConvOptions;
 
 pub use conv::ConvShape;
 pub use ops::PanoOps;
+pub use raw::keep_freed_memory;
 
 /// Whether `device` is flex, with or without autodiff: the backend these kernels serve.
 pub fn runs_kernels(device: &Device) -> bool {

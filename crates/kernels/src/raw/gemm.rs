@@ -1,7 +1,5 @@
 //! A safe, bounds-checked front for the `gemm` crate's matrix multiply (the kernels burn-flex
-//! uses): the only module of the workspace with `unsafe`.
-
-#![allow(unsafe_code)]
+//! uses).
 
 use std::marker::PhantomData;
 use std::ops::Range;
