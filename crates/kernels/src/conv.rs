@@ -13,8 +13,8 @@ use rayon::prelude::*;
 
 use crate::raw::gemm::{Mat, MatMut, matmul, split_columns};
 
-/// Floats of one im2col tile (1 MiB), so a tile and the weights' packed panel share L2.
-const TILE_FLOATS: usize = 1 << 18;
+/// Floats of one im2col tile (256 KiB), so a tile and the weights' packed panel share L2.
+const TILE_FLOATS: usize = 1 << 16;
 /// The fewest output pixels per tile: narrower products waste the multiply kernels.
 const MIN_TILE_PIXELS: usize = 256;
 
