@@ -119,6 +119,13 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
 /// Fill `col` (`taps × rows·out[1]`, row-major) with the input taps of output rows `rows` of
 /// one image `x` (`[channels_in, height, width]`); padding reads as zero.
 fn im2col(g: &ConvShape, x: &[f32], rows: Range<usize>, col: &mut [f32]) {
+    let width = rows.len() * g.out[1];
+    im2col_strided(g, x, rows, col, width);
+}
+
+/// [`im2col`] into a matrix whose tap rows are `stride` apart (`stride ≥ rows·out[1]`), e.g. one
+/// image's columns of a matrix holding the whole batch side by side.
+fn im2col_strided(g: &ConvShape, x: &[f32], rows: Range<usize>, col: &mut [f32], stride: usize) {
     let (ow, [kh, kw]) = (g.out[1], g.kernel);
     let width = rows.len() * ow;
     for c in 0..g.channels_in {
@@ -127,7 +134,7 @@ fn im2col(g: &ConvShape, x: &[f32], rows: Range<usize>, col: &mut [f32]) {
             for j in 0..kw {
                 let offset = j * g.dilation[1];
                 let valid = g.valid_columns(offset);
-                let tap = &mut col[((c * kh + i) * kw + j) * width..][..width];
+                let tap = &mut col[((c * kh + i) * kw + j) * stride..][..width];
                 for (seg, r) in tap.chunks_exact_mut(ow).zip(rows.clone()) {
                     let Some(h) = g.input_row(r, i) else {
                         seg.fill(0.0);
@@ -412,6 +419,9 @@ pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
 /// gradient `dy`, summed over the batch.
 pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
+    if k * g.batch * p <= TILE_FLOATS * 16 {
+        return backward_weight_whole_batch(g, x, dy);
+    }
     let xlen = g.channels_in * g.pixels_in();
     let tiles = g.tiles();
     let pieces: Vec<(usize, Range<usize>)> = (0..g.batch)
@@ -419,8 +429,11 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
         .collect();
     let threaded = !enough_pieces(pieces.len());
     let ow = g.out[1];
+    // At most one partial sum per thread: they are as large as the weights.
+    let per_thread = pieces.len().div_ceil(rayon::current_num_threads());
     pieces
         .into_par_iter()
+        .with_min_len(per_thread)
         .fold(
             || vec![0.0f32; o * k],
             |mut acc, (n, tile)| {
@@ -470,6 +483,55 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
             a
         })
         .unwrap_or_else(|| vec![0.0; o * k])
+}
+
+/// [`backward_weight`] for small images (the deep layers, the cube faces): the whole batch's
+/// taps side by side and one threaded product `dy · colᵀ` with the batch's pixels as its inner
+/// dimension, instead of per-image partial sums as large as the weights.
+fn backward_weight_whole_batch(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (k, p, o, batch) = (g.taps(), g.pixels_out(), g.channels_out, g.batch);
+    let (xlen, all) = (g.channels_in * g.pixels_in(), batch * p);
+    let mut col = vec![0.0; k * all];
+    let mut grad = vec![0.0; o * all];
+    for n in 0..batch {
+        im2col_strided(
+            g,
+            &x[n * xlen..][..xlen],
+            0..g.out[0],
+            &mut col[n * p..],
+            all,
+        );
+        for oc in 0..o {
+            grad[oc * all + n * p..][..p].copy_from_slice(&dy[(n * o + oc) * p..][..p]);
+        }
+    }
+    let mut dw = vec![0.0; o * k];
+    matmul(
+        MatMut {
+            data: &mut dw,
+            rows: o,
+            cols: k,
+            row_stride: k,
+            col_stride: 1,
+        },
+        false,
+        Mat {
+            data: &grad,
+            rows: o,
+            cols: all,
+            row_stride: all,
+            col_stride: 1,
+        },
+        Mat {
+            data: &col,
+            rows: all,
+            cols: k,
+            row_stride: 1,
+            col_stride: all,
+        },
+        true,
+    );
+    dw
 }
 
 /// The bias gradient (`[channels_out]`): `dy` summed over the batch and the pixels.
