@@ -12,7 +12,6 @@
 mod common;
 
 use burn::prelude::*;
-use burn::tensor::Distribution;
 use pano_model::{Backbone, NetConfig};
 
 /// Forward FLOPs (2 per multiply-add, convolutions and linear layers), counted with
@@ -46,8 +45,7 @@ fn run_case(backend: &str, device: &Device, case: usize) {
         _ => NetConfig::equi(Backbone::ResNet18),
     };
     let net = config.with_size(h).init(device).expect("a valid size");
-    let equi = Tensor::<4>::random([1, 3, h, 2 * h], Distribution::Normal(0.0, 1.0), device);
-    let cube = Tensor::<4>::random([1, 3, h / 2, 3 * h], Distribution::Normal(0.0, 1.0), device);
+    let [equi, cube] = common::random_inputs(1, h, device);
     let secs = common::median_secs(RUNS, || {
         std::hint::black_box(net.forward(equi.clone(), cube.clone()).into_data());
     });

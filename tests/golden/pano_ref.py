@@ -12,6 +12,8 @@ arithmetic, and the state-dict key names (spec §1.7), which the Rust import mus
 Every `<case>/export.py` imports this file; run them through `export_all.py`, which puts this
 folder on the module path (see README.md):
     /root/venv-torch/bin/python tests/golden/export_all.py [case ...]
+`tests/benches/compare.py` (PyTorch's side of `cargo xtask bench compare`) imports it too, for
+its networks.
 """
 
 import json

@@ -1,12 +1,16 @@
-//! `cargo xtask`: thin automation around cargo. It depends on nothing but `anyhow` and std, so it
-//! builds in seconds; the real work runs in the `pano` binary, always in release mode.
+//! `cargo xtask`: thin automation around cargo. It depends on nothing but `anyhow`, `serde_json`
+//! and std, so it builds in seconds; the real work runs in the `pano` binary and the benches,
+//! always in release mode.
 //!
 //! ```text
 //! cargo xtask train [--features F] [ARGS...]   = cargo run --release -p pano [--features F] -- train ARGS
 //! cargo xtask eval  [--features F] [ARGS...]   = cargo run --release -p pano [--features F] -- eval ARGS
 //! cargo xtask bench geometry|model|data|train|backends
+//! cargo xtask bench compare [--quick] [--only TEXT] [--threads N]   pano vs PyTorch, one table
 //! cargo xtask ci                               fmt --check, clippy -D warnings, the test suite
 //! ```
+
+mod compare;
 
 use std::process::Command;
 
@@ -16,6 +20,7 @@ const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci> [--features F]
   train   train a model (all ARGS go to `pano train`, see `cargo xtask train --help`)
   eval    evaluate a checkpoint (ARGS go to `pano eval`)
   bench   geometry | model | data | train | backends (backends also builds the ndarray backend)
+          | compare: pano vs PyTorch on the same work (`cargo xtask bench compare --help`)
   ci      cargo fmt --check, cargo clippy -D warnings, and the README's test command
   --features F   extra Cargo features of the pano binary, e.g. wgpu or ndarray";
 
@@ -60,8 +65,17 @@ fn main() -> Result<()> {
         }
         "bench" => {
             let name = match rest.as_slice() {
+                ["compare", options @ ..]
+                    if options.iter().any(|o| *o == "--help" || *o == "-h") =>
+                {
+                    eprintln!("{}", compare::HELP);
+                    return Ok(());
+                }
+                ["compare", options @ ..] => return compare::run(options, &feature_args),
                 [name @ ("geometry" | "model" | "data" | "train" | "backends")] => *name,
-                _ => bail!("bench takes one of geometry, model, data, train, backends\n{HELP}"),
+                _ => bail!(
+                    "bench takes one of geometry, model, data, train, backends, compare\n{HELP}"
+                ),
             };
             let mut cmd = vec!["bench", "-p", "pano-tests", "--bench", name];
             if name == "backends" && features.is_none() {
