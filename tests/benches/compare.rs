@@ -22,6 +22,7 @@
 mod common;
 
 use std::hint::black_box;
+use std::time::Instant;
 
 use burn::nn::BatchNormConfig;
 use burn::prelude::*;
@@ -90,22 +91,20 @@ fn train_row(net: &str, b: usize, h: usize) -> Value {
     json!({ "run": common::median_secs(RUNS, || step.run()) })
 }
 
-/// The median time of `backward` on a fresh `forward` each run (the forward is not timed).
+/// The median time of `backward` on a fresh `forward` each run (the forward is not timed),
+/// after a warm-up run.
 fn backward_secs(
     mut forward: impl FnMut() -> Tensor<4>,
     mut backward: impl FnMut(Tensor<4>),
 ) -> f64 {
-    let mut times: Vec<f64> = (0..=RUNS)
-        .map(|_| {
-            let y = forward();
-            let start = std::time::Instant::now();
-            backward(y);
-            start.elapsed().as_secs_f64()
-        })
-        .skip(1) // the warm-up
-        .collect();
-    times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    let mut time = || {
+        let y = forward();
+        let start = Instant::now();
+        backward(y);
+        start.elapsed().as_secs_f64()
+    };
+    time();
+    common::median((0..RUNS).map(|_| time()).collect())
 }
 
 fn conv_row(shape: [usize; 4], [out, k, stride, pad, bias]: [usize; 5]) -> Value {
