@@ -5,13 +5,14 @@
 //! ```text
 //! cargo xtask train [--features F] [ARGS...]   = cargo run --release -p pano [--features F] -- train ARGS
 //! cargo xtask eval  [--features F] [ARGS...]   = cargo run --release -p pano [--features F] -- eval ARGS
-//! cargo xtask bench geometry|model|data|train|backends
+//! cargo xtask bench geometry|model|data|prepare|train|backends|predict
 //! cargo xtask bench compare [--quick] [--only TEXT] [--threads N]   pano vs PyTorch, one table
 //! cargo xtask ci                               fmt --check, clippy -D warnings, the test suite
 //! ```
 
 mod compare;
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
@@ -19,7 +20,7 @@ use anyhow::{Context, Result, bail};
 const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci> [--features F] [ARGS...]
   train   train a model (all ARGS go to `pano train`, see `cargo xtask train --help`)
   eval    evaluate a checkpoint (ARGS go to `pano eval`)
-  bench   geometry | model | data | train | backends (backends also builds the ndarray backend)
+  bench   geometry | model | data | prepare | train | backends | predict (backends also builds ndarray)
           | compare: pano vs PyTorch on the same work (`cargo xtask bench compare --help`)
   ci      cargo fmt --check, cargo clippy -D warnings, and the README's test command
   --features F   extra Cargo features of the pano binary, e.g. wgpu or ndarray";
@@ -34,6 +35,17 @@ fn cargo(args: &[&str]) -> Result<()> {
         bail!("`cargo {}` failed ({status})", args.join(" "));
     }
     Ok(())
+}
+
+/// Where cargo puts the release `pano` binary: `$CARGO_TARGET_DIR` or the workspace's `target/`.
+fn pano_binary() -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../target"),
+        PathBuf::from,
+    );
+    target
+        .join("release")
+        .join(format!("pano{}", std::env::consts::EXE_SUFFIX))
 }
 
 fn main() -> Result<()> {
@@ -57,6 +69,16 @@ fn main() -> Result<()> {
     }
     match task.as_str() {
         "train" | "eval" => {
+            // Build first, with cargo's progress showing: a first build takes minutes.
+            if !pano_binary().exists() {
+                eprintln!(
+                    "building the pano binary in release mode: the first build compiles Burn \
+                     and takes about 10 minutes on 2 cores (later builds take seconds)"
+                );
+            }
+            let mut build = vec!["build", "--release", "-p", "pano"];
+            build.extend(&feature_args);
+            cargo(&build)?;
             let mut cmd = vec!["run", "--release", "--quiet", "-p", "pano"];
             cmd.extend(&feature_args);
             cmd.extend(["--", task.as_str()]);
@@ -72,12 +94,21 @@ fn main() -> Result<()> {
                     return Ok(());
                 }
                 ["compare", options @ ..] => return compare::run(options, &feature_args),
-                [name @ ("geometry" | "model" | "data" | "train" | "backends")] => *name,
+                [
+                    name @ ("geometry" | "model" | "data" | "prepare" | "train" | "backends"
+                    | "predict"),
+                ] => *name,
                 _ => bail!(
-                    "bench takes one of geometry, model, data, train, backends, compare\n{HELP}"
+                    "bench takes one of geometry, model, data, prepare, train, backends, predict, compare\n{HELP}"
                 ),
             };
-            let mut cmd = vec!["bench", "-p", "pano-tests", "--bench", name];
+            // The predict bench runs the binary, so it lives in the binary's package.
+            let package = if name == "predict" {
+                "pano"
+            } else {
+                "pano-tests"
+            };
+            let mut cmd = vec!["bench", "-p", package, "--bench", name];
             if name == "backends" && features.is_none() {
                 cmd.extend(["--features", "ndarray"]);
             }
