@@ -12,8 +12,9 @@
 //!   `P` (with a bias if `BIAS` is 1) on `N×C×H×W`: `secs.fwd` the forward, `secs.dx` the
 //!   backward with only the input requiring a gradient, `secs.dw` with only the weight.
 //! - `bn:N,C,H,W`: BatchNorm in training mode, forward and backward (input, γ, β); `secs.run`.
-//! - `elu:N,C,H,W`: the model's ELU, forward and backward; `secs.run`.
+//! - `elu:N,C,H,W`: ELU, forward and backward; `secs.run`.
 //!
+//! The ops are called through `pano-kernels`, as the networks call them (module `ops`).
 //! The backward timings start after the forward and end when the gradients exist; they
 //! include Burn's autodiff bookkeeping, as in training.
 
@@ -35,13 +36,13 @@ use serde_json::{Value, json};
 mod ops {
     use burn::nn::BatchNorm;
     use burn::prelude::*;
+    use pano_kernels::BatchNormExt;
 
-    pub use burn::tensor::module::conv2d;
-    pub use pano_model::layers::elu;
+    pub use pano_kernels::{conv2d, elu};
 
     /// BatchNorm's forward (training or eval mode by the device, as in the network).
     pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
-        bn.forward(x)
+        bn.run(x)
     }
 }
 

@@ -43,7 +43,7 @@ const TORCH_INDEX: &str = "https://download.pytorch.org/whl/cpu";
 pub const HELP: &str = "usage: cargo xtask bench compare [--quick] [--only TEXT] [--threads N]
   times pano and its PyTorch twin (tests/benches/compare.{rs,py}) on the same rows and prints
   a markdown table: the five network rows, then every convolution of UniFuse R18 at 512×1024
-  (forward, input gradient, weight gradient), BatchNorm and ELU; several minutes
+  (forward, input gradient, weight gradient), BatchNorm and ELU; ~15 min on 2 cores
   --quick      only the two 256×512 network rows
   --only TEXT  only the rows whose name contains TEXT (e.g. `conv:6,` or `train`)
   --threads N  threads on both sides (default 2: RAYON_NUM_THREADS, torch.set_num_threads)
@@ -120,27 +120,7 @@ pub fn run(args: &[&str], cargo_features: &[&str]) -> Result<()> {
         cmd
     };
 
-    let mut rows: Vec<Row> = NET_ROWS
-        .iter()
-        .filter(|(name, _)| !options.quick || name.ends_with("x256"))
-        .map(|&(name, label)| Row {
-            name: name.into(),
-            label: label.into(),
-            place: None,
-        })
-        .collect();
-    if !options.quick {
-        eprintln!("listing the ops of UniFuse R18 at 512×1024 (compare.py ops)");
-        let ops = output_json(python_row("ops")).map_err(anyhow::Error::msg)?;
-        rows.extend(op_rows(&ops)?);
-    }
-    if let Some(only) = &options.only {
-        rows.retain(|r| r.name.contains(only.as_str()));
-    }
-    if rows.is_empty() {
-        bail!("no row matches");
-    }
-
+    let rows = select_rows(&options, || output_json(python_row("ops")))?;
     let load_start = load_average();
     let total = rows.len();
     let mut results = Vec::with_capacity(total);
@@ -166,6 +146,33 @@ pub fn run(args: &[&str], cargo_features: &[&str]) -> Result<()> {
     let load = [load_start, load_average()];
     println!("{}", report(&results, options.threads, load));
     Ok(())
+}
+
+/// The rows that `options` ask for; `list_ops` runs `compare.py ops`.
+fn select_rows(
+    options: &Options,
+    list_ops: impl FnOnce() -> Result<Value, String>,
+) -> Result<Vec<Row>> {
+    let mut rows: Vec<Row> = NET_ROWS
+        .iter()
+        .filter(|(name, _)| !options.quick || name.ends_with("x256"))
+        .map(|&(name, label)| Row {
+            name: name.into(),
+            label: label.into(),
+            place: None,
+        })
+        .collect();
+    if !options.quick {
+        eprintln!("listing the ops of UniFuse R18 at 512×1024 (compare.py ops)");
+        rows.extend(op_rows(&list_ops().map_err(anyhow::Error::msg)?)?);
+    }
+    if let Some(only) = &options.only {
+        rows.retain(|r| r.name.contains(only.as_str()));
+    }
+    if rows.is_empty() {
+        bail!("no row matches");
+    }
+    Ok(rows)
 }
 
 /// The bench venv's interpreter, made on first use, or the one `PANO_BENCH_PYTHON` names.
