@@ -186,6 +186,7 @@ fn run_row(row: &str) -> Value {
 }
 
 fn main() {
+    pano_kernels::keep_freed_memory(); // as the `pano` binary does
     // `cargo bench` passes `--bench`; a row is the one argument that is not a flag.
     let rows: Vec<String> = std::env::args()
         .skip(1)
