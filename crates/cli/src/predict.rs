@@ -16,7 +16,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
 use clap::{Args, ValueEnum};
-use pano_data::io::{DepthFormat, write_depth, write_rgb};
+use pano_data::io::{DepthFormat, write_depth, write_rgb, write_through};
 use pano_data::resize::{Filter, resize};
 use pano_data::{IMAGENET_MEAN, IMAGENET_STD, colorize};
 use pano_geometry::{Erp, Image, Interp, SampleMap};
@@ -112,7 +112,19 @@ const IMAGE_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "exr"];
 /// Millimetres per metre in the 16-bit PNG.
 const MM_PER_METRE: f32 = 1000.0;
 
-/// The inputs with folders replaced by their images (sorted by name).
+/// Whether `path` is named as one of this command's picture outputs (`NAME_depth_mm.png`,
+/// `NAME_depth_0-Xm.png`, both 2:1): a folder's images leave them out, so predicting into the
+/// input folder twice does not take the first run's outputs as panoramas.
+fn is_own_output(path: &Path) -> bool {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    name.ends_with("_depth_mm.png")
+        || name
+            .rsplit_once("_depth_0-")
+            .is_some_and(|(_, tail)| tail.ends_with("m.png"))
+}
+
+/// The inputs with folders replaced by their images (sorted by name), leaving out this
+/// command's own outputs.
 fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for input in inputs {
@@ -123,7 +135,7 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
                 .filter(|p| {
                     p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
                         IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())
-                    })
+                    }) && !is_own_output(p)
                 })
                 .collect();
             ensure!(
@@ -171,19 +183,6 @@ fn write_npy(path: &Path, depth: &Image) -> Result<()> {
         bytes.extend_from_slice(&v.to_le_bytes());
     }
     Ok(write_atomic(path, &bytes)?)
-}
-
-/// Write `path` by `write` to a temporary name beside it (same extension, so the format is
-/// kept), then rename: an interrupted run never leaves a truncated file under the real name.
-fn write_then_rename(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    let tmp = match name.rsplit_once('.') {
-        Some((stem, ext)) => path.with_file_name(format!(".{stem}.tmp.{ext}")),
-        None => path.with_file_name(format!(".{name}.tmp")),
-    };
-    write(&tmp)?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
 }
 
 /// HWC RGB in `[0, 1]` → ImageNet-normalised CHW values.
@@ -297,14 +296,14 @@ fn write_outputs(plan: &Plan, job: &Job, depth: Image) -> Result<()> {
                 let mm = DepthFormat::U16Png {
                     per_metre: MM_PER_METRE,
                 };
-                write_then_rename(&dir.join(format!("{stem}_depth_mm.png")), |tmp| {
-                    Ok(write_depth(tmp, &depth, mm)?)
+                write_through(&dir.join(format!("{stem}_depth_mm.png")), |tmp| {
+                    write_depth(tmp, &depth, mm)
                 })?
             }
             // One fixed range for every picture, so colours compare; stated in the name.
-            Format::Colour => write_then_rename(
+            Format::Colour => write_through(
                 &dir.join(format!("{stem}_depth_0-{}m.png", plan.max_depth)),
-                |tmp| Ok(write_rgb(tmp, &colorize(&depth, 0.0, plan.max_depth))?),
+                |tmp| write_rgb(tmp, &colorize(&depth, 0.0, plan.max_depth)),
             )?,
             Format::Ply => write_ply(
                 &dir.join(format!("{stem}.ply")),
@@ -316,10 +315,12 @@ fn write_outputs(plan: &Plan, job: &Job, depth: Image) -> Result<()> {
 }
 
 /// Seconds spent in each stage, summed over the images, and the wall time.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct Timing {
     /// Images done.
     pub images: usize,
+    /// The inputs that could not be read, each with its error.
+    pub failed: Vec<String>,
     /// Reading, resizing, E2C.
     pub load: f64,
     /// The network.
@@ -330,17 +331,27 @@ pub struct Timing {
     pub wall: f64,
 }
 
-/// Stage 2, on the calling thread: the network on each loaded panorama, in order. Returns when
-/// the inputs run out, at the first error, or when the writer has stopped (its error is
-/// reported by the caller); dropping the channels on return stops the other stages.
+/// Stage 2, on the calling thread: the network on each loaded panorama, in order, passing over
+/// (and collecting) the inputs that could not be read. Returns when the inputs run out, at the
+/// network's first error, or when the writer has stopped (its error is reported by the caller);
+/// dropping the channels on return stops the other stages.
 fn network_stage(
     loaded: Receiver<Result<(Job, NetInput)>>,
     to_writer: SyncSender<(Job, Image)>,
     predict: &mut impl FnMut(NetInput) -> Result<Image>,
-) -> Result<f64> {
+) -> Result<(f64, Vec<String>)> {
     let mut secs = 0.0;
+    let mut failed = Vec::new();
     for item in loaded {
-        let (job, input) = item?;
+        // An unreadable input is reported and passed over; the others go on.
+        let (job, input) = match item {
+            Ok(loaded) => loaded,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                failed.push(format!("{e:#}"));
+                continue;
+            }
+        };
         let start = Instant::now();
         let depth = predict(input)?;
         secs += start.elapsed().as_secs_f64();
@@ -348,11 +359,12 @@ fn network_stage(
             break;
         }
     }
-    Ok(secs)
+    Ok((secs, failed))
 }
 
 /// Run the three stages over `files`: load (a thread), `predict` (this thread: the network's
-/// depth at the network size from its input), write (a thread). The first error stops all.
+/// depth at the network size from its input), write (a thread). An input that cannot be read
+/// is reported and counted in [`Timing::failed`]; any other error stops all.
 pub fn run_pipeline(
     files: &[PathBuf],
     plan: &Plan,
@@ -368,8 +380,7 @@ pub fn run_pipeline(
                 let t = Instant::now();
                 let item = load(file, plan);
                 secs += t.elapsed().as_secs_f64();
-                let failed = item.is_err();
-                if load_tx.send(item).is_err() || failed {
+                if load_tx.send(item).is_err() {
                     break;
                 }
             }
@@ -391,10 +402,11 @@ pub fn run_pipeline(
         let network = network_stage(load_rx, write_tx, &mut predict);
         let written = writer.join().expect("the writer thread does not panic");
         let load = loader.join().expect("the loader thread does not panic");
-        let network = network?;
+        let (network, failed) = network?;
         let (images, write) = written?;
         Ok(Timing {
             images,
+            failed,
             load,
             network,
             write,
@@ -476,6 +488,14 @@ pub fn run(args: PredictArgs) -> Result<()> {
         per(t.network),
         per(t.write)
     );
+    if !t.failed.is_empty() {
+        bail!(
+            "{} of {} inputs could not be read (the others were written):\n  {}",
+            t.failed.len(),
+            files.len(),
+            t.failed.join("\n  ")
+        );
+    }
     Ok(())
 }
 
@@ -508,6 +528,16 @@ mod tests {
         );
         let files = expand_inputs(&[dir.join("b")]).unwrap();
         assert_eq!(files, [dir.join("b/hall.png"), dir.join("b/room.jpg")]);
+        // A second run into the input folder: the first run's pictures are not inputs.
+        for name in [
+            "room_depth_mm.png",
+            "room_depth_0-10m.png",
+            "room_depth_0-6.5m.png",
+        ] {
+            std::fs::write(dir.join("b").join(name), b"").unwrap();
+        }
+        let again = expand_inputs(&[dir.join("b")]).unwrap();
+        assert_eq!(again, files);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -627,18 +657,21 @@ mod tests {
     }
 
     #[test]
-    fn a_bad_input_stops_the_pipeline_with_its_name() {
+    fn a_bad_input_is_reported_and_the_others_are_written() {
         let dir = temp_dir("bad");
         let (good, _, _) = empty_room(&dir, 32);
         let bad = dir.join("broken.png");
         std::fs::write(&bad, b"not a png").unwrap();
         let plan = plan(&dir, [32, 64], OutputSize::Network, None);
         std::fs::create_dir_all(&plan.output).unwrap();
-        let files = [good, bad, dir.join("never.png")];
-        let err = run_pipeline(&files, &plan, |_| Ok(Image::zeros(32, 64, 1)))
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("broken.png"), "{err}");
+        let after = dir.join("after.png");
+        std::fs::copy(&good, &after).unwrap();
+        let files = [good, bad, dir.join("never.png"), after];
+        let t = run_pipeline(&files, &plan, |_| Ok(Image::zeros(32, 64, 1))).unwrap();
+        assert_eq!(t.images, 2);
+        assert_eq!(t.failed.len(), 2, "{:?}", t.failed);
+        assert!(t.failed[0].contains("broken.png"), "{:?}", t.failed);
+        assert!(t.failed[1].contains("never.png"), "{:?}", t.failed);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

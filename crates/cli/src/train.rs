@@ -9,6 +9,7 @@ use clap::Args;
 use pano_data::{DatasetKind, Split};
 use pano_model::weights::load_checkpoint as load_net;
 use pano_model::{Backbone, FusionKind, NetKind};
+use pano_train::checkpoint::write_atomic;
 use pano_train::config::ExperimentConfig;
 use pano_train::metrics::DepthMetrics;
 use pano_train::run::{checkpoint_path, evaluate, loader, train};
@@ -158,6 +159,9 @@ pub struct TrainArgs {
     /// No yaw rotation (`--disable_yaw_rotation_augmentation`).
     #[arg(long)]
     no_yaw: bool,
+    /// Skip (and count) a step whose loss or gradient is NaN or infinite, instead of stopping.
+    #[arg(long)]
+    skip_nonfinite: bool,
 }
 
 fn recipe(name: &str) -> Result<ExperimentConfig> {
@@ -217,6 +221,7 @@ fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
     cfg.data.color &= !args.no_color;
     cfg.data.flip &= !args.no_flip;
     cfg.data.yaw &= !args.no_yaw;
+    cfg.skip_nonfinite |= args.skip_nonfinite;
     cfg.validate("command line and config")?;
     Ok(cfg)
 }
@@ -331,8 +336,10 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         "images": mean.images(), "median_align": args.median_align, "metrics": metrics,
     });
     let path = out.join("metrics.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))?;
+    write_atomic(
+        &path,
+        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
+    )?;
     eprintln!("wrote {}", path.display());
     Ok(())
 }

@@ -22,6 +22,64 @@ fn io_error(path: &Path, source: std::io::Error) -> DataError {
     }
 }
 
+/// Write `bytes` to `path` atomically, creating the folder if needed: a temporary file beside
+/// it (named with the process id, so two processes never share one), synced, renamed over
+/// `path`, then the folder synced so the rename itself survives a power cut. Readers (and a
+/// later run) see the old file or the new one, never a partial file. Every file a later command
+/// reads is written through this.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
+    use std::io::Write;
+    write_through(path, |tmp| {
+        let mut file = std::fs::File::create(tmp).map_err(|e| io_error(tmp, e))?;
+        file.write_all(bytes)
+            .and_then(|()| file.sync_all())
+            .map_err(|e| io_error(tmp, e))
+    })
+}
+
+/// Write `path` with `write`, which is handed a temporary path beside it with the same
+/// extension (so encoders that pick the format from it keep working), then rename it over
+/// `path` and sync the folder. The temporary file is removed on failure.
+pub fn write_through<E: From<DataError>>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), E> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let name = path
+        .file_name()
+        .map_or_else(|| "output".into(), |n| n.to_string_lossy().into_owned());
+    let pid = std::process::id();
+    let tmp = match name.rsplit_once('.') {
+        Some((stem, ext)) if !stem.is_empty() => dir.join(format!(".{stem}.{pid}.tmp.{ext}")),
+        _ => dir.join(format!(".{name}.{pid}.tmp")),
+    };
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    if let Err(cause) = std::fs::rename(&tmp, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io_error(path, cause).into());
+    }
+    sync_dir(dir).map_err(E::from)
+}
+
+/// Sync a folder's entries (after a rename into it). A no-op where folders cannot be opened
+/// (Windows).
+pub fn sync_dir(dir: &Path) -> Result<(), DataError> {
+    #[cfg(unix)]
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(|e| io_error(dir, e))?;
+    #[cfg(not(unix))]
+    let _ = dir;
+    Ok(())
+}
+
 /// Whether JPEG bytes end with the end-of-image marker `FF D9` (allowing trailing padding).
 /// Decoders (zune-jpeg here, libjpeg in OpenCV) fill a truncated image with grey and go on;
 /// a loader must say the file is truncated instead.
@@ -286,6 +344,22 @@ pub fn write_depth(path: &Path, depth: &Image, format: DepthFormat) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn atomic_write_leaves_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("pano-atomic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("sub/out.bin");
+        write_atomic(&path, b"abc").unwrap();
+        write_atomic(&path, b"defg").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"defg");
+        let names: Vec<_> = std::fs::read_dir(dir.join("sub"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("out.bin")]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn png_round_trip_and_clear_errors() {

@@ -33,17 +33,7 @@ pub struct TrainState {
     pub best: Option<(f64, usize)>,
 }
 
-/// Write `bytes` to `path` atomically: a temporary file in the same folder, synced, then renamed.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    let mut file = std::fs::File::create(&tmp).map_err(io_error(&tmp))?;
-    file.write_all(bytes)
-        .and_then(|()| file.sync_all())
-        .map_err(io_error(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io_error(path))
-}
+pub use pano_data::io::write_atomic;
 
 /// Serialise a module's parameters (and BatchNorm statistics) to bytes. Takes the `valid()` copy:
 /// right after a training step the live module's running statistics are one step stale
@@ -89,7 +79,7 @@ pub fn save_checkpoint<M: Module>(
 ) -> Result<PathBuf> {
     let dir = checkpoints_dir(run);
     std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
-    let name = format!("epoch-{:04}", state.epoch);
+    let name = format!("{CHECKPOINT_PREFIX}{:04}", state.epoch);
     let tmp = dir.join(format!(".{name}.tmp"));
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(io_error(&tmp))?;
@@ -108,39 +98,64 @@ pub fn save_checkpoint<M: Module>(
         std::fs::remove_dir_all(&done).map_err(io_error(&done))?;
     }
     std::fs::rename(&tmp, &done).map_err(io_error(&done))?;
+    pano_data::io::sync_dir(&dir)?;
     write_atomic(&dir.join("latest"), name.as_bytes())?;
-    let mut old: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map_err(io_error(&dir))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.is_dir()
-                && p.file_name()
-                    .and_then(|n| n.to_str())
-                    .is_some_and(|n| n.starts_with("epoch-"))
-        })
-        .collect();
-    old.sort();
-    for stale in old.iter().rev().skip(keep.max(1)) {
+    let mut old = complete_checkpoints(&dir)?;
+    old.sort_by_key(|(epoch, _)| std::cmp::Reverse(*epoch));
+    for (_, stale) in old.iter().skip(keep.max(1)) {
         std::fs::remove_dir_all(stale).map_err(io_error(stale))?;
     }
     Ok(done)
 }
 
-/// The newest complete checkpoint of a run, if any.
-pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
-    let latest = checkpoints_dir(run).join("latest");
-    if !latest.exists() {
-        return Ok(None);
-    }
-    let name = std::fs::read_to_string(&latest).map_err(io_error(&latest))?;
-    let dir = checkpoints_dir(run).join(name.trim());
+/// Checkpoint folders are named `epoch-NNNN` (at least four digits).
+const CHECKPOINT_PREFIX: &str = "epoch-";
+
+/// The complete checkpoint folders in `dir` (renamed into place, so holding `state.json`) with
+/// their epoch, parsed as a number: `epoch-10000` is newer than `epoch-9999`.
+fn complete_checkpoints(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
     if !dir.is_dir() {
-        return Err(TrainError::Checkpoint {
-            path: latest,
-            reason: format!("names {} which does not exist", dir.display()),
-        });
+        return Ok(Vec::new());
     }
-    Ok(Some(dir))
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io_error(dir))? {
+        let path = entry.map_err(io_error(dir))?.path();
+        let epoch = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix(CHECKPOINT_PREFIX))
+            .and_then(|n| n.parse::<usize>().ok());
+        if let Some(epoch) = epoch
+            && path.join("state.json").is_file()
+        {
+            found.push((epoch, path));
+        }
+    }
+    Ok(found)
+}
+
+/// The newest complete checkpoint of a run, if any: the one `checkpoints/latest` names, or, when
+/// that file is missing or names a folder that is gone, the complete checkpoint of the highest
+/// epoch (with a warning).
+pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
+    let dir = checkpoints_dir(run);
+    let latest = dir.join("latest");
+    if latest.exists() {
+        let name = std::fs::read_to_string(&latest).map_err(io_error(&latest))?;
+        let named = dir.join(name.trim());
+        if !name.trim().is_empty() && named.join("state.json").is_file() {
+            return Ok(Some(named));
+        }
+        eprintln!(
+            "warning: {} names {}, which is not a complete checkpoint; using the newest one there is",
+            latest.display(),
+            named.display()
+        );
+    }
+    Ok(complete_checkpoints(&dir)?
+        .into_iter()
+        .max_by_key(|(epoch, _)| *epoch)
+        .map(|(_, path)| path))
 }
 
 /// Load a checkpoint folder written by [`save_checkpoint`] into `model` and `optim`.
@@ -219,6 +234,34 @@ mod tests {
         };
         assert!(matches!(err, TrainError::Checkpoint { .. }), "{err}");
         assert!(err.to_string().contains("model.bpk"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn pruning_orders_epochs_as_numbers_and_a_dangling_latest_falls_back() {
+        let device = Device::flex();
+        let dir = temp_dir("prune");
+        let model: Linear = LinearConfig::new(3, 2).init(&device);
+        let optim = burn::optim::AdamConfig::new().init();
+        for epoch in [9998, 9999, 10000] {
+            let state = TrainState {
+                epoch,
+                ..TrainState::default()
+            };
+            save_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
+        }
+        let ckpts = dir.join("checkpoints");
+        // As text, "epoch-10000" < "epoch-9998": the newest would have been deleted.
+        assert!(ckpts.join("epoch-10000").is_dir() && ckpts.join("epoch-9999").is_dir());
+        assert!(!ckpts.join("epoch-9998").exists());
+        // `latest` naming a folder that is gone: the newest complete one is used.
+        std::fs::write(ckpts.join("latest"), "epoch-12345").unwrap();
+        let found = latest_checkpoint(&dir).unwrap().unwrap();
+        assert!(found.ends_with("epoch-10000"), "{}", found.display());
+        // An incomplete folder (no state.json) is never taken.
+        std::fs::remove_file(ckpts.join("epoch-10000/state.json")).unwrap();
+        let found = latest_checkpoint(&dir).unwrap().unwrap();
+        assert!(found.ends_with("epoch-9999"), "{}", found.display());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -3,6 +3,7 @@
 //! and `--resume` rebuild exactly the same run. Unknown keys are errors, and every check names
 //! the field.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pano_data::DatasetKind;
@@ -10,7 +11,7 @@ use pano_model::{FusionKind, NetConfig, NetKind};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError, io_error};
-use crate::optim::OptimConfig;
+use crate::optim::{OptimConfig, Schedule};
 
 /// A whole experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -42,6 +43,10 @@ pub struct ExperimentConfig {
     /// ImageNet weights (torchvision `.pth` or `.safetensors`) for both encoders.
     #[serde(default)]
     pub pretrained: Option<PathBuf>,
+    /// On a NaN or infinite loss or gradient, skip the step and count it instead of stopping
+    /// the run.
+    #[serde(default)]
+    pub skip_nonfinite: bool,
 }
 
 fn default_seed() -> u64 {
@@ -142,6 +147,51 @@ impl ExperimentConfig {
         Ok(config)
     }
 
+    /// The config a resumed run goes on with: `self` is the run's saved config, `asked` the one
+    /// the command line gives. Settings that only say how to go on may change (more `epochs`,
+    /// the data's location `data.data_path`/`data.splits`, `data.workers`, `data.skip_bad`,
+    /// `skip_nonfinite`, `save_every`, `keep_checkpoints`, `pictures`); `pretrained` is ignored
+    /// (the weights come from the checkpoint). Any other change would make the run train
+    /// something else than it did so far, and is refused naming every such field.
+    pub fn resumed_with(&self, asked: &Self, source_name: &str) -> Result<Self> {
+        const SAFE: [&str; 9] = [
+            "save_every",
+            "keep_checkpoints",
+            "pictures",
+            "pretrained",
+            "skip_nonfinite",
+            "data.data_path",
+            "data.splits",
+            "data.workers",
+            "data.skip_bad",
+        ];
+        // The cosine schedule spans the run: its length is part of what it trains.
+        let epochs_safe = !matches!(self.optim.schedule, Schedule::Cosine { .. });
+        let (saved, new) = (leaves(self), leaves(asked));
+        let refused: Vec<&str> = saved
+            .keys()
+            .chain(new.keys())
+            .filter(|k| saved.get(*k) != new.get(*k))
+            .map(String::as_str)
+            .filter(|k| !SAFE.contains(k) && !(*k == "epochs" && epochs_safe))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        if !refused.is_empty() {
+            return Err(TrainError::Config {
+                source_name: source_name.into(),
+                field: refused.join(", "),
+                reason: "cannot change when resuming: the run would go on training something \
+                         else than it did so far (start a new run with another --run-dir)"
+                    .into(),
+            });
+        }
+        Ok(Self {
+            pretrained: self.pretrained.clone(),
+            ..asked.clone()
+        })
+    }
+
     /// Check the values that JSON types cannot: sizes, counts, and that a real dataset has its
     /// paths.
     pub fn validate(&self, source_name: &str) -> Result<()> {
@@ -185,4 +235,32 @@ impl ExperimentConfig {
         }
         Ok(())
     }
+}
+
+/// Every leaf value of a config by its dotted path (`model.height`, `optim.schedule.kind`).
+fn leaves(config: &ExperimentConfig) -> BTreeMap<String, serde_json::Value> {
+    fn walk(prefix: &str, v: serde_json::Value, out: &mut BTreeMap<String, serde_json::Value>) {
+        match v {
+            serde_json::Value::Object(map) => {
+                for (k, v) in map {
+                    let path = if prefix.is_empty() {
+                        k
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&path, v, out);
+                }
+            }
+            leaf => {
+                out.insert(prefix.to_string(), leaf);
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(
+        "",
+        serde_json::to_value(config).expect("a config serialises"),
+        &mut out,
+    );
+    out
 }

@@ -39,6 +39,33 @@ pub enum TrainError {
         /// What was expected.
         reason: String,
     },
+    /// A training step met a NaN or infinite loss or gradient; the model was not updated with it.
+    #[error(
+        "epoch {epoch}, batch {batch} (step {step}): the {what} is not finite (NaN or infinite); \
+         the run stopped before updating the model with it, and its checkpoints are untouched. \
+         Lower the learning rate or check the data; `--skip-nonfinite` skips such steps instead"
+    )]
+    Diverged {
+        /// The epoch (1-based).
+        epoch: usize,
+        /// The batch within the epoch (1-based).
+        batch: usize,
+        /// The optimiser step that would have been taken (1-based over the run).
+        step: u64,
+        /// `loss` or `gradient`.
+        what: &'static str,
+    },
+    /// The model holds a NaN or infinity, so it is not saved (and the run stops).
+    #[error(
+        "{path}: not written: the model after epoch {epoch} has a NaN or infinite weight or \
+         BatchNorm statistic; the earlier checkpoints are kept"
+    )]
+    NonFiniteModel {
+        /// The file that would have been written.
+        path: PathBuf,
+        /// The epoch just trained.
+        epoch: usize,
+    },
     /// Reading the data failed.
     #[error(transparent)]
     Data(#[from] pano_data::DataError),

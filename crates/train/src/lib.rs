@@ -4,6 +4,7 @@
 pub mod checkpoint;
 pub mod config;
 mod error;
+pub mod finite;
 pub mod loss;
 pub mod metrics;
 pub mod optim;

@@ -93,7 +93,7 @@ pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<()> {
         }
         bytes.extend_from_slice(c);
     }
-    write_atomic(path, &bytes)
+    Ok(write_atomic(path, &bytes)?)
 }
 
 /// Byte size of a PLY scalar type, or `None` for a name PLY does not define.

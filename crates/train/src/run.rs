@@ -18,11 +18,14 @@ use pano_data::{
 use pano_model::DepthNet;
 use pano_model::weights::{Encoders, load_imagenet, save_checkpoint as save_net};
 
+use pano_data::io::write_through;
+
 use crate::checkpoint::{
-    TrainState, latest_checkpoint, load_checkpoint, save_checkpoint, write_atomic,
+    TrainState, checkpoints_dir, latest_checkpoint, load_checkpoint, save_checkpoint, write_atomic,
 };
 use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io_error};
+use crate::finite::{grads_are_finite, module_is_finite};
 use crate::loss::berhu;
 use crate::metrics::{DepthMetrics, MetricMean};
 use crate::plot::{TrainingCurves, training_figure};
@@ -38,7 +41,8 @@ pub struct TrainSummary {
     pub last: DepthMetrics,
     /// Best validation AbsRel and its epoch.
     pub best: (f64, usize),
-    /// Batches without a valid pixel (no step taken) plus samples skipped with `skip_bad`.
+    /// Batches without a valid pixel and (with `skip_nonfinite`) batches with a non-finite loss
+    /// or gradient, no step taken for either, plus samples skipped with `skip_bad`.
     pub skipped: usize,
 }
 
@@ -145,47 +149,56 @@ pub fn evaluate(
     Ok(mean)
 }
 
-/// Append lines to a CSV file, writing the header first if the file is new.
-fn append_csv(path: &Path, header: &str, lines: &[String]) -> Result<()> {
-    use std::io::Write;
-    let new = !path.exists();
-    let mut file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(io_error(path))?;
-    let mut text = String::new();
-    if new {
-        text.push_str(header);
-        text.push('\n');
+/// The data rows of a CSV written here that are complete: ending in a newline and with as many
+/// columns as `header` (a file from before a crash may end in a torn row).
+fn csv_rows(path: &Path, header: &str) -> Result<Vec<String>> {
+    if !path.exists() {
+        return Ok(Vec::new());
     }
-    for line in lines {
-        text.push_str(line);
-        text.push('\n');
-    }
-    file.write_all(text.as_bytes()).map_err(io_error(path))
+    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+    let columns = header.split(',').count();
+    Ok(text
+        .split_inclusive('\n')
+        .skip(1)
+        .filter(|l| l.ends_with('\n') && l.trim_end().split(',').count() == columns)
+        .map(|l| l.trim_end().to_string())
+        .collect())
 }
 
-/// Keep the rows of a CSV whose first column is at most `last` (drop what a crash left after the
-/// checkpoint we resume from).
-fn truncate_csv(path: &Path, last: u64) -> Result<()> {
+/// Write `header` and `rows` as the CSV file `path`, atomically.
+fn write_csv(path: &Path, header: &str, rows: &[String]) -> Result<()> {
+    let mut text = String::from(header);
+    text.push('\n');
+    for row in rows {
+        text.push_str(row);
+        text.push('\n');
+    }
+    Ok(write_atomic(path, text.as_bytes())?)
+}
+
+/// Add `lines` to the CSV file `path` (created with `header` if new), rewriting it atomically.
+fn append_csv(path: &Path, header: &str, lines: &[String]) -> Result<()> {
+    let mut rows = csv_rows(path, header)?;
+    rows.extend_from_slice(lines);
+    write_csv(path, header, &rows)
+}
+
+/// Keep the complete rows of a CSV whose first column is at most `last` (drop what a crash left
+/// after the checkpoint we resume from, and a torn last row).
+fn truncate_csv(path: &Path, header: &str, last: u64) -> Result<()> {
     if !path.exists() {
         return Ok(());
     }
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    let kept: Vec<&str> = text
-        .lines()
-        .enumerate()
-        .filter(|(i, l)| {
-            *i == 0
-                || l.split(',')
-                    .next()
-                    .and_then(|v| v.parse::<u64>().ok())
-                    .is_some_and(|v| v <= last)
+    let kept: Vec<String> = csv_rows(path, header)?
+        .into_iter()
+        .filter(|l| {
+            l.split(',')
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+                .is_some_and(|v| v <= last)
         })
-        .map(|(_, l)| l)
         .collect();
-    write_atomic(path, (kept.join("\n") + "\n").as_bytes())
+    write_csv(path, header, &kept)
 }
 
 /// Read `(x, y)` pairs of two columns of a CSV written here.
@@ -204,6 +217,11 @@ fn csv_points(path: &Path, x: usize, y: usize) -> Result<Vec<(f64, f64)>> {
         .collect())
 }
 
+/// The per-step log of a run, and its columns.
+const STEPS: &str = "steps.csv";
+const STEP_HEADER: &str = "step,epoch,loss,lr";
+/// The per-epoch log of a run, and its columns.
+const EPOCHS: &str = "epochs.csv";
 const EPOCH_HEADER: &str =
     "epoch,step,train_loss,lr,MAE,AbsRel,SqRel,RMSE,RMSElog,log10,a1,a2,a3,skipped";
 
@@ -239,23 +257,25 @@ fn validate(
     })
 }
 
-fn save_best(run: &Path, cfg: &ExperimentConfig, net: &DepthNet) -> Result<()> {
-    let dir = run.join("best");
-    std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
-    let tmp = dir.join(".model.bpk.tmp");
-    save_net(&net.valid(), &cfg.model, &tmp).map_err(|e| TrainError::Checkpoint {
-        path: tmp.clone(),
-        reason: e.to_string(),
-    })?;
-    let path = dir.join("model.bpk");
-    std::fs::rename(&tmp, &path).map_err(io_error(&path))
+fn save_best(run: &Path, cfg: &ExperimentConfig, net: &DepthNet, epoch: usize) -> Result<()> {
+    let path = run.join("best").join("model.bpk");
+    let net = net.valid();
+    if !module_is_finite(&net) {
+        return Err(TrainError::NonFiniteModel { path, epoch });
+    }
+    write_through(&path, |tmp| {
+        save_net(&net, &cfg.model, tmp).map_err(|e| TrainError::Checkpoint {
+            path: tmp.to_path_buf(),
+            reason: e.to_string(),
+        })
+    })
 }
 
 /// Refresh `training.png` from the run's CSV files (through a temporary file and a rename).
 fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
-    let step_loss = csv_points(&run.join("steps.csv"), 0, 2)?;
-    let epoch_loss = csv_points(&run.join("epochs.csv"), 1, 2)?;
-    let abs_rel = csv_points(&run.join("epochs.csv"), 1, 5)?;
+    let step_loss = csv_points(&run.join(STEPS), 0, 2)?;
+    let epoch_loss = csv_points(&run.join(EPOCHS), 1, 2)?;
+    let abs_rel = csv_points(&run.join(EPOCHS), 1, 5)?;
     let name = run.file_name().map_or_else(
         || run.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
@@ -266,10 +286,10 @@ fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
         epoch_loss: &epoch_loss,
         abs_rel: &abs_rel,
     };
-    let tmp = run.join(".training.tmp.png");
-    pano_data::io::write_rgb(&tmp, &training_figure(&title, curves, 1000, 640))?;
-    let path = run.join(FIGURE);
-    std::fs::rename(&tmp, &path).map_err(io_error(&path))
+    let figure = training_figure(&title, curves, 1000, 640);
+    Ok(write_through(&run.join(FIGURE), |tmp| {
+        pano_data::io::write_rgb(tmp, &figure)
+    })?)
 }
 
 /// The training figure in a run directory.
@@ -430,8 +450,8 @@ pub fn train(
             reason: "has no checkpoint to resume from".into(),
         })?;
         (net, optim, state) = load_checkpoint(&ckpt, net, optim)?;
-        truncate_csv(&run.join("steps.csv"), state.step)?;
-        truncate_csv(&run.join("epochs.csv"), state.epoch as u64)?;
+        truncate_csv(&run.join(STEPS), STEP_HEADER, state.step)?;
+        truncate_csv(&run.join(EPOCHS), EPOCH_HEADER, state.epoch as u64)?;
         eprintln!(
             "resuming {} after epoch {} (step {})",
             run.display(),
@@ -460,7 +480,7 @@ pub fn train(
         let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
         estimate.validation = Some(start.elapsed().as_secs_f64());
         let row = format!("0,0,,,{}", m.values().map(|v| format!("{v:.6}")).join(","));
-        append_csv(&run.join("epochs.csv"), EPOCH_HEADER, &[row + ",0"])?;
+        append_csv(&run.join(EPOCHS), EPOCH_HEADER, &[row + ",0"])?;
         eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
         initial = Some(m);
         last = Some(m);
@@ -473,9 +493,9 @@ pub fn train(
             train_loader.len() as u64,
         );
         let mut rows = Vec::new();
-        let (mut sum, mut count, mut empty) = (0.0, 0usize, 0usize);
+        let (mut sum, mut count, mut empty, mut nonfinite) = (0.0, 0usize, 0usize, 0usize);
         let mut batches = train_loader.epoch(epoch);
-        for batch in &mut batches {
+        for (k, batch) in (&mut batches).enumerate() {
             let batch = batch?;
             let pred = net.forward(batch.equi.clone(), batch.cube.clone());
             let Some(loss) = berhu(pred, batch.depth.clone(), batch.mask.clone()) else {
@@ -484,7 +504,30 @@ pub fn train(
                 continue;
             };
             let value = loss.clone().into_scalar::<f32>() as f64;
-            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            let diverged = |what| TrainError::Diverged {
+                epoch,
+                batch: k + 1,
+                step: state.step + 1,
+                what,
+            };
+            let grads = if value.is_finite() {
+                let grads = GradientsParams::from_grads(loss.backward(), &net);
+                grads_are_finite(&net, &grads)
+                    .then_some(grads)
+                    .ok_or_else(|| diverged("gradient"))
+            } else {
+                Err(diverged("loss"))
+            };
+            let grads = match grads {
+                Ok(grads) => grads,
+                Err(e) if cfg.skip_nonfinite => {
+                    nonfinite += 1;
+                    progress.println(&format!("skipped: {e}"));
+                    progress.inc("non-finite step skipped");
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
             net = optim.step(lr, net, grads);
             state.step += 1;
             sum += value;
@@ -496,38 +539,46 @@ pub fn train(
             }
         }
         let bad = batches.skipped();
-        skipped += empty + bad;
+        let passed = empty + bad + nonfinite;
+        skipped += passed;
         let train_loss = if count > 0 {
             sum / count as f64
         } else {
             f64::NAN
         };
         progress.finish(&format!("mean loss {train_loss:.4}"));
-        if empty + bad > 0 {
+        if passed > 0 {
             eprintln!(
-                "epoch {epoch}: skipped {empty} batches without valid depth and {bad} unreadable samples"
+                "epoch {epoch}: skipped {empty} batches without valid depth, {nonfinite} with a \
+                 non-finite loss or gradient, and {bad} unreadable samples"
             );
         }
-        append_csv(&run.join("steps.csv"), "step,epoch,loss,lr", &rows)?;
+        append_csv(&run.join(STEPS), STEP_HEADER, &rows)?;
         let m = validate(&net.valid(), &val_loader, run, epoch, cfg.pictures)?;
         let values = m.values().map(|v| format!("{v:.6}")).join(",");
         let row = format!(
             "{epoch},{},{train_loss:.6},{lr:e},{values},{}",
-            state.step,
-            empty + bad
+            state.step, passed
         );
-        append_csv(&run.join("epochs.csv"), EPOCH_HEADER, &[row])?;
+        append_csv(&run.join(EPOCHS), EPOCH_HEADER, &[row])?;
         eprintln!(
             "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
             m.abs_rel, m.a1
         );
         state.epoch = epoch;
-        if state.best.is_none_or(|(b, _)| m.abs_rel < b) {
+        // A NaN AbsRel is never best (and `x < NaN` never replaces it).
+        if m.abs_rel.is_finite() && state.best.is_none_or(|(b, _)| m.abs_rel < b) {
             state.best = Some((m.abs_rel, epoch));
-            save_best(run, &cfg, &net)?;
+            save_best(run, &cfg, &net, epoch)?;
         }
         write_figure(run, &cfg)?;
         if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
+            if !module_is_finite(&net.valid()) {
+                return Err(TrainError::NonFiniteModel {
+                    path: checkpoints_dir(run),
+                    epoch,
+                });
+            }
             save_checkpoint(run, &net, &optim, &state, cfg.keep_checkpoints)?;
         }
         last = Some(m);

@@ -96,3 +96,75 @@ fn loss_falls_and_resume_continues_exactly() {
     std::fs::remove_dir_all(&full).unwrap();
     std::fs::remove_dir_all(&resumed).unwrap();
 }
+
+/// A run whose second epoch's learning rate (1e30) blows the weights up after one step.
+fn diverging_config() -> ExperimentConfig {
+    let mut cfg = tiny_config(2);
+    cfg.keep_checkpoints = 1;
+    cfg.optim.schedule = pano_train::optim::Schedule::Step {
+        every: 1,
+        gamma: 1e33,
+    };
+    cfg
+}
+
+/// Whether `best/model.bpk` of a run loads and is finite.
+fn best_is_finite(run: &Path) -> bool {
+    let (_, best) =
+        pano_model::weights::load_checkpoint(&run.join("best/model.bpk"), &Device::flex()).unwrap();
+    pano_train::finite::module_is_finite(&best)
+}
+
+#[test]
+fn divergence_stops_the_run_and_keeps_the_last_finite_model() {
+    let device = Device::flex();
+    let run = temp_run("diverge");
+    let err = train(&diverging_config(), &run, false, &device).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        matches!(err, pano_train::TrainError::Diverged { epoch: 2, .. }),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("epoch 2, batch") && msg.contains("not finite"),
+        "{msg}"
+    );
+    // Epoch 1's checkpoint (the only one kept) and best model survive, and are finite.
+    let ckpt = pano_train::checkpoint::latest_checkpoint(&run)
+        .unwrap()
+        .unwrap();
+    assert!(ckpt.ends_with("epoch-0001"), "{}", ckpt.display());
+    assert!(best_is_finite(&run));
+    std::fs::remove_dir_all(&run).unwrap();
+}
+
+#[test]
+fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
+    let device = Device::flex();
+    let run = temp_run("diverge-skip");
+    let mut cfg = diverging_config();
+    cfg.skip_nonfinite = true;
+    let err = train(&cfg, &run, false, &device).unwrap_err();
+    assert!(
+        matches!(err, pano_train::TrainError::NonFiniteModel { epoch: 2, .. }),
+        "{err}"
+    );
+    // Epoch 2 took one step at lr 1e30 and skipped the other five as non-finite.
+    let epochs = std::fs::read_to_string(run.join("epochs.csv")).unwrap();
+    let row2 = epochs
+        .lines()
+        .find(|l| l.starts_with("2,"))
+        .expect("row of epoch 2");
+    assert!(row2.ends_with(",5"), "{row2}");
+    assert_eq!(
+        step_losses(&run).len(),
+        7,
+        "6 steps in epoch 1, 1 in epoch 2"
+    );
+    assert!(best_is_finite(&run));
+    let ckpt = pano_train::checkpoint::latest_checkpoint(&run)
+        .unwrap()
+        .unwrap();
+    assert!(ckpt.ends_with("epoch-0001"), "{}", ckpt.display());
+    std::fs::remove_dir_all(&run).unwrap();
+}

@@ -7,8 +7,8 @@
 //!
 //! Shared here: the error type (every error names the scan, the panorama and the file), the
 //! parallel runner (one panorama per worker, so memory is bounded by the worker count), the
-//! summary, and [`write_atomic`] (a temporary name, then a rename: an interrupted run never
-//! leaves a partial output file).
+//! summary. Outputs are written with [`crate::io::write_atomic`] (a temporary name, then a
+//! rename: an interrupted run never leaves a partial output file).
 
 pub mod matterport3d;
 pub mod stanford2d3d;
@@ -231,32 +231,6 @@ pub(crate) fn run_jobs<J: Job>(
     Ok(summary)
 }
 
-/// Write `bytes` to `path` through a temporary file in the same folder and a rename, creating
-/// the folder if needed: readers (and a later `skip_existing` run) never see a partial file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PrepareError> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |cause| DataError::Io { path, cause }
-    };
-    let dir = path.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let name = path
-        .file_name()
-        .map_or_else(|| "output".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    if let Err(e) = std::fs::write(&tmp, bytes).map_err(io(&tmp)) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e.into());
-    }
-    std::fs::rename(&tmp, path).map_err(|cause| {
-        let _ = std::fs::remove_file(&tmp);
-        PrepareError::Data(DataError::Io {
-            path: path.to_path_buf(),
-            cause,
-        })
-    })
-}
-
 /// Encode an 8-bit RGB image (`h × w × 3` bytes) as JPEG of `quality` (1–100).
 pub(crate) fn encode_jpeg(
     path: &Path,
@@ -332,22 +306,6 @@ mod tests {
         };
         let err = run_jobs(&jobs, Vec::new(), &strict, &|_| {}).unwrap_err();
         assert_eq!(err.to_string(), "three is bad");
-    }
-
-    #[test]
-    fn atomic_write_leaves_no_temporary_file() {
-        let dir = std::env::temp_dir().join(format!("pano-atomic-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let path = dir.join("sub/out.bin");
-        write_atomic(&path, b"abc").unwrap();
-        write_atomic(&path, b"defg").unwrap();
-        assert_eq!(std::fs::read(&path).unwrap(), b"defg");
-        let names: Vec<_> = std::fs::read_dir(dir.join("sub"))
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names, vec![std::ffi::OsString::from("out.bin")]);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

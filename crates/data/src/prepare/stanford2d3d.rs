@@ -33,10 +33,9 @@ use pano_geometry::{Dir, Erp, Image};
 use rayon::prelude::*;
 
 use crate::DataError;
-use crate::io::{DepthFormat, decode_bytes, read_depth};
+use crate::io::{DepthFormat, decode_bytes, read_depth, write_atomic};
 use crate::prepare::{
     Done, Job, Outcome, PrepareError, RunOptions, Summary, encode_png, run_jobs, telea,
-    write_atomic,
 };
 use crate::resize::{Filter, resize};
 

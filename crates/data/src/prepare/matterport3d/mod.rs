@@ -36,10 +36,10 @@ use self::project::{
 };
 use self::raw::ScanFiles;
 use crate::DataError;
-use crate::io::decode_bytes;
+use crate::io::{decode_bytes, write_atomic};
 use crate::prepare::{
     Done, Job, Outcome, PrepareError, RunOptions, Summary, describe, encode_jpeg, encode_png,
-    run_jobs, write_atomic,
+    run_jobs,
 };
 
 /// Depth units per metre in Matterport3D's PNGs (input and output).
