@@ -12,7 +12,7 @@ use pano_model::{Backbone, FusionKind, NetKind};
 use pano_train::checkpoint::write_atomic;
 use pano_train::config::ExperimentConfig;
 use pano_train::metrics::DepthMetrics;
-use pano_train::run::{checkpoint_path, evaluate, loader, train};
+use pano_train::run::{checkpoint_path, evaluate, loader, run_of, train};
 use pano_train::samples::save_sample;
 
 use crate::backend::Backend;
@@ -169,24 +169,43 @@ fn recipe(name: &str) -> Result<ExperimentConfig> {
         .iter()
         .find(|(n, _)| *n == name)
         .with_context(|| format!("no embedded recipe `{name}`"))?;
-    serde_json::from_str(text).with_context(|| format!("embedded recipe {name}"))
+    Ok(ExperimentConfig::from_json(
+        text,
+        &format!("embedded recipe {name}"),
+    )?)
+}
+
+/// The config the flags apply to: `--config`; else, when resuming, the run's own
+/// `config.json`; else the embedded recipe of `--dataset` and `--net`.
+fn base_config(args: &TrainArgs) -> Result<ExperimentConfig> {
+    if let Some(path) = &args.config {
+        return Ok(ExperimentConfig::parse(path)?);
+    }
+    if args.resume {
+        let saved =
+            run_dir(args, args.data.dataset.unwrap_or(DatasetKind::Synthetic)).join("config.json");
+        if saved.exists() {
+            return Ok(ExperimentConfig::parse(&saved)?);
+        }
+    }
+    Ok(match args.data.dataset.unwrap_or(DatasetKind::Synthetic) {
+        DatasetKind::Synthetic => recipe("synthetic")?,
+        kind => {
+            let net = args.net.unwrap_or(NetKind::UniFuse).name().to_lowercase();
+            recipe(&format!("{net}_r18_{}", kind.name()))?
+        }
+    })
+}
+
+/// The run folder: `--run-dir`, else `runs/<dataset>`.
+fn run_dir(args: &TrainArgs, dataset: DatasetKind) -> PathBuf {
+    args.run_dir
+        .clone()
+        .unwrap_or_else(|| default_run_dir(dataset))
 }
 
 fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
-    let mut cfg = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?
-        }
-        None => match args.data.dataset.unwrap_or(DatasetKind::Synthetic) {
-            DatasetKind::Synthetic => recipe("synthetic")?,
-            kind => {
-                let net = args.net.unwrap_or(NetKind::UniFuse).name().to_lowercase();
-                recipe(&format!("{net}_r18_{}", kind.name()))?
-            }
-        },
-    };
+    let mut cfg = base_config(args)?;
     args.data.apply(&mut cfg);
     let m = &mut cfg.model;
     if let Some(n) = args.net {
@@ -229,10 +248,7 @@ fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
 pub fn run_train(args: TrainArgs) -> Result<()> {
     let device = args.data.backend.device()?;
     let cfg = train_config(&args)?;
-    let run = args
-        .run_dir
-        .clone()
-        .unwrap_or_else(|| default_run_dir(cfg.data.dataset));
+    let run = run_dir(&args, cfg.data.dataset);
     let start = std::time::Instant::now();
     let summary = train(&cfg, &run, args.resume, &device)?;
     if let Some(initial) = summary.initial {
@@ -291,10 +307,10 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     }
     let ckpt = checkpoint_path(&given);
     let (net_cfg, net) = load_net(&ckpt, &device)?;
-    // The data settings: the run's, when evaluating a run directory; else the flags.
-    let run_config = given.join("config.json");
-    let mut cfg = if given.is_dir() && run_config.exists() {
-        ExperimentConfig::load(&run_config)?
+    // The data settings: the run's, when evaluating a run directory or a model inside one
+    // (`RUN/best/model.bpk`); else the flags.
+    let mut cfg = if let Some(run) = run_of(&given) {
+        ExperimentConfig::load(&run.join("config.json"))?
     } else {
         let mut c = recipe("synthetic")?;
         c.data.dataset = args

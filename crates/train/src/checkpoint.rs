@@ -10,7 +10,8 @@
 //!   samples/epoch-NNNN-*.png  validation predictions
 //!   checkpoints/epoch-NNNN/   model.bpk (Burn record), optim.bpk (Adam state), state.json
 //!   checkpoints/latest        name of the newest complete checkpoint
-//!   best/                     model.bpk + net.json of the best validation AbsRel (for eval/predict)
+//!   best/model.bpk            the best validation AbsRel, with its network config (eval/predict)
+//!   lock                      held (an OS file lock) by the process training in the folder
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -34,6 +35,52 @@ pub struct TrainState {
 }
 
 pub use pano_data::io::write_atomic;
+
+/// A claim on a run folder while a process trains in it: the OS's advisory lock on the file
+/// `RUN/lock` (holding the owner's process id). The lock ends with the process, however it
+/// ends (`kill -9` included), so a stale file never blocks a later run.
+#[derive(Debug)]
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
+impl RunLock {
+    /// Claim `run` (created if needed), or fail naming the process that holds it.
+    pub fn claim(run: &Path) -> Result<Self> {
+        use std::io::{Read, Seek, Write};
+        std::fs::create_dir_all(run).map_err(io_error(run))?;
+        let path = run.join("lock");
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io_error(&path))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut owner = String::new();
+                let _ = file.read_to_string(&mut owner);
+                return Err(TrainError::Checkpoint {
+                    path: run.to_path_buf(),
+                    reason: format!(
+                        "another pano process (pid {}) is training in this run folder",
+                        owner.trim()
+                    ),
+                });
+            }
+            Err(std::fs::TryLockError::Error(cause)) => {
+                return Err(TrainError::Io { path, cause });
+            }
+        }
+        file.set_len(0)
+            .and_then(|()| file.rewind())
+            .and_then(|()| write!(file, "{}", std::process::id()))
+            .map_err(io_error(&path))?;
+        Ok(Self { _file: file })
+    }
+}
 
 /// Serialise a module's parameters (and BatchNorm statistics) to bytes. Takes the `valid()` copy:
 /// right after a training step the live module's running statistics are one step stale

@@ -13,6 +13,12 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Result, TrainError, io_error};
 use crate::optim::{OptimConfig, Schedule};
 
+/// The largest config file read (the recipes are under 1 KiB).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// The largest network input height accepted (4096×8192 needs tens of GiB to train).
+pub const MAX_HEIGHT: usize = 4096;
+
 /// A whole experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -137,14 +143,55 @@ impl ExperimentConfig {
 
     /// Read and validate a config file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-        let config: Self = serde_json::from_str(&text).map_err(|e| TrainError::Config {
-            source_name: path.display().to_string(),
-            field: format!("line {} column {}", e.line(), e.column()),
-            reason: e.to_string(),
-        })?;
+        let config = Self::parse(path)?;
         config.validate(&path.display().to_string())?;
         Ok(config)
+    }
+
+    /// Read a config file (at most [`MAX_CONFIG_BYTES`]) without validating its values, so that
+    /// command-line flags can still change them.
+    pub fn parse(path: &Path) -> Result<Self> {
+        use std::io::Read;
+        let file = std::fs::File::open(path).map_err(io_error(path))?;
+        let mut text = String::new();
+        file.take(MAX_CONFIG_BYTES + 1)
+            .read_to_string(&mut text)
+            .map_err(io_error(path))?;
+        if text.len() as u64 > MAX_CONFIG_BYTES {
+            return Err(TrainError::Config {
+                source_name: path.display().to_string(),
+                field: "file".into(),
+                reason: format!("is larger than {MAX_CONFIG_BYTES} bytes: not a config"),
+            });
+        }
+        Self::from_json(&text, &path.display().to_string())
+    }
+
+    /// Parse a config from JSON; `source_name` names it in errors. Unknown keys are refused in
+    /// every section, `model` included (Burn's `Config` derive of [`NetConfig`] would ignore
+    /// them, so they are checked here against the keys a `NetConfig` has).
+    pub fn from_json(text: &str, source_name: &str) -> Result<Self> {
+        let syntax = |e: serde_json::Error| TrainError::Config {
+            source_name: source_name.into(),
+            field: format!("line {} column {}", e.line(), e.column()),
+            reason: e.to_string(),
+        };
+        let value: serde_json::Value = serde_json::from_str(text).map_err(syntax)?;
+        if let Some(model) = value.get("model").and_then(|m| m.as_object()) {
+            let known = serde_json::to_value(NetConfig::unifuse_resnet18())
+                .expect("a NetConfig serialises");
+            let known = known.as_object().expect("a NetConfig is an object");
+            if let Some(unknown) = model.keys().find(|k| !known.contains_key(*k)) {
+                let mut names: Vec<&str> = known.keys().map(String::as_str).collect();
+                names.sort_unstable();
+                return Err(TrainError::Config {
+                    source_name: source_name.into(),
+                    field: format!("model.{unknown}"),
+                    reason: format!("unknown key; the model section has {}", names.join(", ")),
+                });
+            }
+        }
+        serde_json::from_str(text).map_err(syntax)
     }
 
     /// The config a resumed run goes on with: `self` is the run's saved config, `asked` the one
@@ -203,16 +250,22 @@ impl ExperimentConfig {
             })
         };
         let (h, w) = (self.model.height, self.model.width);
-        if h == 0 || !h.is_multiple_of(32) {
+        if h == 0 || !h.is_multiple_of(32) || h > MAX_HEIGHT {
             return bad(
                 "model.height",
-                format!("must be a positive multiple of 32, got {h}"),
+                format!("must be a positive multiple of 32 up to {MAX_HEIGHT}, got {h}"),
             );
         }
         if w != 2 * h {
             return bad(
                 "model.width",
                 format!("must be twice the height ({}), got {w}", 2 * h),
+            );
+        }
+        if !(self.optim.lr.is_finite() && self.optim.lr > 0.0) {
+            return bad(
+                "optim.lr",
+                format!("must be a positive number, got {}", self.optim.lr),
             );
         }
         if self.epochs == 0 {
@@ -263,4 +316,86 @@ fn leaves(config: &ExperimentConfig) -> BTreeMap<String, serde_json::Value> {
         &mut out,
     );
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RECIPE: &str = include_str!("../../../configs/synthetic.json");
+
+    fn with_model_key(key: &str, value: &str) -> String {
+        RECIPE.replacen(
+            "\"model\": {",
+            &format!("\"model\": {{\"{key}\": {value},"),
+            1,
+        )
+    }
+
+    #[test]
+    fn unknown_or_misspelt_model_keys_are_refused() {
+        assert!(
+            RECIPE.contains("\"model\": {"),
+            "the recipe's layout changed"
+        );
+        ExperimentConfig::from_json(RECIPE, "recipe").unwrap();
+        for (key, value) in [
+            ("se_in_fusion", "false"),
+            ("max_depth", "8"),
+            ("heigth", "64"),
+        ] {
+            let err = ExperimentConfig::from_json(&with_model_key(key, value), "cfg.json")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(&format!("cfg.json: model.{key}: unknown key")),
+                "{err}"
+            );
+            assert!(
+                err.contains("backbone, fusion, height, net, se, width"),
+                "{err}"
+            );
+        }
+    }
+
+    #[test]
+    fn sizes_and_rates_out_of_range_are_refused_naming_the_field() {
+        let ok = ExperimentConfig::from_json(RECIPE, "r").unwrap();
+        let check = |edit: &dyn Fn(&mut ExperimentConfig), field: &str| {
+            let mut c = ok.clone();
+            edit(&mut c);
+            let err = c.validate("r").unwrap_err().to_string();
+            assert!(err.contains(field), "{err}");
+        };
+        check(&|c| c.model.height = 1 << 20, "model.height");
+        check(&|c| c.model.width = usize::MAX, "model.width");
+        check(&|c| c.optim.lr = f64::NAN, "optim.lr");
+        check(&|c| c.optim.lr = 0.0, "optim.lr");
+    }
+
+    #[test]
+    fn epochs_may_grow_on_resume_unless_the_schedule_spans_the_run() {
+        let saved = ExperimentConfig::from_json(RECIPE, "r").unwrap();
+        let more = ExperimentConfig {
+            epochs: saved.epochs + 4,
+            ..saved.clone()
+        };
+        assert_eq!(saved.resumed_with(&more, "r").unwrap(), more);
+        let cosine = ExperimentConfig {
+            optim: OptimConfig {
+                schedule: Schedule::Cosine { min_lr: 0.0 },
+                ..saved.optim.clone()
+            },
+            ..saved
+        };
+        let longer = ExperimentConfig {
+            epochs: cosine.epochs + 4,
+            ..cosine.clone()
+        };
+        let err = cosine.resumed_with(&longer, "r").unwrap_err().to_string();
+        assert!(
+            err.contains("r: epochs: cannot change when resuming"),
+            "{err}"
+        );
+    }
 }

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use burn::optim::GradientsParams;
 use burn::prelude::*;
+use pano_data::io::write_through;
 use pano_data::{
     Augment, Batch, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel,
     SyntheticSplits, open,
@@ -18,10 +19,9 @@ use pano_data::{
 use pano_model::DepthNet;
 use pano_model::weights::{Encoders, load_imagenet, save_checkpoint as save_net};
 
-use pano_data::io::write_through;
-
 use crate::checkpoint::{
-    TrainState, checkpoints_dir, latest_checkpoint, load_checkpoint, save_checkpoint, write_atomic,
+    RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_checkpoint, save_checkpoint,
+    write_atomic,
 };
 use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io_error};
@@ -405,51 +405,96 @@ fn duration(secs: f64) -> String {
     }
 }
 
-/// Train `cfg` in the run directory `run` (created; it must not hold a run already), or with
-/// `resume`, continue the run in `run` from its newest checkpoint with the config saved there.
+/// Whether a run folder holds training worth keeping: a checkpoint or a best model. A folder
+/// with only `config.json` and logs is a start that failed before its first epoch ended.
+fn holds_progress(run: &Path) -> Result<bool> {
+    Ok(latest_checkpoint(run)?.is_some() || run.join("best").join("model.bpk").exists())
+}
+
+/// Train `cfg` in the run directory `run`, or with `resume`, continue the run in `run` from its
+/// newest checkpoint.
+///
+/// The folder is claimed ([`RunLock`]) for the whole run. A fresh start refuses a folder that
+/// holds progress ([`holds_progress`]) but takes over one left by a failed start; everything
+/// that can fail before training (the model, the pretrained weights, the data, the batch size)
+/// is checked before `config.json` is written. On resume, `cfg` is compared with the run's
+/// `config.json` ([`ExperimentConfig::resumed_with`]: safe changes apply and are saved, the
+/// others are refused), and the pretrained weights are not read again.
 pub fn train(
     cfg: &ExperimentConfig,
     run: &Path,
     resume: bool,
     device: &Device,
 ) -> Result<TrainSummary> {
+    let _lock = RunLock::claim(run)?;
     let config_path = run.join("config.json");
+    let source_name = config_path.display().to_string();
     let cfg = if resume {
-        ExperimentConfig::load(&config_path)?
+        if !config_path.exists() {
+            return Err(TrainError::Checkpoint {
+                path: run.to_path_buf(),
+                reason: "holds no run to resume (no config.json): start it without --resume".into(),
+            });
+        }
+        ExperimentConfig::load(&config_path)?.resumed_with(cfg, &source_name)?
     } else {
-        if config_path.exists() {
+        if config_path.exists() && holds_progress(run)? {
             return Err(TrainError::Checkpoint {
                 path: run.to_path_buf(),
                 reason: "already holds a run: pass --resume to continue it, or another --run-dir"
                     .into(),
             });
         }
-        std::fs::create_dir_all(run).map_err(io_error(run))?;
-        let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
-        write_atomic(&config_path, &json)?;
         cfg.clone()
     };
     let ad = device.clone().autodiff();
     ad.seed(cfg.seed);
     let mut net = cfg.model.init(&ad).map_err(|e| TrainError::Config {
-        source_name: config_path.display().to_string(),
+        source_name: source_name.clone(),
         field: "model".into(),
         reason: e.to_string(),
     })?;
-    if let Some(path) = &cfg.pretrained {
-        net = load_imagenet(net, path, Encoders::All).map_err(|e| TrainError::Checkpoint {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
-    }
     let mut optim = cfg.optim.init();
     let mut state = TrainState::default();
     if resume {
         let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::Checkpoint {
             path: run.to_path_buf(),
-            reason: "has no checkpoint to resume from".into(),
+            reason: "has no checkpoint to resume from (its first epoch never finished): start \
+                     it again without --resume"
+                .into(),
         })?;
         (net, optim, state) = load_checkpoint(&ckpt, net, optim)?;
+        if state.epoch >= cfg.epochs {
+            return Err(TrainError::Config {
+                source_name,
+                field: "epochs".into(),
+                reason: format!(
+                    "the run has already finished {} epochs; pass --epochs with more to extend it",
+                    state.epoch
+                ),
+            });
+        }
+    } else if let Some(path) = &cfg.pretrained {
+        net = load_imagenet(net, path, Encoders::All).map_err(|e| TrainError::Checkpoint {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+    }
+    let train_loader = loader(&cfg, Split::Train, &ad)?;
+    let val_loader = loader(&cfg, Split::Val, device)?;
+    if train_loader.is_empty() {
+        return Err(TrainError::Config {
+            source_name,
+            field: "batch_size".into(),
+            reason: format!(
+                "the training split has fewer samples than one batch ({})",
+                cfg.batch_size
+            ),
+        });
+    }
+    // Nothing failed: now the folder's files change.
+    let json = serde_json::to_vec_pretty(&cfg).expect("config serialises");
+    if resume {
         truncate_csv(&run.join(STEPS), STEP_HEADER, state.step)?;
         truncate_csv(&run.join(EPOCHS), EPOCH_HEADER, state.epoch as u64)?;
         eprintln!(
@@ -458,19 +503,16 @@ pub fn train(
             state.epoch,
             state.step
         );
+    } else {
+        // The logs of a failed start are not this run's.
+        for stale in [STEPS, EPOCHS] {
+            let path = run.join(stale);
+            if path.exists() {
+                std::fs::remove_file(&path).map_err(io_error(&path))?;
+            }
+        }
     }
-    let train_loader = loader(&cfg, Split::Train, &ad)?;
-    let val_loader = loader(&cfg, Split::Val, device)?;
-    if train_loader.is_empty() {
-        return Err(TrainError::Config {
-            source_name: config_path.display().to_string(),
-            field: "batch_size".into(),
-            reason: format!(
-                "the training split has fewer samples than one batch ({})",
-                cfg.batch_size
-            ),
-        });
-    }
+    write_atomic(&config_path, &json)?;
     print_header(&cfg, run, &train_loader, &val_loader, device, state.epoch);
     let mut initial = None;
     let mut last = None;
@@ -583,10 +625,7 @@ pub fn train(
         }
         last = Some(m);
     }
-    let last = last.ok_or_else(|| TrainError::Checkpoint {
-        path: run.to_path_buf(),
-        reason: format!("has already finished its {} epochs", cfg.epochs),
-    })?;
+    let last = last.expect("a fresh run validates first, a resumed one trains an epoch");
     Ok(TrainSummary {
         initial,
         last,
@@ -602,4 +641,14 @@ pub fn checkpoint_path(path: &Path) -> PathBuf {
     } else {
         path.to_path_buf()
     }
+}
+
+/// The run directory that `path` (a run directory, or a file inside one such as
+/// `best/model.bpk`) belongs to: the nearest folder, `path` itself or up to two levels above
+/// it, holding a `config.json`.
+pub fn run_of(path: &Path) -> Option<PathBuf> {
+    path.ancestors()
+        .take(3)
+        .find(|dir| dir.is_dir() && dir.join("config.json").is_file())
+        .map(Path::to_path_buf)
 }

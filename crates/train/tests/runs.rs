@@ -168,3 +168,74 @@ fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
     assert!(ckpt.ends_with("epoch-0001"), "{}", ckpt.display());
     std::fs::remove_dir_all(&run).unwrap();
 }
+
+#[test]
+fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained() {
+    let device = Device::flex();
+    let run = temp_run("resume-rules");
+    train(&tiny_config(1), &run, false, &device).unwrap();
+    let steps = std::fs::read(run.join("steps.csv")).unwrap();
+    let config = std::fs::read(run.join("config.json")).unwrap();
+
+    // Finished: resuming without more epochs says how to extend it.
+    let err = train(&tiny_config(1), &run, true, &device).unwrap_err();
+    assert!(err.to_string().contains("--epochs"), "{err}");
+    // Changes of meaning are refused, naming each field, and nothing is written.
+    let mut changed = tiny_config(2);
+    changed.optim.lr = 5e-4;
+    changed.seed = 7;
+    changed.model.height = 96;
+    changed.model.width = 192;
+    let err = train(&changed, &run, true, &device)
+        .unwrap_err()
+        .to_string();
+    for field in ["optim.lr", "seed", "model.height", "model.width"] {
+        assert!(err.contains(field), "{field} not named: {err}");
+    }
+    assert!(!err.contains("epochs"), "{err}");
+    assert_eq!(std::fs::read(run.join("steps.csv")).unwrap(), steps);
+    assert_eq!(std::fs::read(run.join("config.json")).unwrap(), config);
+
+    // More epochs, other workers, and a pretrained file that is not there any more: it goes on.
+    let mut more = tiny_config(2);
+    more.data.workers = 1;
+    more.pretrained = Some(run.join("moved-away.pth"));
+    train(&more, &run, true, &device).unwrap();
+    assert_eq!(step_losses(&run).len(), 12);
+    let saved = ExperimentConfig::load(&run.join("config.json")).unwrap();
+    assert_eq!(
+        (saved.epochs, saved.data.workers, saved.pretrained),
+        (2, 1, None)
+    );
+    std::fs::remove_dir_all(&run).unwrap();
+}
+
+#[test]
+fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
+    let device = Device::flex();
+    let run = temp_run("retry");
+    let mut too_big = tiny_config(1);
+    too_big.batch_size = 100;
+    let err = train(&too_big, &run, false, &device).unwrap_err();
+    assert!(err.to_string().contains("batch_size"), "{err}");
+    assert!(
+        !run.join("config.json").exists(),
+        "a failed start wrote config.json"
+    );
+    // A start that died in its first epoch (config and logs, no checkpoint) is taken over.
+    std::fs::write(run.join("config.json"), "{}").unwrap();
+    std::fs::write(run.join("steps.csv"), "step,epoch,loss,lr\n1,1,9.0,1e-3\n").unwrap();
+    let err = train(&tiny_config(1), &run, true, &device).unwrap_err();
+    assert!(err.to_string().contains("config.json"), "{err}");
+    let lock = pano_train::checkpoint::RunLock::claim(&run).unwrap();
+    let err = train(&tiny_config(1), &run, false, &device).unwrap_err();
+    let pid = std::process::id().to_string();
+    assert!(
+        err.to_string().contains("another pano process") && err.to_string().contains(&pid),
+        "{err}"
+    );
+    drop(lock);
+    train(&tiny_config(1), &run, false, &device).unwrap();
+    assert_eq!(step_losses(&run).len(), 6, "the failed start's row is gone");
+    std::fs::remove_dir_all(&run).unwrap();
+}
