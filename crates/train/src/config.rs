@@ -220,7 +220,7 @@ impl ExperimentConfig {
             .chain(new.keys())
             .filter(|k| saved.get(*k) != new.get(*k))
             .map(String::as_str)
-            .filter(|k| !SAFE.contains(k) && !(*k == "epochs" && epochs_safe))
+            .filter(|k| !(SAFE.contains(k) || (*k == "epochs" && epochs_safe)))
             .collect::<std::collections::BTreeSet<_>>()
             .into_iter()
             .collect();
