@@ -198,7 +198,8 @@ fn data_check_reports_missing_and_corrupt_files_with_lines() {
     };
     let list = root.join("mp3d_few.txt");
     std::fs::write(&list, lines.join("\n")).unwrap();
-    let written = write_synthetic_copy(DatasetKind::Matterport3d, &root, &list, 16, 0).unwrap();
+    let written =
+        write_synthetic_copy(DatasetKind::Matterport3d, &root, &list, 16, 0, false).unwrap();
     assert_eq!(written, 5);
     let clean = check(DatasetKind::Matterport3d, &root, &list, &|| {}).unwrap();
     assert!(!clean.has_problems(), "{clean}");

@@ -2,9 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail, ensure};
+use anyhow::{Result, bail, ensure};
 use clap::{Args, ValueEnum};
-use pano_data::io::{read_rgb, write_rgb};
+use pano_data::MAX_HEIGHT;
+use pano_data::io::{read_rgb, write_rgb, write_through};
 use pano_geometry::{Face, Image, Interp, SampleMap, dice_to_strip, strip_to_dice};
 
 /// How the cube faces are laid out.
@@ -81,17 +82,23 @@ pub fn e2c(args: E2cArgs) -> Result<()> {
         );
     }
     let n = args.face_size.unwrap_or(erp.height / 2);
-    ensure!(n > 0, "--face-size must be at least 1, got {n}");
+    ensure!(
+        (1..=MAX_HEIGHT / 2).contains(&n),
+        "--face-size must be from 1 to {}, got {n}",
+        MAX_HEIGHT / 2
+    );
     let strip = SampleMap::e2c(erp.height, erp.width, n, Interp::Bilinear).apply(&erp);
     match args.layout {
-        Layout::Strip => write_rgb(&args.output, &strip)?,
-        Layout::Dice => write_rgb(&args.output, &strip_to_dice(&strip))?,
+        Layout::Strip => write_through(&args.output, |t| write_rgb(t, &strip))?,
+        Layout::Dice => write_through(&args.output, |t| write_rgb(t, &strip_to_dice(&strip)))?,
         Layout::Faces => {
             for face in Face::ALL {
                 let path = args
                     .output
                     .join(format!("{}.png", FACE_NAMES[face.index()]));
-                write_rgb(&path, &strip.crop(0, face.index() * n, n, n))?;
+                write_through(&path, |t| {
+                    write_rgb(t, &strip.crop(0, face.index() * n, n, n))
+                })?;
             }
         }
     }
@@ -120,9 +127,9 @@ pub fn c2e(args: C2eArgs) -> Result<()> {
     let n = strip.height;
     let h = args.height.unwrap_or(2 * n);
     ensure!(
-        h > 0 && h.is_multiple_of(2),
-        "--height must be a positive even number, got {h}"
+        (2..=MAX_HEIGHT).contains(&h) && h.is_multiple_of(2),
+        "--height must be an even number from 2 to {MAX_HEIGHT}, got {h}"
     );
     let erp = SampleMap::c2e(n, h, 2 * h, Interp::Bilinear).apply(&strip);
-    write_rgb(&args.output, &erp).with_context(|| format!("writing {}", args.output.display()))
+    Ok(write_through(&args.output, |t| write_rgb(t, &erp))?)
 }

@@ -11,6 +11,7 @@ use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use pano_data::MAX_HEIGHT;
 use pano_data::colormap::{colorize, measured_range};
 use pano_data::io::write_rgb;
 use pano_data::{
@@ -150,6 +151,10 @@ struct SynthesizeArgs {
     /// Scene seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Overwrite files that exist (without it, any existing file is an error and nothing is
+    /// written).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Arguments of `pano data check`.
@@ -206,8 +211,8 @@ pub fn run(args: DataArgs) -> Result<()> {
         DataCommand::Prepare(a) => prepare(a),
         DataCommand::Synthesize(a) => {
             ensure!(
-                a.height >= 2 && a.height.is_multiple_of(2),
-                "--height must be even, got {}",
+                (2..=MAX_HEIGHT).contains(&a.height) && a.height.is_multiple_of(2),
+                "--height must be even, from 2 to {MAX_HEIGHT}, got {}",
                 a.height
             );
             let n = pano_data::mock::write_synthetic_copy(
@@ -216,6 +221,7 @@ pub fn run(args: DataArgs) -> Result<()> {
                 &a.split,
                 a.height,
                 a.seed,
+                a.force,
             )?;
             writeln!(
                 std::io::stderr(),
@@ -356,6 +362,10 @@ fn preview(args: PreviewArgs) -> Result<()> {
         ..OpenOptions::default()
     };
     let h = args.height;
+    ensure!(
+        (32..=MAX_HEIGHT).contains(&h) && h.is_multiple_of(2),
+        "--height must be an even number from 32 to {MAX_HEIGHT}, got {h}"
+    );
     let dataset = open(
         args.dataset,
         args.data_path.as_deref(),

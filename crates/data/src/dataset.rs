@@ -11,7 +11,7 @@ use crate::DataError;
 use crate::augment::{quantize_u8, roll};
 use crate::io::{DepthFormat, read_depth, read_rgb};
 use crate::resize::{Filter, resize};
-use crate::split::{ResolvedEntry, SplitEntry, read_split, recover_3d60};
+use crate::split::{ResolvedEntry, SplitEntry, confined, read_split, recover_3d60};
 use crate::synthetic::Scene;
 
 /// Predictions and valid ground truth lie in `(0, MAX_DEPTH]` metres (spec §1.1, §5).
@@ -395,6 +395,9 @@ pub(crate) fn resolve(
         text: format!("{} {}", e.rgb, e.depth),
         message,
     };
+    confined(&e.rgb)
+        .and_then(|()| confined(&e.depth))
+        .map_err(&bad)?;
     if let Some(view) = spec.view
         && !(e.rgb.contains(view) && e.depth.contains(view))
     {

@@ -63,6 +63,14 @@ pub enum DataError {
         /// The depth file.
         path: PathBuf,
     },
+    /// Writing would replace files that are there already.
+    #[error("{path} exists ({count} of the files to write do): pass --force to overwrite them")]
+    WouldOverwrite {
+        /// The first existing file.
+        path: PathBuf,
+        /// How many of the files to write exist.
+        count: usize,
+    },
     /// A split-list line that is not `<rgb_relpath> <depth_relpath>` (or, for 3D60, whose
     /// names do not carry the rotation).
     #[error("{path} line {line}: {message}: {text:?}")]

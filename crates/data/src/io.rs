@@ -104,6 +104,9 @@ pub(crate) fn decode_bytes(path: &Path, bytes: &[u8]) -> Result<DynamicImage, Da
         path: path.to_path_buf(),
         cause,
     };
+    if bytes.starts_with(&EXR_MAGIC) {
+        check_exr_size(path, bytes)?;
+    }
     if reader.format() == Some(ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
         return Err(corrupt(ImageError::Decoding(DecodingError::new(
             ImageFormatHint::Exact(ImageFormat::Jpeg),
@@ -244,14 +247,44 @@ pub fn read_depth(path: &Path, format: DepthFormat) -> Result<Image, DataError> 
     }
 }
 
+/// The first bytes of every OpenEXR file.
+const EXR_MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
+
+/// Refuse an OpenEXR file whose header declares a layer larger than
+/// [`crate::MAX_HEIGHT`] × 2·[`crate::MAX_HEIGHT`], before any decoder allocates from it (the
+/// `exr` crate would allocate the declared size and abort the process).
+fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
+    let meta =
+        exr::meta::MetaData::read_from_buffered(bytes, false).map_err(|cause| DataError::Exr {
+            path: path.to_path_buf(),
+            cause,
+        })?;
+    let max = [2 * crate::MAX_HEIGHT, crate::MAX_HEIGHT];
+    for header in meta.headers.iter() {
+        let (w, h) = (header.layer_size.width(), header.layer_size.height());
+        if w > max[0] || h > max[1] {
+            return Err(DataError::Size {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the EXR header declares {w}×{h} pixels; at most {}×{} are read",
+                    max[0], max[1]
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
+    let bytes = std::fs::read(path).map_err(|e| io_error(path, e))?;
+    check_exr_size(path, &bytes)?;
     let image = exr::prelude::read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .first_valid_layer()
         .all_attributes()
-        .from_file(path)
+        .from_buffered(std::io::Cursor::new(bytes))
         .map_err(|cause| match cause {
             exr::error::Error::Io(e) => io_error(path, e),
             cause => DataError::Exr {
@@ -263,6 +296,13 @@ fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
     let (w, h) = (layer.size.width(), layer.size.height());
     let channels = &layer.channel_data.list;
     let find = |name: &str| channels.iter().find(|c| c.name.eq(name));
+    if let Some(c) = channels.iter().find(|c| c.sample_data.len() != w * h) {
+        return Err(DataError::Format {
+            path: path.to_path_buf(),
+            expected: "one sample per pixel in every channel".into(),
+            found: format!("channel {} subsampled", c.name),
+        });
+    }
     let values = |c: &AnyChannel<FlatSamples>| c.sample_data.values_as_f32().collect::<Vec<f32>>();
     let data = if channels.len() == 1 {
         values(&channels[0])
@@ -281,13 +321,6 @@ fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
             found: format!("channels {names:?}"),
         });
     };
-    if data.len() != w * h {
-        return Err(DataError::Format {
-            path: path.to_path_buf(),
-            expected: "one sample per pixel".into(),
-            found: "subsampled channels".into(),
-        });
-    }
     Ok(Image::new(h, w, 1, data))
 }
 

@@ -59,5 +59,10 @@ pub use loader::{
 };
 pub use rng::Rng;
 
+/// The largest panorama height (its width twice that) any command makes, and the largest image
+/// side it reads: 8192×16384 RGB in float is 1.5 GiB. Larger sizes are refused with an error
+/// instead of aborting on allocation.
+pub const MAX_HEIGHT: usize = 8192;
+
 #[cfg(test)]
 mod tests;

@@ -9,20 +9,22 @@ use std::path::Path;
 
 use crate::DataError;
 use crate::dataset::{DatasetKind, resolve};
-use crate::io::{write_depth, write_rgb};
+use crate::io::{write_depth, write_rgb, write_through};
 use crate::split::read_split;
 use crate::synthetic::Scene;
 
 /// Write, for every line of the split list `list`, a rendered `height × 2·height` scene under
 /// `data_path` with the RGB and depth files the line names, in the formats `kind` declares
 /// (3D60: the un-rotated `_0.0` render that the loader reads). Line `i` gets
-/// `Scene::generate(seed, i)`. Returns the number of samples written.
+/// `Scene::generate(seed, i)`. Existing files are an error before anything is written, unless
+/// `overwrite`. Returns the number of samples written.
 pub fn write_synthetic_copy(
     kind: DatasetKind,
     data_path: &Path,
     list: &Path,
     height: usize,
     seed: u64,
+    overwrite: bool,
 ) -> Result<usize, DataError> {
     let spec = kind.spec();
     let Some(format) = spec.depth else {
@@ -30,21 +32,26 @@ pub fn write_synthetic_copy(
             "the synthetic dataset has no files to write".into(),
         ));
     };
-    let entries = read_split(list)?;
+    let entries = read_split(list)?
+        .into_iter()
+        .map(|e| resolve(&spec, data_path, list, e))
+        .collect::<Result<Vec<_>, _>>()?;
+    let existing: Vec<&Path> = entries
+        .iter()
+        .flat_map(|e| [e.rgb.as_path(), e.depth.as_path()])
+        .filter(|p| p.exists())
+        .collect();
+    if let (false, Some(first)) = (overwrite, existing.first()) {
+        return Err(DataError::WouldOverwrite {
+            path: first.to_path_buf(),
+            count: existing.len(),
+        });
+    }
     let n = entries.len();
     for (i, e) in entries.into_iter().enumerate() {
-        let e = resolve(&spec, data_path, list, e)?;
         let (rgb, depth) = Scene::generate(seed, i as u64).render(height, 2 * height);
-        for path in [&e.rgb, &e.depth] {
-            if let Some(dir) = path.parent() {
-                std::fs::create_dir_all(dir).map_err(|cause| DataError::Io {
-                    path: dir.to_path_buf(),
-                    cause,
-                })?;
-            }
-        }
-        write_rgb(&e.rgb, &rgb)?;
-        write_depth(&e.depth, &depth, format)?;
+        write_through(&e.rgb, |tmp| write_rgb(tmp, &rgb))?;
+        write_through(&e.depth, |tmp| write_depth(tmp, &depth, format))?;
     }
     Ok(n)
 }

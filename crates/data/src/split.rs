@@ -48,6 +48,23 @@ pub fn parse_split(text: &str, path: &Path) -> Vec<Result<SplitEntry, DataError>
         .collect()
 }
 
+/// Check that a split-list path stays inside the data folder it is joined to: relative, with no
+/// `..` (an absolute path or `..` would read, or through `pano data synthesize` write, outside
+/// `--data-path`). Errors are messages for [`DataError::SplitLine`].
+pub fn confined(rel: &str) -> Result<(), String> {
+    use std::path::Component;
+    let inside = Path::new(rel)
+        .components()
+        .all(|c| matches!(c, Component::Normal(_) | Component::CurDir));
+    if inside {
+        Ok(())
+    } else {
+        Err(format!(
+            "{rel:?} leaves the data folder: paths must be relative to it, without `..`"
+        ))
+    }
+}
+
 /// Read a split list; the first malformed line is an error naming the list and the line.
 pub fn read_split(path: &Path) -> Result<Vec<SplitEntry>, DataError> {
     let text = std::fs::read_to_string(path).map_err(|cause| DataError::Io {
