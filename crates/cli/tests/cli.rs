@@ -228,3 +228,309 @@ fn predict_with_the_reference_checkpoint_gives_the_reference_depth() {
     assert!(worst < 1e-3, "max difference {worst} m");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A 2:1 RGB float EXR of `h` rows, with `nan` at its first pixel if given.
+fn exr_panorama(path: &Path, h: usize, first: Option<f32>) {
+    let mut img = pano_geometry::Image::new(h, 2 * h, 3, vec![0.25; 6 * h * h]);
+    if let Some(v) = first {
+        img.data[0] = v;
+    }
+    write_rgb(path, &img).unwrap();
+}
+
+/// Patch an EXR's `dataWindow` to declare `w × h` pixels (the data stays small).
+fn declare_exr_size(path: &Path, w: i32, h: i32) {
+    let mut bytes = std::fs::read(path).unwrap();
+    let key = b"dataWindow\0box2i\0";
+    let at = bytes.windows(key.len()).position(|k| k == key).unwrap() + key.len() + 4;
+    for (k, v) in [0, 0, w - 1, h - 1].into_iter().enumerate() {
+        bytes[at + 4 * k..at + 4 * k + 4].copy_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn predict_reports_every_bad_input_writes_the_good_ones_and_fails_with_a_count() {
+    let dir = temp_dir("bad-inputs");
+    let (ckpt, room) = checkpoint_and_room(&dir);
+    let inputs = dir.join("in");
+    std::fs::create_dir_all(&inputs).unwrap();
+    let png = std::fs::read(&room).unwrap();
+    let file = |name: &str| inputs.join(name);
+    std::fs::copy(&room, file("good.png")).unwrap();
+    std::fs::write(file("empty.png"), b"").unwrap();
+    std::fs::write(file("truncated.png"), &png[..png.len() / 2]).unwrap();
+    let rgb = pano_data::io::read_rgb(&room).unwrap();
+    write_rgb(&file("whole.jpg"), &rgb).unwrap();
+    let jpg = std::fs::read(file("whole.jpg")).unwrap();
+    std::fs::remove_file(file("whole.jpg")).unwrap();
+    std::fs::write(file("cut.jpg"), &jpg[..jpg.len() / 2]).unwrap();
+    let grey = |h, w| pano_geometry::Image::new(h, w, 3, vec![0.5; h * w * 3]);
+    write_rgb(&file("one_pixel.png"), &grey(1, 1)).unwrap();
+    write_rgb(&file("square.png"), &grey(64, 64)).unwrap();
+    exr_panorama(&file("nan.exr"), 16, Some(f32::NAN));
+    exr_panorama(&file("huge.exr"), 16, None);
+    declare_exr_size(&file("huge.exr"), 1 << 20, 1 << 19);
+    std::fs::write(file("not_an_image.png"), b"GIF89a nothing").unwrap();
+    // The table: each bad input and what its error says.
+    let table: [(&str, &[&str]); 8] = [
+        ("empty.png", &["empty.png"]),
+        ("truncated.png", &["truncated.png", "decode"]),
+        ("cut.jpg", &["cut.jpg", "truncated JPEG"]),
+        ("one_pixel.png", &["one_pixel.png is 1×1", "2:1"]),
+        ("square.png", &["square.png is 64×64", "twice as wide"]),
+        ("nan.exr", &["nan.exr", "NaN", "row 0, column 0"]),
+        ("huge.exr", &["huge.exr", "declares 1048576×524288"]),
+        ("not_an_image.png", &["not_an_image.png"]),
+    ];
+    let out = dir.join("out");
+    let run = pano(&[
+        "predict",
+        "--checkpoint",
+        s(&ckpt),
+        s(&inputs),
+        "-o",
+        s(&out),
+    ]);
+    let err = stderr(&run);
+    assert!(!run.status.success(), "{err}");
+    assert!(err.contains("8 of 9 inputs could not be read"), "{err}");
+    for (name, expect) in table {
+        let line = err
+            .lines()
+            .find(|l| l.starts_with("error: ") && l.contains(name))
+            .unwrap_or_else(|| panic!("{name} not reported: {err}"));
+        for e in expect {
+            assert!(line.contains(e), "{name}: `{e}` not in {line}");
+        }
+        let stem = name.split('.').next().unwrap();
+        assert!(
+            !out.join(format!("{stem}_depth.npy")).exists(),
+            "{name} written"
+        );
+    }
+    assert!(out.join("good_depth.npy").exists());
+    // Predicting into the input folder twice: its own outputs are not taken as panoramas.
+    std::fs::remove_dir_all(&inputs).unwrap();
+    std::fs::create_dir_all(&inputs).unwrap();
+    std::fs::copy(&room, file("room.png")).unwrap();
+    for _ in 0..2 {
+        let run = pano(&[
+            "predict",
+            "--checkpoint",
+            s(&ckpt),
+            s(&inputs),
+            "-o",
+            s(&inputs),
+        ]);
+        assert!(run.status.success(), "{}", stderr(&run));
+    }
+    let mut names: Vec<String> = std::fs::read_dir(&inputs)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "room.png",
+            "room_depth.npy",
+            "room_depth_0-10m.png",
+            "room_depth_mm.png"
+        ]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A 1-epoch MobileNetV2 run on 4 synthetic rooms at 64×128 (a few seconds).
+const TINY_RUN: &str = r#"{
+  "model": {"net": "UniFuse", "backbone": "mobilenetv2", "fusion": "cat", "se": false,
+            "height": 64, "width": 128},
+  "data": {"dataset": "synthetic", "workers": 1, "synthetic": [4, 2, 2]},
+  "optim": {"lr": 0.001},
+  "epochs": 1, "batch_size": 2, "pictures": 1
+}"#;
+
+#[test]
+fn train_resume_and_eval_through_the_binary() {
+    let dir = temp_dir("train");
+    let config = dir.join("tiny.json");
+    std::fs::write(&config, TINY_RUN).unwrap();
+    let run_dir = dir.join("run");
+    let train = |extra: &[&str]| {
+        let args = [
+            &["train", "--config", s(&config), "--run-dir", s(&run_dir)][..],
+            extra,
+        ]
+        .concat();
+        pano(&args)
+    };
+    // A misspelt model key: refused before any file is written.
+    let misspelt = dir.join("misspelt.json");
+    std::fs::write(
+        &misspelt,
+        TINY_RUN.replace("\"se\": false", "\"se_in_fusion\": false"),
+    )
+    .unwrap();
+    refused(
+        &["train", "--config", s(&misspelt), "--run-dir", s(&run_dir)],
+        &["misspelt.json", "model.se_in_fusion", "unknown key"],
+    );
+    assert!(!run_dir.exists(), "a refused config made the run folder");
+
+    let first = train(&[]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    let epochs = || std::fs::read_to_string(run_dir.join("epochs.csv")).unwrap();
+    let steps = std::fs::read(run_dir.join("steps.csv")).unwrap();
+    refused(
+        &["train", "--config", s(&config), "--run-dir", s(&run_dir)],
+        &["already holds a run", "--resume"],
+    );
+    let run = train(&["--resume", "--lr", "0.5", "--seed", "3"]);
+    let err = stderr(&run);
+    assert!(!run.status.success());
+    assert!(
+        err.contains("optim.lr, seed") && err.contains("cannot change when resuming"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(run_dir.join("steps.csv")).unwrap(), steps);
+    let run = train(&["--resume"]);
+    assert!(
+        !run.status.success() && stderr(&run).contains("--epochs"),
+        "{}",
+        stderr(&run)
+    );
+    let run = train(&["--resume", "--epochs", "2"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let rows: Vec<String> = epochs()
+        .lines()
+        .skip(1)
+        .map(|l| l[..2].to_string())
+        .collect();
+    assert_eq!(rows, ["0,", "1,", "2,"]);
+
+    // eval of the run's best model uses the run's config: its 2-image test split.
+    let run = pano(&["eval", "--checkpoint", s(&run_dir.join("best/model.bpk"))]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let table = String::from_utf8_lossy(&run.stdout).into_owned();
+    assert!(table.contains("synthetic test (2 images"), "{table}");
+    assert!(run_dir.join("best/eval-test/metrics.json").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn synthesize_and_check_a_copy_with_bad_lines_and_files() {
+    let dir = temp_dir("synth");
+    let root = dir.join("data");
+    let list = dir.join("list.txt");
+    let mut lines: Vec<String> = (0..4)
+        .map(|i| format!("s/{i}_rgb.png s/{i}_depth.png"))
+        .collect();
+    std::fs::write(&list, lines.join("\n") + "\n").unwrap();
+    let synth = |extra: &[&str]| {
+        let args = [
+            &[
+                "data",
+                "synthesize",
+                "--dataset",
+                "matterport3d",
+                "--split",
+                s(&list),
+                "--data-path",
+                s(&root),
+                "--height",
+                "16",
+            ][..],
+            extra,
+        ]
+        .concat();
+        pano(&args)
+    };
+    let run = synth(&[]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let before = std::fs::read(root.join("s/0_rgb.png")).unwrap();
+    let run = synth(&["--seed", "5"]);
+    assert!(!run.status.success());
+    assert!(
+        stderr(&run).contains("8 of the files to write do") && stderr(&run).contains("--force")
+    );
+    assert_eq!(
+        std::fs::read(root.join("s/0_rgb.png")).unwrap(),
+        before,
+        "overwritten"
+    );
+    assert!(synth(&["--seed", "5", "--force"]).status.success());
+    assert_ne!(std::fs::read(root.join("s/0_rgb.png")).unwrap(), before);
+
+    // Paths leaving the data folder are refused, by synthesize before writing and by check.
+    let outside = dir.join("outside.png");
+    for bad in [
+        format!("{} s/0_depth.png", outside.display()),
+        "../outside.png s/0_depth.png".into(),
+    ] {
+        std::fs::write(&list, format!("{bad}\n")).unwrap();
+        let run = synth(&["--force"]);
+        assert!(
+            !run.status.success() && stderr(&run).contains("leaves the data folder"),
+            "{}",
+            stderr(&run)
+        );
+        assert!(!outside.exists());
+    }
+    // Bad files, each reported on its line by `data check`.
+    let depth = |i: usize| root.join(format!("s/{i}_depth.png"));
+    pano_data::io::write_rgb(&depth(1), &pano_geometry::Image::zeros(16, 32, 1)).unwrap(); // 8-bit
+    std::fs::write(depth(2), b"").unwrap();
+    std::fs::remove_file(root.join("s/3_rgb.png")).unwrap();
+    lines.push("only_one_field.png".into());
+    std::fs::write(&list, lines.join("\n") + "\n").unwrap();
+    let run = pano(&[
+        "data",
+        "check",
+        "--dataset",
+        "matterport3d",
+        "--data-path",
+        s(&root),
+        "--split",
+        s(&list),
+    ]);
+    let report = String::from_utf8_lossy(&run.stdout).into_owned() + &stderr(&run);
+    assert!(!run.status.success(), "{report}");
+    for expect in [
+        "1_depth.png",
+        "2_depth.png",
+        "3_rgb.png",
+        "line 5",
+        "4 of 5 samples",
+    ] {
+        assert!(report.contains(expect), "`{expect}` not in {report}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn cubemap_round_trip_and_size_limits() {
+    let dir = temp_dir("cube");
+    let (_, room) = checkpoint_and_room(&dir);
+    let strip = dir.join("strip.png");
+    let back = dir.join("back.png");
+    let run = pano(&["e2c", s(&room), s(&strip), "--face-size", "32"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert_eq!(image::open(&strip).unwrap().width(), 6 * 32);
+    let run = pano(&["c2e", s(&strip), s(&back), "--height", "64"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert_eq!(image::open(&back).unwrap().height(), 64);
+    refused(
+        &["e2c", s(&room), s(&strip), "--face-size", "100000"],
+        &["--face-size", "from 1 to 4096"],
+    );
+    refused(
+        &["c2e", s(&strip), s(&back), "--height", "1000000"],
+        &["--height", "from 2 to 8192"],
+    );
+    refused(
+        &["c2e", s(&room), s(&back)],
+        &["room.png is 256×128", "cube strip"],
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
