@@ -12,15 +12,7 @@ use pano_data::{DatasetKind, OpenOptions, Split, SplitSel, open};
 
 fn splits_dir() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/splits");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "skipped: {} not found (the reference's split lists)",
-            dir.display()
-        );
-        None
-    }
+    pano_tests::shared_exists(&dir).then_some(dir)
 }
 
 fn is_hex(s: &str, len: usize) -> bool {
@@ -114,8 +106,7 @@ fn real_split_lists_parse_with_expected_patterns_and_counts() {
     let mut seen = 0;
     for (name, count) in &expected {
         let path = dir.join(format!("{name}.txt"));
-        if !path.exists() {
-            eprintln!("skipped: {} not found", path.display());
+        if !pano_tests::shared_exists(&path) {
             continue;
         }
         seen += 1;

@@ -198,11 +198,7 @@ fn predict_with_the_reference_checkpoint_gives_the_reference_depth() {
     // unmodified reference computes (`../shared/fixtures/README.md`).
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures");
     let case = fixtures.join("unifuse_mv2_cat_256");
-    if !case.join("model.pth").is_file() {
-        eprintln!(
-            "skipped: {} is not there (the shared fixtures are outside the repository)",
-            case.display()
-        );
+    if !pano_tests::shared_exists(&case.join("model.pth")) {
         return;
     }
     let dir = temp_dir("reference");

@@ -18,11 +18,7 @@ const TOLERANCE_M: f32 = 1e-3;
 fn reference_checkpoint_reproduces_pred_npy() {
     let dir = repo_root().join("../shared/fixtures");
     let case = dir.join("unifuse_mv2_cat_256");
-    if !case.join("model.pth").is_file() {
-        eprintln!(
-            "skipped: {} is not there (the shared fixtures are outside the repository)",
-            case.display()
-        );
+    if !pano_tests::shared_exists(&case.join("model.pth")) {
         return;
     }
     let device = Device::flex();
