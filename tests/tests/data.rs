@@ -12,15 +12,7 @@ use pano_data::{DatasetKind, OpenOptions, Split, SplitSel, open};
 
 fn splits_dir() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/splits");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "skipped: {} not found (the reference's split lists)",
-            dir.display()
-        );
-        None
-    }
+    pano_tests::shared_exists(&dir).then_some(dir)
 }
 
 fn is_hex(s: &str, len: usize) -> bool {
@@ -114,8 +106,7 @@ fn real_split_lists_parse_with_expected_patterns_and_counts() {
     let mut seen = 0;
     for (name, count) in &expected {
         let path = dir.join(format!("{name}.txt"));
-        if !path.exists() {
-            eprintln!("skipped: {} not found", path.display());
+        if !pano_tests::shared_exists(&path) {
             continue;
         }
         seen += 1;
@@ -198,7 +189,8 @@ fn data_check_reports_missing_and_corrupt_files_with_lines() {
     };
     let list = root.join("mp3d_few.txt");
     std::fs::write(&list, lines.join("\n")).unwrap();
-    let written = write_synthetic_copy(DatasetKind::Matterport3d, &root, &list, 16, 0).unwrap();
+    let written =
+        write_synthetic_copy(DatasetKind::Matterport3d, &root, &list, 16, 0, false).unwrap();
     assert_eq!(written, 5);
     let clean = check(DatasetKind::Matterport3d, &root, &list, &|| {}).unwrap();
     assert!(!clean.has_problems(), "{clean}");

@@ -22,6 +22,64 @@ fn io_error(path: &Path, source: std::io::Error) -> DataError {
     }
 }
 
+/// Write `bytes` to `path` atomically, creating the folder if needed: a temporary file beside
+/// it (named with the process id, so two processes never share one), synced, renamed over
+/// `path`, then the folder synced so the rename itself survives a power cut. Readers (and a
+/// later run) see the old file or the new one, never a partial file. Every file a later command
+/// reads is written through this.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
+    use std::io::Write;
+    write_through(path, |tmp| {
+        let mut file = std::fs::File::create(tmp).map_err(|e| io_error(tmp, e))?;
+        file.write_all(bytes)
+            .and_then(|()| file.sync_all())
+            .map_err(|e| io_error(tmp, e))
+    })
+}
+
+/// Write `path` with `write`, which is handed a temporary path beside it with the same
+/// extension (so encoders that pick the format from it keep working), then rename it over
+/// `path` and sync the folder. The temporary file is removed on failure.
+pub fn write_through<E: From<DataError>>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), E> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let name = path
+        .file_name()
+        .map_or_else(|| "output".into(), |n| n.to_string_lossy().into_owned());
+    let pid = std::process::id();
+    let tmp = match name.rsplit_once('.') {
+        Some((stem, ext)) if !stem.is_empty() => dir.join(format!(".{stem}.{pid}.tmp.{ext}")),
+        _ => dir.join(format!(".{name}.{pid}.tmp")),
+    };
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    if let Err(cause) = std::fs::rename(&tmp, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io_error(path, cause).into());
+    }
+    sync_dir(dir).map_err(E::from)
+}
+
+/// Sync a folder's entries (after a rename into it). A no-op where folders cannot be opened
+/// (Windows).
+pub fn sync_dir(dir: &Path) -> Result<(), DataError> {
+    #[cfg(unix)]
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(|e| io_error(dir, e))?;
+    #[cfg(not(unix))]
+    let _ = dir;
+    Ok(())
+}
+
 /// Whether JPEG bytes end with the end-of-image marker `FF D9` (allowing trailing padding).
 /// Decoders (zune-jpeg here, libjpeg in OpenCV) fill a truncated image with grey and go on;
 /// a loader must say the file is truncated instead.
@@ -46,6 +104,9 @@ pub(crate) fn decode_bytes(path: &Path, bytes: &[u8]) -> Result<DynamicImage, Da
         path: path.to_path_buf(),
         cause,
     };
+    if bytes.starts_with(&EXR_MAGIC) {
+        check_exr_size(path, bytes)?;
+    }
     if reader.format() == Some(ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
         return Err(corrupt(ImageError::Decoding(DecodingError::new(
             ImageFormatHint::Exact(ImageFormat::Jpeg),
@@ -186,14 +247,44 @@ pub fn read_depth(path: &Path, format: DepthFormat) -> Result<Image, DataError> 
     }
 }
 
+/// The first bytes of every OpenEXR file.
+const EXR_MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
+
+/// Refuse an OpenEXR file whose header declares a layer larger than
+/// [`crate::MAX_HEIGHT`] × 2·[`crate::MAX_HEIGHT`], before any decoder allocates from it (the
+/// `exr` crate would allocate the declared size and abort the process).
+fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
+    let meta =
+        exr::meta::MetaData::read_from_buffered(bytes, false).map_err(|cause| DataError::Exr {
+            path: path.to_path_buf(),
+            cause,
+        })?;
+    let max = [2 * crate::MAX_HEIGHT, crate::MAX_HEIGHT];
+    for header in meta.headers.iter() {
+        let (w, h) = (header.layer_size.width(), header.layer_size.height());
+        if w > max[0] || h > max[1] {
+            return Err(DataError::Size {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the EXR header declares {w}×{h} pixels; at most {}×{} are read",
+                    max[0], max[1]
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
+    let bytes = std::fs::read(path).map_err(|e| io_error(path, e))?;
+    check_exr_size(path, &bytes)?;
     let image = exr::prelude::read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .first_valid_layer()
         .all_attributes()
-        .from_file(path)
+        .from_buffered(std::io::Cursor::new(bytes))
         .map_err(|cause| match cause {
             exr::error::Error::Io(e) => io_error(path, e),
             cause => DataError::Exr {
@@ -205,6 +296,13 @@ fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
     let (w, h) = (layer.size.width(), layer.size.height());
     let channels = &layer.channel_data.list;
     let find = |name: &str| channels.iter().find(|c| c.name.eq(name));
+    if let Some(c) = channels.iter().find(|c| c.sample_data.len() != w * h) {
+        return Err(DataError::Format {
+            path: path.to_path_buf(),
+            expected: "one sample per pixel in every channel".into(),
+            found: format!("channel {} subsampled", c.name),
+        });
+    }
     let values = |c: &AnyChannel<FlatSamples>| c.sample_data.values_as_f32().collect::<Vec<f32>>();
     let data = if channels.len() == 1 {
         values(&channels[0])
@@ -223,13 +321,6 @@ fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
             found: format!("channels {names:?}"),
         });
     };
-    if data.len() != w * h {
-        return Err(DataError::Format {
-            path: path.to_path_buf(),
-            expected: "one sample per pixel".into(),
-            found: "subsampled channels".into(),
-        });
-    }
     Ok(Image::new(h, w, 1, data))
 }
 
@@ -286,6 +377,22 @@ pub fn write_depth(path: &Path, depth: &Image, format: DepthFormat) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn atomic_write_leaves_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("pano-atomic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("sub/out.bin");
+        write_atomic(&path, b"abc").unwrap();
+        write_atomic(&path, b"defg").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"defg");
+        let names: Vec<_> = std::fs::read_dir(dir.join("sub"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("out.bin")]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn png_round_trip_and_clear_errors() {
