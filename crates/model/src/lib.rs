@@ -46,5 +46,5 @@ pub mod weights;
 pub use decoder::MAX_DEPTH;
 pub use encoder::Backbone;
 pub use fusion::FusionKind;
-pub use net::{ConfigError, DepthNet, NetConfig, NetKind};
+pub use net::{ConfigError, DepthNet, MAX_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE};
 pub use weights::WeightsError;

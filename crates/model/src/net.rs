@@ -53,13 +53,18 @@ impl FromStr for NetKind {
 /// The height must be a multiple of this (five stride-2 stages; spec §2).
 pub const SIZE_MULTIPLE: usize = 32;
 
+/// The largest input height a network is built for (4096×8192 needs tens of GiB to train); a
+/// checkpoint whose stored size is larger is refused instead of exhausting memory.
+pub const MAX_HEIGHT: usize = 4096;
+
 /// An invalid [`NetConfig`].
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum ConfigError {
     /// The input size is not `h × 2h` with `h` a positive multiple of 32.
     #[error(
         "network input {height}×{width} is not supported: the height must be a positive \
-         multiple of {SIZE_MULTIPLE} and the width twice the height (e.g. 256×512, 512×1024)"
+         multiple of {SIZE_MULTIPLE} up to {MAX_HEIGHT} and the width twice the height (e.g. \
+         256×512, 512×1024)"
     )]
     Size {
         /// The configured height.
@@ -116,7 +121,7 @@ impl NetConfig {
     /// Check the input size.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let (h, w) = (self.height, self.width);
-        if h == 0 || h % SIZE_MULTIPLE != 0 || w != 2 * h {
+        if h == 0 || h % SIZE_MULTIPLE != 0 || h > MAX_HEIGHT || w != 2 * h {
             return Err(ConfigError::Size {
                 height: h,
                 width: w,
@@ -385,7 +390,8 @@ mod tests {
                 Ok(())
             );
         }
-        for (h, w) in [(0, 0), (48, 96), (64, 64), (64, 130)] {
+        // the last: what a checkpoint with a corrupt stored size would ask for (2^20 × 2^21)
+        for (h, w) in [(0, 0), (48, 96), (64, 64), (64, 130), (1 << 20, 1 << 21)] {
             let err = NetConfig::equi(Backbone::ResNet18)
                 .with_height(h)
                 .with_width(w)

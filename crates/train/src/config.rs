@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pano_data::DatasetKind;
-use pano_model::{FusionKind, NetConfig, NetKind};
+use pano_model::{FusionKind, MAX_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError, io_error};
@@ -15,9 +15,6 @@ use crate::optim::{OptimConfig, Schedule};
 
 /// The largest config file read (the recipes are under 1 KiB).
 pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
-
-/// The largest network input height accepted (4096×8192 needs tens of GiB to train).
-pub const MAX_HEIGHT: usize = 4096;
 
 /// A whole experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -250,10 +247,12 @@ impl ExperimentConfig {
             })
         };
         let (h, w) = (self.model.height, self.model.width);
-        if h == 0 || !h.is_multiple_of(32) || h > MAX_HEIGHT {
+        if h == 0 || !h.is_multiple_of(SIZE_MULTIPLE) || h > MAX_HEIGHT {
             return bad(
                 "model.height",
-                format!("must be a positive multiple of 32 up to {MAX_HEIGHT}, got {h}"),
+                format!(
+                    "must be a positive multiple of {SIZE_MULTIPLE} up to {MAX_HEIGHT}, got {h}"
+                ),
             );
         }
         if w != 2 * h {
