@@ -90,23 +90,53 @@ pub(crate) fn matmul(
         }
         return;
     }
+    // SAFETY: `dst` is an exclusive borrow whose `m × n` view fits it (`fits`) and never names
+    // one element twice (`injective`); it overlaps neither input, being a `&mut`.
+    unsafe {
+        product(
+            dst.data.as_mut_ptr(),
+            [m, n],
+            [dst.row_stride, dst.col_stride],
+            accumulate,
+            lhs,
+            rhs,
+            threaded,
+        )
+    }
+}
+
+/// `dst ← lhs · rhs` (or `dst + lhs · rhs` with `accumulate`) through `gemm`, `dst` given by its
+/// first element and `[row, column]` strides; `m`, `n` and `k` are all non-zero and the inputs'
+/// views fit their slices (checked by the callers).
+///
+/// # Safety
+/// `dst` must address `size[0] × size[1]` elements at `strides`, all distinct, valid for writes
+/// and used by nothing else for the duration of the call.
+unsafe fn product(
+    dst: *mut f32,
+    size: [usize; 2],
+    strides: [usize; 2],
+    accumulate: bool,
+    lhs: Mat<'_>,
+    rhs: Mat<'_>,
+    threaded: bool,
+) {
     let parallelism = if threaded {
         Parallelism::Rayon(0)
     } else {
         Parallelism::None
     };
-    // SAFETY: every element the product reads or writes lies inside its slice (the `fits`
-    // checks above, with non-negative strides); `dst` is an exclusive borrow, so it overlaps
-    // neither input, and no two of its elements alias (`injective`), so the threaded kernel's
-    // concurrent writes are disjoint. Strides fit `isize` because each view fits its slice.
+    // SAFETY: the caller vouches for `dst`; the inputs are read inside their slices (the callers'
+    // `fits` checks, non-negative strides), and strides fit `isize` because each view fits its
+    // slice.
     unsafe {
         gemm::gemm(
-            m,
-            n,
-            k,
-            dst.data.as_mut_ptr(),
-            dst.col_stride as isize,
-            dst.row_stride as isize,
+            size[0],
+            size[1],
+            lhs.cols,
+            dst,
+            strides[1] as isize,
+            strides[0] as isize,
             accumulate,
             lhs.data.as_ptr(),
             lhs.col_stride as isize,
@@ -207,35 +237,18 @@ impl ColumnBlock<'_> {
             }
             return;
         }
-        let parallelism = if threaded {
-            Parallelism::Rayon(0)
-        } else {
-            Parallelism::None
-        };
-        // SAFETY: as in `matmul`: the block's elements are its own (`split_columns`), rows of
-        // `cols < row_stride` elements never alias, and the inputs fit their slices.
+        // SAFETY: the block's elements are its own (`split_columns`), and rows of `cols ≤
+        // row_stride` elements at distinct row offsets never name one element twice.
         unsafe {
-            gemm::gemm(
-                m,
-                n,
-                k,
+            product(
                 self.ptr,
-                1,
-                self.row_stride as isize,
+                [m, n],
+                [self.row_stride, 1],
                 accumulate,
-                lhs.data.as_ptr(),
-                lhs.col_stride as isize,
-                lhs.row_stride as isize,
-                rhs.data.as_ptr(),
-                rhs.col_stride as isize,
-                rhs.row_stride as isize,
-                1.0,
-                1.0,
-                false,
-                false,
-                false,
-                parallelism,
-            );
+                lhs,
+                rhs,
+                threaded,
+            )
         }
     }
 }
