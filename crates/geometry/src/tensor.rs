@@ -21,7 +21,6 @@ pub struct Resampler {
     src_width: usize,
     dst_height: usize,
     dst_width: usize,
-    taps: usize,
 }
 
 impl Resampler {
@@ -39,7 +38,6 @@ impl Resampler {
             src_width: map.src_width,
             dst_height: map.dst_height,
             dst_width: map.dst_width,
-            taps: map.taps,
         }
     }
 
