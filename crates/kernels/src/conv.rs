@@ -239,15 +239,7 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
     if g.is_pointwise() {
         // y[n][oc] = w[oc] · x[n]: blocks of output channels, written in place.
         let blocks = channel_blocks(o, g.batch);
-        let pieces: Vec<_> = y
-            .chunks_exact_mut(o * p)
-            .enumerate()
-            .flat_map(|(n, yn)| {
-                split_rows(yn, p, &blocks)
-                    .into_iter()
-                    .map(move |(r, s)| (n, r, s))
-            })
-            .collect();
+        let pieces = channel_pieces(y, o, p, &blocks);
         let threaded = !enough_pieces(pieces.len());
         pieces.into_par_iter().for_each(|(n, rows, out)| {
             fill_bias(out, p, rows.clone());
@@ -319,6 +311,23 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
     });
 }
 
+/// Split a batch `[batch, channels, pixels]` into (image, channel block, that block's planes).
+fn channel_pieces<'a>(
+    data: &'a mut [f32],
+    channels: usize,
+    pixels: usize,
+    blocks: &[Range<usize>],
+) -> Vec<(usize, Range<usize>, &'a mut [f32])> {
+    data.chunks_exact_mut(channels * pixels)
+        .enumerate()
+        .flat_map(|(n, image)| {
+            split_rows(image, pixels, blocks)
+                .into_iter()
+                .map(move |(r, s)| (n, r, s))
+        })
+        .collect()
+}
+
 /// Split a row-major `[rows, width]` slice into the row blocks `blocks`.
 fn split_rows<'a>(
     data: &'a mut [f32],
@@ -343,15 +352,7 @@ pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
     let kk = g.kernel[0] * g.kernel[1];
     let pin = g.pixels_in();
     let blocks = channel_blocks(c, g.batch);
-    let pieces: Vec<_> = dx
-        .chunks_exact_mut(c * pin)
-        .enumerate()
-        .flat_map(|(n, dxn)| {
-            split_rows(dxn, pin, &blocks)
-                .into_iter()
-                .map(move |(r, s)| (n, r, s))
-        })
-        .collect();
+    let pieces = channel_pieces(dx, c, pin, &blocks);
     let threaded = !enough_pieces(pieces.len());
     // wᵀ restricted to the taps of channels `cb`: element (tap, oc) is w[oc·k + tap].
     let weights_t = |cb: &Range<usize>| Mat {
