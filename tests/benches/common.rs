@@ -55,7 +55,9 @@ pub fn random_inputs(b: usize, h: usize, device: &Device) -> [Tensor<4>; 2] {
 /// reference's settings ([`OptimConfig::default`]), on random inputs drawn once (depth uniform
 /// in [0.5, 8] m, every pixel valid).
 pub struct TrainStep {
-    net: DepthNet,
+    /// Owned by the step while it runs, as `pano train` holds it, so that Adam can update
+    /// unshared parameters in place.
+    net: Option<DepthNet>,
     optim: ModuleOptimizer,
     lr: f64,
     inputs: [Tensor<4>; 2],
@@ -70,7 +72,7 @@ impl TrainStep {
         let optim = OptimConfig::default();
         let gt = Tensor::random([b, 1, h, 2 * h], Distribution::Uniform(0.5, 8.0), device);
         Self {
-            net: config.init(device).expect("a valid size"),
+            net: Some(config.init(device).expect("a valid size")),
             optim: optim.init(),
             lr: optim.lr,
             inputs: random_inputs(b, h, device),
@@ -82,13 +84,10 @@ impl TrainStep {
     /// Take one step.
     pub fn run(&mut self) {
         let [equi, cube] = self.inputs.clone();
-        let loss = berhu(
-            self.net.forward(equi, cube),
-            self.gt.clone(),
-            self.mask.clone(),
-        )
-        .expect("valid pixels");
-        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
-        self.net = self.optim.step(self.lr, self.net.clone(), grads);
+        let net = self.net.take().expect("a network");
+        let loss = berhu(net.forward(equi, cube), self.gt.clone(), self.mask.clone())
+            .expect("valid pixels");
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        self.net = Some(self.optim.step(self.lr, net, grads));
     }
 }

@@ -1,10 +1,12 @@
-//! CPU kernels for pano's networks on Burn's flex backend: convolution (groups 1) and ELU, with
-//! hand-written backward passes, plugged in through Burn's backend-extension API.
+//! CPU kernels for pano's networks on Burn's flex backend: convolution (groups 1), BatchNorm, ELU
+//! and the C2E resampler with hand-written backward passes, and a one-pass Adam step, plugged in
+//! through Burn's backend-extension API.
 //!
 //! The functions here take and return ordinary `Tensor`s and run on any device: on flex (with
 //! or without autodiff) they use this crate's kernels, elsewhere (wgpu, ndarray, …) Burn's own
 //! operations, so library code stays backend-agnostic.
 
+mod adam;
 mod conv;
 mod elu;
 mod norm;
@@ -19,6 +21,7 @@ use burn::prelude::*;
 use burn::tensor::DType;
 use burn::tensor::ops::ConvOptions;
 
+pub use adam::AdamStep;
 pub use conv::ConvShape;
 pub use ops::PanoOps;
 pub use raw::keep_freed_memory;
@@ -105,6 +108,33 @@ pub fn elu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
         return x.clone().clamp_min(0.0) + x.clamp_max(0.0).exp() - 1.0;
     }
     Tensor::from_dispatch(<Dispatch as PanoOps>::pano_elu(x.into_dispatch()))
+}
+
+/// One Adam step in a single pass over memory: the updated `(param, moment1, moment2)`, equal to
+/// the last bit to Burn's `Adam` (`burn-optim` `optim/adam.rs`); the moments start at zero. `None`
+/// where the tensors are not on flex (then Burn's own `Adam` serves).
+pub fn adam<const D: usize>(
+    param: Tensor<D>,
+    grad: Tensor<D>,
+    moment1: Tensor<D>,
+    moment2: Tensor<D>,
+    step: AdamStep,
+) -> Option<(Tensor<D>, Tensor<D>, Tensor<D>)> {
+    if !runs_kernels(&param.device()) {
+        return None;
+    }
+    let (param, moment1, moment2) = <Dispatch as PanoOps>::pano_adam(
+        param.into_dispatch(),
+        grad.into_dispatch(),
+        moment1.into_dispatch(),
+        moment2.into_dispatch(),
+        step,
+    );
+    Some((
+        Tensor::from_dispatch(param),
+        Tensor::from_dispatch(moment1),
+        Tensor::from_dispatch(moment2),
+    ))
 }
 
 /// BatchNorm for Burn's `BatchNorm` module, as `BatchNorm::forward`: batch statistics (and an

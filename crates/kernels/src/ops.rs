@@ -13,6 +13,7 @@ use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Autodiff, Backend, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{DType, TensorData};
 
+use crate::adam::{self, AdamStep};
 use crate::conv::{self, ConvShape};
 use crate::{elu, norm, resample};
 
@@ -61,6 +62,16 @@ pub trait PanoOps: Backend {
         epsilon: f64,
         batch_stats: bool,
     ) -> FloatTensor<Self>;
+
+    /// One Adam step: the updated `(param, moment1, moment2)` from the gradient `grad`, each
+    /// written over its input where that input's memory is not shared. Never differentiated.
+    fn pano_adam(
+        param: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        moment1: FloatTensor<Self>,
+        moment2: FloatTensor<Self>,
+        step: AdamStep,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
 }
 
 /// The kernel's view of a convolution, or `None` for what it does not cover (groups, other
@@ -95,6 +106,18 @@ fn conv_shape(x: &FlexTensor, weight: &FlexTensor, options: &ConvOptions<2>) -> 
 /// The values of a float32 tensor, contiguous.
 fn values(t: &FlexTensor) -> FlexTensor {
     t.to_contiguous()
+}
+
+/// `t`'s values, contiguous, without a copy where `t` already is (so that a uniquely owned
+/// tensor stays unique and can be written in place).
+fn into_values(t: FlexTensor) -> FlexTensor {
+    let whole = t.layout().start_offset() == 0
+        && t.bytes().len() == t.shape().num_elements() * std::mem::size_of::<f32>();
+    if t.is_contiguous() && whole {
+        t
+    } else {
+        t.to_contiguous()
+    }
 }
 
 fn slice(t: &FlexTensor) -> &[f32] {
@@ -209,7 +232,43 @@ fn flex_conv(
     }
 }
 
+/// [`PanoOps::pano_adam`] on flex tensors: in place where memory is unshared, copied otherwise.
+fn adam_update(
+    param: FlexTensor,
+    grad: &FlexTensor,
+    moment1: FlexTensor,
+    moment2: FlexTensor,
+    step: &AdamStep,
+) -> (FlexTensor, FlexTensor, FlexTensor) {
+    assert!(
+        [&param, grad, &moment1, &moment2]
+            .iter()
+            .all(|t| t.dtype() == DType::F32 && t.shape() == param.shape()),
+        "Adam: a float32 parameter, gradient and moments of one shape"
+    );
+    let grad = values(grad);
+    let [mut param, mut moment1, mut moment2] = [param, moment1, moment2].map(into_values);
+    adam::update(
+        step,
+        param.storage_mut(),
+        moment1.storage_mut(),
+        moment2.storage_mut(),
+        slice(&grad),
+    );
+    (param, moment1, moment2)
+}
+
 impl PanoOps for Flex {
+    fn pano_adam(
+        param: FlexTensor,
+        grad: FlexTensor,
+        moment1: FlexTensor,
+        moment2: FlexTensor,
+        step: AdamStep,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        adam_update(param, &grad, moment1, moment2, &step)
+    }
+
     fn pano_conv2d(x: FlexTensor, weight: FlexTensor, options: ConvOptions<2>) -> FlexTensor {
         flex_conv(x, weight, None, options)
     }
@@ -412,6 +471,27 @@ impl Backward<Flex, 1> for ResampleBackward {
 }
 
 impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
+    fn pano_adam(
+        param: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        moment1: FloatTensor<Self>,
+        moment2: FloatTensor<Self>,
+        step: AdamStep,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let (param, moment1, moment2) = adam_update(
+            param.into_primitive(),
+            grad.primitive(),
+            moment1.into_primitive(),
+            moment2.into_primitive(),
+            &step,
+        );
+        (
+            FloatTensor::<Self>::new(param),
+            FloatTensor::<Self>::new(moment1),
+            FloatTensor::<Self>::new(moment2),
+        )
+    }
+
     fn pano_conv2d(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,

@@ -309,3 +309,64 @@ fn flex_devices_run_the_kernels() {
     assert!(crate::runs_kernels(&Device::flex()));
     assert!(crate::runs_kernels(&Device::flex().autodiff()));
 }
+
+/// Adam by the textbook (Kingma & Ba 2015, Algorithm 1) in float64: the bias-corrected moments
+/// `m̂ = m / (1 − β₁ᵗ)`, `v̂ = v / (1 − β₂ᵗ)` and `θ −= lr · m̂ / (√v̂ + ε)`, with L2 decay
+/// added to the gradient. Burn's form rescales ε, which is the same quantity.
+fn textbook_adam(theta: &mut [f64], grads: &[Vec<f64>], lr: f64, decay: f64) {
+    let (b1, b2, eps) = (0.9f64, 0.999f64, 1e-8f64);
+    let (mut m, mut v) = (vec![0.0; theta.len()], vec![0.0; theta.len()]);
+    for (t, grad) in grads.iter().enumerate() {
+        let t = (t + 1) as i32;
+        for i in 0..theta.len() {
+            let g = grad[i] + decay * theta[i];
+            m[i] = b1 * m[i] + (1.0 - b1) * g;
+            v[i] = b2 * v[i] + (1.0 - b2) * g * g;
+            let (m_hat, v_hat) = (m[i] / (1.0 - b1.powi(t)), v[i] / (1.0 - b2.powi(t)));
+            theta[i] -= lr * m_hat / (v_hat.sqrt() + eps);
+        }
+    }
+}
+
+#[test]
+fn adam_follows_the_textbook_and_leaves_shared_tensors_alone() {
+    let device = Device::flex();
+    // 100 003 values: several parallel chunks and a ragged last one.
+    let n = 100_003;
+    let value = |i: usize, k: f64| ((i as f64 * 0.37 + k).sin() * 2.0) as f32;
+    let start: Vec<f32> = (0..n).map(|i| value(i, 0.0)).collect();
+    let grads: Vec<Vec<f32>> = (0..3)
+        .map(|t| (0..n).map(|i| value(i, 1.0 + t as f64) * 0.1).collect())
+        .collect();
+    for decay in [0.0f32, 0.01] {
+        let mut param = Tensor::<1>::from_floats(start.as_slice(), &device);
+        let kept = param.clone(); // shares memory with `param`: must not change
+        let (mut m, mut v) = (param.zeros_like(), param.zeros_like());
+        for (t, g) in grads.iter().enumerate() {
+            let step = crate::AdamStep::new(1e-2, 0.9, 0.999, 1e-8, decay, t + 1);
+            let g = Tensor::<1>::from_floats(g.as_slice(), &device);
+            (param, m, v) = crate::adam(param, g, m, v, step).expect("flex runs the kernel");
+        }
+        let mut expected: Vec<f64> = start.iter().map(|&x| x as f64).collect();
+        let grads64: Vec<Vec<f64>> = grads
+            .iter()
+            .map(|g| g.iter().map(|&x| x as f64).collect())
+            .collect();
+        textbook_adam(&mut expected, &grads64, 1e-2, decay as f64);
+        let got = param.into_data().try_to_vec::<f32>().unwrap();
+        let err = got
+            .iter()
+            .zip(&expected)
+            .map(|(&a, &b)| (a as f64 - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            err < 1e-5,
+            "decay {decay}: max error {err} against the textbook"
+        );
+        assert_eq!(
+            kept.into_data().try_to_vec::<f32>().unwrap(),
+            start,
+            "a shared tensor was written"
+        );
+    }
+}

@@ -1,7 +1,12 @@
 //! The optimiser: Adam as the reference uses it (lr 1e-4, betas 0.9/0.999, eps 1e-8 — not Burn's
 //! default 1e-5 — no weight decay, no schedule; spec §6), with options for the rest.
 
-use burn::optim::{AdamConfig, ModuleOptimizer, decay::WeightDecayConfig};
+use burn::optim::{
+    AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, ModuleOptimizer, Optimizer,
+    decay::WeightDecayConfig,
+};
+use burn::prelude::*;
+use pano_kernels::AdamStep;
 use serde::{Deserialize, Serialize};
 
 /// Adam settings and the learning-rate schedule.
@@ -59,12 +64,16 @@ impl OptimConfig {
     /// A fresh Adam with these settings.
     pub fn init(&self) -> ModuleOptimizer {
         let decay = (self.weight_decay > 0.0).then(|| WeightDecayConfig::new(self.weight_decay));
-        AdamConfig::new()
+        let burn = AdamConfig::new()
             .with_beta_1(self.beta1)
             .with_beta_2(self.beta2)
             .with_epsilon(self.eps)
             .with_weight_decay(decay)
-            .init()
+            .build();
+        ModuleOptimizer::from(Adam {
+            burn,
+            config: self.clone(),
+        })
     }
 
     /// The learning rate for epoch `epoch` (1-based) of `epochs`.
@@ -86,6 +95,46 @@ impl OptimConfig {
     }
 }
 
+/// Burn's Adam, with each parameter's step in one pass over memory where the parameter lives on
+/// flex ([`pano_kernels::adam`]; about a dozen tensor operations otherwise, a quarter of a small
+/// training step). The state is Burn's `AdamState`, so an `optim.bpk` is Burn's format either way.
+#[derive(Clone)]
+struct Adam {
+    /// Burn's Adam with the same settings: the step on other backends.
+    burn: burn::optim::Adam,
+    config: OptimConfig,
+}
+
+impl Optimizer for Adam {
+    type State<const D: usize> = AdamState<D>;
+
+    fn step<const D: usize>(
+        &self,
+        lr: LearningRate,
+        tensor: Tensor<D>,
+        grad: Tensor<D>,
+        state: Option<Self::State<D>>,
+    ) -> (Tensor<D>, Option<Self::State<D>>) {
+        if !pano_kernels::runs_kernels(&tensor.device()) {
+            return self.burn.step(lr, tensor, grad, state);
+        }
+        let (time, moment1, moment2) = match state {
+            Some(AdamState { momentum }) => (momentum.time, momentum.moment_1, momentum.moment_2),
+            None => (0, grad.zeros_like(), grad.zeros_like()),
+        };
+        let c = &self.config;
+        let step = AdamStep::new(lr, c.beta1, c.beta2, c.eps, c.weight_decay, time + 1);
+        let (tensor, moment1, moment2) =
+            pano_kernels::adam(tensor, grad, moment1, moment2, step).expect("a parameter on flex");
+        let momentum = AdaptiveMomentumState::new(time + 1, moment1, moment2);
+        (tensor, Some(AdamState::new(momentum)))
+    }
+
+    fn to_device<const D: usize>(state: Self::State<D>, device: &Device) -> Self::State<D> {
+        burn::optim::Adam::to_device(state, device)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,6 +147,49 @@ mod tests {
             (1e-4, 0.9, 0.999, 1e-8, 0.0)
         );
         assert_eq!(c.lr_at(30, 30), 1e-4);
+    }
+
+    /// Three steps of ours and of Burn's `Adam` with the same settings, with a save and reload in
+    /// between: the same parameters to the last bit (the fused kernel does Burn's arithmetic),
+    /// and Burn's optimiser resumes from our `optim.bpk`.
+    #[test]
+    fn fused_adam_is_burns_adam() {
+        use burn::nn::{Linear, LinearConfig};
+        use burn::optim::GradientsParams;
+        let device = Device::flex().autodiff();
+        device.seed(3);
+        let config = OptimConfig {
+            weight_decay: 0.01,
+            ..Default::default()
+        };
+        let start: Linear = LinearConfig::new(300, 200).init(&device);
+        let x = Tensor::<2>::random([4, 300], burn::tensor::Distribution::Default, &device);
+        let grads = |net: &Linear| {
+            let loss = net.forward(x.clone()).powi_scalar(2).sum();
+            GradientsParams::from_grads(loss.backward(), net)
+        };
+        let burns = || {
+            AdamConfig::new()
+                .with_epsilon(config.eps)
+                .with_weight_decay(Some(WeightDecayConfig::new(config.weight_decay)))
+                .init()
+        };
+        let (mut ours, mut theirs) = (config.init(), burns());
+        let (mut a, mut b) = (start.clone(), start);
+        for step in 0..3 {
+            if step == 2 {
+                // Each side resumes from the other's saved state.
+                let (ours_bytes, theirs_bytes) =
+                    (ours.into_bytes().unwrap(), theirs.into_bytes().unwrap());
+                ours = config.init().from_bytes(theirs_bytes).unwrap();
+                theirs = burns().from_bytes(ours_bytes).unwrap();
+            }
+            let (ga, gb) = (grads(&a), grads(&b));
+            a = ours.step(1e-2, a, ga);
+            b = theirs.step(1e-2, b, gb);
+            let values = |net: &Linear| net.weight.val().into_data().try_to_vec::<f32>().unwrap();
+            assert_eq!(values(&a), values(&b), "step {step}");
+        }
     }
 
     #[test]
