@@ -17,6 +17,8 @@ use crate::raw::gemm::{Mat, MatMut, matmul, split_columns};
 const TILE_FLOATS: usize = 1 << 16;
 /// The fewest output pixels per tile: narrower products waste the multiply kernels.
 const MIN_TILE_PIXELS: usize = 256;
+/// Floats of a taps matrix holding several images side by side (4 MiB).
+const BATCH_FLOATS: usize = TILE_FLOATS * 16;
 
 /// The shape of one convolution: `[batch, channels_in, height, width]` in,
 /// `[batch, channels_out, out[0], out[1]]` out, weights `[channels_out, channels_in, kernel]`.
@@ -62,6 +64,45 @@ impl ConvShape {
             && self.stride == [1, 1]
             && self.padding == [0, 0]
             && self.out == self.input
+    }
+
+    /// For a 1×1 image and output (the cube faces' deepest layer), the one kernel tap that reads
+    /// the pixel, all others reading padding: the convolution is then the 1×1 convolution
+    /// [`Self::pointwise`] with that tap's weights ([`tap_weights`]), a ninth of the work of a 3×3.
+    fn single_tap(&self) -> Option<usize> {
+        if self.input != [1, 1] || self.out != [1, 1] || self.kernel == [1, 1] {
+            return None;
+        }
+        let tap = |i: usize| {
+            let (p, d) = (self.padding[i], self.dilation[i]);
+            (p % d == 0 && p / d < self.kernel[i]).then_some(p / d)
+        };
+        Some(tap(0)? * self.kernel[1] + tap(1)?)
+    }
+
+    /// This shape with a 1×1 kernel, stride 1 and no padding.
+    fn pointwise(&self) -> ConvShape {
+        ConvShape {
+            kernel: [1, 1],
+            stride: [1, 1],
+            padding: [0, 0],
+            dilation: [1, 1],
+            ..*self
+        }
+    }
+
+    /// Images per product where the weights outweigh an image's taps many times (the deep
+    /// layers, the cube faces: at least 16 output channels per output pixel): per-image products
+    /// would spend more time packing the weights (`gemm` packs them on every call) than
+    /// multiplying. Such images' taps go side by side into one matrix of at most
+    /// [`BATCH_FLOATS`]; 1 otherwise, where per-image tiles parallelise better and stay in cache.
+    /// (The threshold is measured: at 8 channels per pixel one product is already slower.)
+    pub(crate) fn images_per_product(&self) -> usize {
+        let p = self.pixels_out();
+        if 16 * p > self.channels_out {
+            return 1;
+        }
+        (BATCH_FLOATS / (self.taps() * p).max(1)).clamp(1, self.batch.max(1))
     }
 
     /// Output rows per im2col tile.
@@ -166,6 +207,20 @@ fn col2im_add(
     channels: Range<usize>,
     dx: &mut [f32],
 ) {
+    let width = rows.len() * g.out[1];
+    col2im_add_strided(g, col, rows, channels, dx, width);
+}
+
+/// [`col2im_add`] from a matrix whose tap rows are `stride` apart, the adjoint of
+/// [`im2col_strided`].
+fn col2im_add_strided(
+    g: &ConvShape,
+    col: &[f32],
+    rows: Range<usize>,
+    channels: Range<usize>,
+    dx: &mut [f32],
+    stride: usize,
+) {
     let (ow, [kh, kw]) = (g.out[1], g.kernel);
     let width = rows.len() * ow;
     for (cb, _) in channels.enumerate() {
@@ -174,7 +229,7 @@ fn col2im_add(
             for j in 0..kw {
                 let offset = j * g.dilation[1];
                 let valid = g.valid_columns(offset);
-                let tap = &col[((cb * kh + i) * kw + j) * width..][..width];
+                let tap = &col[((cb * kh + i) * kw + j) * stride..][..width];
                 for (seg, r) in tap.chunks_exact(ow).zip(rows.clone()) {
                     let Some(h) = g.input_row(r, i) else { continue };
                     let dst = &mut plane[h * g.input[1]..][..g.input[1]];
@@ -217,9 +272,18 @@ fn channel_blocks(count: usize, batch: usize) -> Vec<Range<usize>> {
     blocks(count, wanted)
 }
 
+/// The weights `[channels_out, channels_in]` of kernel tap `tap` (row-major within the kernel).
+fn tap_weights(g: &ConvShape, w: &[f32], tap: usize) -> Vec<f32> {
+    let kk = g.kernel[0] * g.kernel[1];
+    w.chunks_exact(kk).map(|taps| taps[tap]).collect()
+}
+
 /// `y = conv(x, w) + bias`. `x`: `[batch, channels_in, h, w]`, `w`: `[channels_out, channels_in,
 /// kh, kw]`, `y`: `[batch, channels_out, out[0], out[1]]`, all contiguous.
 pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+    if let Some(tap) = g.single_tap() {
+        return forward(&g.pointwise(), x, &tap_weights(g, w, tap), bias, y);
+    }
     let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
     let weights = Mat {
         data: w,
@@ -236,6 +300,10 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
         }
         None => out.fill(0.0),
     };
+    let per = g.images_per_product();
+    if per > 1 {
+        return forward_by_groups(g, x, weights, bias, y, per);
+    }
     if g.is_pointwise() {
         // y[n][oc] = w[oc] · x[n]: blocks of output channels, written in place.
         let blocks = channel_blocks(o, g.batch);
@@ -311,6 +379,81 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
     });
 }
 
+/// [`forward`] for small images: `per` images' taps side by side, one threaded product
+/// `w · col` for them all, then each image's share copied out with its bias.
+fn forward_by_groups(
+    g: &ConvShape,
+    x: &[f32],
+    weights: Mat<'_>,
+    bias: Option<&[f32]>,
+    y: &mut [f32],
+    per: usize,
+) {
+    let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
+    let image = g.channels_in * g.pixels_in();
+    for (group, ys) in y.chunks_mut(per * o * p).enumerate() {
+        let images = ys.len() / (o * p);
+        let (first, all) = (group * per, images * p);
+        let col = group_taps(g, &x[first * image..][..images * image], images);
+        let mut out = vec![0.0; o * all];
+        matmul(
+            MatMut {
+                data: &mut out,
+                rows: o,
+                cols: all,
+                row_stride: all,
+                col_stride: 1,
+            },
+            false,
+            weights,
+            Mat {
+                data: &col,
+                rows: k,
+                cols: all,
+                row_stride: all,
+                col_stride: 1,
+            },
+            true,
+        );
+        for (n, yn) in ys.chunks_exact_mut(o * p).enumerate() {
+            for (oc, row) in yn.chunks_exact_mut(p).enumerate() {
+                let shift = bias.map_or(0.0, |b| b[oc]);
+                for (v, &s) in row.iter_mut().zip(&out[oc * all + n * p..][..p]) {
+                    *v = s + shift;
+                }
+            }
+        }
+    }
+}
+
+/// The taps of `images` images `x` side by side: `[taps, images·pixels_out]`.
+fn group_taps(g: &ConvShape, x: &[f32], images: usize) -> Vec<f32> {
+    let (p, image) = (g.pixels_out(), g.channels_in * g.pixels_in());
+    let all = images * p;
+    let mut col = vec![0.0; g.taps() * all];
+    for (n, xn) in x.chunks_exact(image).enumerate() {
+        im2col_strided(g, xn, 0..g.out[0], &mut col[n * p..], all);
+    }
+    col
+}
+
+/// `images` images' `[channels, pixels]` planes of `data` side by side: `[channels,
+/// images·pixels]`.
+fn side_by_side(data: &[f32], channels: usize, pixels: usize, images: usize) -> Vec<f32> {
+    let all = images * pixels;
+    let mut out = vec![0.0; channels * all];
+    for (n, image) in data
+        .chunks_exact(channels * pixels)
+        .take(images)
+        .enumerate()
+    {
+        for (c, plane) in image.chunks_exact(pixels).enumerate() {
+            out[c * all + n * pixels..][..pixels].copy_from_slice(plane);
+        }
+    }
+    out
+}
+
 /// Split a batch `[batch, channels, pixels]` into (image, channel block, that block's planes).
 fn channel_pieces<'a>(
     data: &'a mut [f32],
@@ -348,6 +491,13 @@ fn split_rows<'a>(
 /// The input gradient `dx` (`[batch, channels_in, h, w]`, overwritten) of [`forward`] for the
 /// output gradient `dy`.
 pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
+    if let Some(tap) = g.single_tap() {
+        return backward_input(&g.pointwise(), &tap_weights(g, w, tap), dy, dx);
+    }
+    let per = g.images_per_product();
+    if per > 1 {
+        return backward_input_by_groups(g, w, dy, dx, per);
+    }
     let (k, p, o, c) = (g.taps(), g.pixels_out(), g.channels_out, g.channels_in);
     let kk = g.kernel[0] * g.kernel[1];
     let pin = g.pixels_in();
@@ -416,11 +566,68 @@ pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
     });
 }
 
+/// [`backward_input`] for small images: `per` images' output gradients side by side, one
+/// threaded product `wᵀ · dy` for them all, then each image's columns added back into its planes
+/// (in parallel over images).
+fn backward_input_by_groups(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32], per: usize) {
+    let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
+    let image = g.channels_in * g.pixels_in();
+    for (group, dxs) in dx.chunks_mut(per * image).enumerate() {
+        let images = dxs.len() / image;
+        let all = images * p;
+        let grad = side_by_side(&dy[group * per * o * p..], o, p, images);
+        let mut col = vec![0.0; k * all];
+        matmul(
+            MatMut {
+                data: &mut col,
+                rows: k,
+                cols: all,
+                row_stride: all,
+                col_stride: 1,
+            },
+            false,
+            Mat {
+                data: w,
+                rows: k,
+                cols: o,
+                row_stride: 1,
+                col_stride: k,
+            },
+            Mat {
+                data: &grad,
+                rows: o,
+                cols: all,
+                row_stride: all,
+                col_stride: 1,
+            },
+            true,
+        );
+        dxs.par_chunks_exact_mut(image)
+            .enumerate()
+            .for_each(|(n, dxn)| {
+                dxn.fill(0.0);
+                col2im_add_strided(g, &col[n * p..], 0..g.out[0], 0..g.channels_in, dxn, all);
+            });
+    }
+}
+
 /// The weight gradient (`[channels_out, channels_in, kh, kw]`) of [`forward`] for the output
 /// gradient `dy`, summed over the batch.
 pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    if let Some(tap) = g.single_tap() {
+        // The taps that read padding have no gradient.
+        let kk = g.kernel[0] * g.kernel[1];
+        let mut dw = vec![0.0; g.channels_out * g.taps()];
+        for (taps, v) in dw
+            .chunks_exact_mut(kk)
+            .zip(backward_weight(&g.pointwise(), x, dy))
+        {
+            taps[tap] = v;
+        }
+        return dw;
+    }
     let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
-    if k * g.batch * p <= TILE_FLOATS * 16 {
+    if k * g.batch * p <= BATCH_FLOATS {
         return backward_weight_whole_batch(g, x, dy);
     }
     let xlen = g.channels_in * g.pixels_in();
@@ -490,22 +697,9 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
 /// taps side by side and one threaded product `dy · colᵀ` with the batch's pixels as its inner
 /// dimension, instead of per-image partial sums as large as the weights.
 fn backward_weight_whole_batch(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
-    let (k, p, o, batch) = (g.taps(), g.pixels_out(), g.channels_out, g.batch);
-    let (xlen, all) = (g.channels_in * g.pixels_in(), batch * p);
-    let mut col = vec![0.0; k * all];
-    let mut grad = vec![0.0; o * all];
-    for n in 0..batch {
-        im2col_strided(
-            g,
-            &x[n * xlen..][..xlen],
-            0..g.out[0],
-            &mut col[n * p..],
-            all,
-        );
-        for oc in 0..o {
-            grad[oc * all + n * p..][..p].copy_from_slice(&dy[(n * o + oc) * p..][..p]);
-        }
-    }
+    let (k, o, all) = (g.taps(), g.channels_out, g.batch * g.pixels_out());
+    let col = group_taps(g, x, g.batch);
+    let grad = side_by_side(dy, o, g.pixels_out(), g.batch);
     let mut dw = vec![0.0; o * k];
     matmul(
         MatMut {

@@ -118,7 +118,16 @@ fn conv_7x7_stride_2_stem() {
 
 #[test]
 fn conv_on_a_1x1_image() {
+    // One tap reads the pixel: the centre (padding 1, or 2 with dilation 2), or with padding
+    // only after (rows) and only before (columns) the top-right corner.
     check(case([9, 5], [1, 1], 3, 1));
+    for (padding, dilation) in [([(2, 2), (2, 2)], 2), ([(0, 2), (2, 0)], 1)] {
+        check(Case {
+            padding,
+            dilation,
+            ..case([9, 5], [1, 1], 3, 1)
+        });
+    }
 }
 
 #[test]
@@ -137,6 +146,45 @@ fn conv_many_tiles_one_image() {
         batch: 1,
         ..case([16, 12], [64, 96], 3, 1)
     });
+}
+
+#[test]
+fn conv_larger_images_one_product_per_tile() {
+    // 320 output pixels per image: per-image tiles, for a 3×3 and a pointwise convolution.
+    check(Case {
+        batch: 2,
+        ..case([5, 7], [16, 20], 3, 1)
+    });
+    check(Case {
+        batch: 2,
+        bias: false,
+        ..case([13, 6], [16, 20], 1, 1)
+    });
+}
+
+#[test]
+fn conv_small_images_in_groups() {
+    // 64 output channels on 2×2-pixel images: images side by side; 1152 taps × 4 pixels allow
+    // 227 images per product, so the batch of 3 is one group. 25 088 taps (7×7 × 512) × 16
+    // pixels allow two, so 3 images are a group of two and a group of one.
+    let shape = |channels_in: usize, input: [usize; 2], kernel: usize, channels_out: usize| {
+        crate::ConvShape {
+            batch: 3,
+            channels_in,
+            input,
+            channels_out,
+            kernel: [kernel; 2],
+            stride: [1, 1],
+            padding: [kernel / 2; 2],
+            dilation: [1, 1],
+            out: input,
+        }
+    };
+    assert_eq!(shape(128, [2, 2], 3, 64).images_per_product(), 3);
+    assert_eq!(shape(128, [2, 2], 3, 63).images_per_product(), 1);
+    assert_eq!(shape(512, [4, 4], 7, 256).images_per_product(), 2);
+    check(case([128, 64], [2, 2], 3, 1));
+    check(case([512, 256], [4, 4], 7, 1));
 }
 
 #[test]
