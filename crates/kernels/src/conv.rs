@@ -164,35 +164,37 @@ fn im2col(g: &ConvShape, x: &[f32], rows: Range<usize>, col: &mut [f32]) {
     im2col_strided(g, x, rows, col, width);
 }
 
-/// [`im2col`] into a matrix whose tap rows are `stride` apart (`stride ≥ rows·out[1]`), e.g. one
-/// image's columns of a matrix holding the whole batch side by side.
+/// [`im2col`] into a matrix whose tap rows are `stride` apart (`stride ≥ rows·out[1]`).
 fn im2col_strided(g: &ConvShape, x: &[f32], rows: Range<usize>, col: &mut [f32], stride: usize) {
-    let (ow, [kh, kw]) = (g.out[1], g.kernel);
-    let width = rows.len() * ow;
-    for c in 0..g.channels_in {
-        let plane = &x[c * g.pixels_in()..][..g.pixels_in()];
-        for i in 0..kh {
-            for j in 0..kw {
-                let offset = j * g.dilation[1];
-                let valid = g.valid_columns(offset);
-                let tap = &mut col[((c * kh + i) * kw + j) * stride..][..width];
-                for (seg, r) in tap.chunks_exact_mut(ow).zip(rows.clone()) {
-                    let Some(h) = g.input_row(r, i) else {
-                        seg.fill(0.0);
-                        continue;
-                    };
-                    let src = &plane[h * g.input[1]..][..g.input[1]];
-                    seg[..valid.start].fill(0.0);
-                    seg[valid.end..].fill(0.0);
-                    let first = valid.start * g.stride[1] + offset - g.padding[1];
-                    if g.stride[1] == 1 {
-                        seg[valid.clone()].copy_from_slice(&src[first..][..valid.len()]);
-                    } else {
-                        for (k, q) in valid.clone().enumerate() {
-                            seg[q] = src[first + k * g.stride[1]];
-                        }
-                    }
-                }
+    let width = rows.len() * g.out[1];
+    for (t, tap) in col.chunks_mut(stride).take(g.taps()).enumerate() {
+        tap_row(g, x, t, rows.clone(), &mut tap[..width]);
+    }
+}
+
+/// Row `t` of one image's im2col matrix (channel `t / kk`, kernel tap `t % kk`) for the output
+/// rows `rows`: `rows.len()·out[1]` values; padding reads as zero.
+fn tap_row(g: &ConvShape, x: &[f32], t: usize, rows: Range<usize>, out: &mut [f32]) {
+    let (ow, kw) = (g.out[1], g.kernel[1]);
+    let kk = g.kernel[0] * kw;
+    let (c, i, j) = (t / kk, t % kk / kw, t % kw);
+    let plane = &x[c * g.pixels_in()..][..g.pixels_in()];
+    let offset = j * g.dilation[1];
+    let valid = g.valid_columns(offset);
+    for (seg, r) in out.chunks_exact_mut(ow).zip(rows) {
+        let Some(h) = g.input_row(r, i) else {
+            seg.fill(0.0);
+            continue;
+        };
+        let src = &plane[h * g.input[1]..][..g.input[1]];
+        seg[..valid.start].fill(0.0);
+        seg[valid.end..].fill(0.0);
+        let first = valid.start * g.stride[1] + offset - g.padding[1];
+        if g.stride[1] == 1 {
+            seg[valid.clone()].copy_from_slice(&src[first..][..valid.len()]);
+        } else {
+            for (k, q) in valid.clone().enumerate() {
+                seg[q] = src[first + k * g.stride[1]];
             }
         }
     }
@@ -379,8 +381,36 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
     });
 }
 
-/// [`forward`] for small images: `per` images' taps side by side, one threaded product
-/// `w · col` for them all, then each image's share copied out with its bias.
+/// `dst ← lhs · rhs` into the row-major `dst` (`lhs.rows × rhs.cols`), its rows split into one
+/// block per thread, each a single-threaded product. (`gemm`'s own threading was measured
+/// slower than one core on these shapes, and slower still than this split.)
+fn matmul_by_rows(dst: &mut [f32], lhs: Mat<'_>, rhs: Mat<'_>) {
+    let n = rhs.cols;
+    let rows = blocks(lhs.rows, rayon::current_num_threads());
+    let pieces = split_rows(dst, n, &rows);
+    pieces.into_par_iter().for_each(|(rows, out)| {
+        matmul(
+            MatMut {
+                data: out,
+                rows: rows.len(),
+                cols: n,
+                row_stride: n,
+                col_stride: 1,
+            },
+            false,
+            Mat {
+                data: &lhs.data[rows.start * lhs.row_stride..],
+                rows: rows.len(),
+                ..lhs
+            },
+            rhs,
+            false,
+        );
+    });
+}
+
+/// [`forward`] for small images: `per` images' taps side by side, one product `w · col` for
+/// them all, then each image's share copied out with its bias.
 fn forward_by_groups(
     g: &ConvShape,
     x: &[f32],
@@ -396,15 +426,8 @@ fn forward_by_groups(
         let (first, all) = (group * per, images * p);
         let col = group_taps(g, &x[first * image..][..images * image], images);
         let mut out = vec![0.0; o * all];
-        matmul(
-            MatMut {
-                data: &mut out,
-                rows: o,
-                cols: all,
-                row_stride: all,
-                col_stride: 1,
-            },
-            false,
+        matmul_by_rows(
+            &mut out,
             weights,
             Mat {
                 data: &col,
@@ -413,7 +436,6 @@ fn forward_by_groups(
                 row_stride: all,
                 col_stride: 1,
             },
-            true,
         );
         for (n, yn) in ys.chunks_exact_mut(o * p).enumerate() {
             for (oc, row) in yn.chunks_exact_mut(p).enumerate() {
@@ -426,14 +448,17 @@ fn forward_by_groups(
     }
 }
 
-/// The taps of `images` images `x` side by side: `[taps, images·pixels_out]`.
+/// The taps of `images` images `x` side by side: `[taps, images·pixels_out]`, in parallel over
+/// the taps.
 fn group_taps(g: &ConvShape, x: &[f32], images: usize) -> Vec<f32> {
     let (p, image) = (g.pixels_out(), g.channels_in * g.pixels_in());
     let all = images * p;
     let mut col = vec![0.0; g.taps() * all];
-    for (n, xn) in x.chunks_exact(image).enumerate() {
-        im2col_strided(g, xn, 0..g.out[0], &mut col[n * p..], all);
-    }
+    col.par_chunks_mut(all).enumerate().for_each(|(t, row)| {
+        for (xn, out) in x.chunks_exact(image).zip(row.chunks_exact_mut(p)) {
+            tap_row(g, xn, t, 0..g.out[0], out);
+        }
+    });
     col
 }
 
@@ -567,7 +592,7 @@ pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
 }
 
 /// [`backward_input`] for small images: `per` images' output gradients side by side, one
-/// threaded product `wᵀ · dy` for them all, then each image's columns added back into its planes
+/// product `wᵀ · dy` for them all, then each image's columns added back into its planes
 /// (in parallel over images).
 fn backward_input_by_groups(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32], per: usize) {
     let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
@@ -577,15 +602,8 @@ fn backward_input_by_groups(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]
         let all = images * p;
         let grad = side_by_side(&dy[group * per * o * p..], o, p, images);
         let mut col = vec![0.0; k * all];
-        matmul(
-            MatMut {
-                data: &mut col,
-                rows: k,
-                cols: all,
-                row_stride: all,
-                col_stride: 1,
-            },
-            false,
+        matmul_by_rows(
+            &mut col,
             Mat {
                 data: w,
                 rows: k,
@@ -600,7 +618,6 @@ fn backward_input_by_groups(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]
                 row_stride: all,
                 col_stride: 1,
             },
-            true,
         );
         dxs.par_chunks_exact_mut(image)
             .enumerate()
@@ -694,39 +711,67 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
 }
 
 /// [`backward_weight`] for small images (the deep layers, the cube faces): the whole batch's
-/// taps side by side and one threaded product `dy · colᵀ` with the batch's pixels as its inner
+/// taps side by side and products `dy · colᵀ` with the batch's pixels as their inner
 /// dimension, instead of per-image partial sums as large as the weights.
 fn backward_weight_whole_batch(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let (k, o, all) = (g.taps(), g.channels_out, g.batch * g.pixels_out());
     let col = group_taps(g, x, g.batch);
     let grad = side_by_side(dy, o, g.pixels_out(), g.batch);
-    let mut dw = vec![0.0; o * k];
-    matmul(
-        MatMut {
-            data: &mut dw,
-            rows: o,
-            cols: k,
-            row_stride: k,
-            col_stride: 1,
-        },
-        false,
-        Mat {
-            data: &grad,
-            rows: o,
-            cols: all,
-            row_stride: all,
-            col_stride: 1,
-        },
-        Mat {
-            data: &col,
-            rows: all,
-            cols: k,
-            row_stride: 1,
-            col_stride: all,
-        },
-        true,
-    );
-    dw
+    let grad = Mat {
+        data: &grad,
+        rows: o,
+        cols: all,
+        row_stride: all,
+        col_stride: 1,
+    };
+    let col_t = Mat {
+        data: &col,
+        rows: all,
+        cols: k,
+        row_stride: 1,
+        col_stride: all,
+    };
+    // A long inner dimension (many pixels) is split over the threads, one single-threaded
+    // product and one partial sum each; a short one (the deepest layers, whose partial sums
+    // would be as large as their weights) splits the output rows instead.
+    let threads = rayon::current_num_threads();
+    if all < threads * MIN_TILE_PIXELS {
+        let mut dw = vec![0.0; o * k];
+        matmul_by_rows(&mut dw, grad, col_t);
+        return dw;
+    }
+    blocks(all, threads)
+        .into_par_iter()
+        .map(|part| {
+            let mut dw = vec![0.0f32; o * k];
+            matmul(
+                MatMut {
+                    data: &mut dw,
+                    rows: o,
+                    cols: k,
+                    row_stride: k,
+                    col_stride: 1,
+                },
+                false,
+                Mat {
+                    data: &grad.data[part.start..],
+                    cols: part.len(),
+                    ..grad
+                },
+                Mat {
+                    data: &col_t.data[part.start..],
+                    rows: part.len(),
+                    ..col_t
+                },
+                false,
+            );
+            dw
+        })
+        .reduce_with(|mut a, b| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+            a
+        })
+        .expect("at least one part")
 }
 
 /// The bias gradient (`[channels_out]`): `dy` summed over the batch and the pixels.
