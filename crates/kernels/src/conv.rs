@@ -341,6 +341,10 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
         return;
     }
     let tiles = g.tiles();
+    if !enough_pieces(g.batch * tiles.len()) {
+        // Too few tiles to keep the threads busy: the products split by rows instead.
+        return forward_by_groups(g, x, weights, bias, y, g.batch);
+    }
     let ow = g.out[1];
     let columns: Vec<Range<usize>> = tiles.iter().map(|t| t.start * ow..t.end * ow).collect();
     // Each (image, tile) piece owns the tile's columns of the image's `[channels_out, pixels]`.
@@ -644,11 +648,11 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
         return dw;
     }
     let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
-    if k * g.batch * p <= BATCH_FLOATS {
+    let tiles = g.tiles();
+    if k * g.batch * p <= BATCH_FLOATS || !enough_pieces(g.batch * tiles.len()) {
         return backward_weight_whole_batch(g, x, dy);
     }
     let xlen = g.channels_in * g.pixels_in();
-    let tiles = g.tiles();
     let pieces: Vec<(usize, Range<usize>)> = (0..g.batch)
         .flat_map(|n| tiles.iter().map(move |t| (n, t.clone())))
         .collect();
