@@ -656,11 +656,12 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let pieces: Vec<(usize, Range<usize>)> = (0..g.batch)
         .flat_map(|n| tiles.iter().map(move |t| (n, t.clone())))
         .collect();
-    let threaded = !enough_pieces(pieces.len());
     let ow = g.out[1];
-    // At most one partial sum per thread: they are as large as the weights.
+    // At most one partial sum per thread: they are as large as the weights. Each is `dwᵀ`
+    // (`[taps, channels_out]`) from the output gradient's tile made pixel-major: `gemm` is
+    // fastest with both operands column-major (3× for the narrow decoder layers).
     let per_thread = pieces.len().div_ceil(rayon::current_num_threads());
-    pieces
+    let dw_t = pieces
         .into_par_iter()
         .with_min_len(per_thread)
         .fold(
@@ -668,20 +669,7 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
             |mut acc, (n, tile)| {
                 let width = tile.len() * ow;
                 let (xn, dyn_) = (&x[n * xlen..][..xlen], &dy[n * o * p..][..o * p]);
-                let grad = Mat {
-                    data: &dyn_[tile.start * ow..],
-                    rows: o,
-                    cols: width,
-                    row_stride: p,
-                    col_stride: 1,
-                };
-                let dst = MatMut {
-                    data: &mut acc,
-                    rows: o,
-                    cols: k,
-                    row_stride: k,
-                    col_stride: 1,
-                };
+                let grad_t = transpose(&dyn_[tile.start * ow..], o, width, p);
                 if g.is_pointwise() {
                     let taps_t = Mat {
                         data: &xn[tile.start * ow..],
@@ -690,7 +678,7 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
                         row_stride: 1,
                         col_stride: p,
                     };
-                    matmul(dst, true, grad, taps_t, threaded);
+                    accumulate_dw_t(&mut acc, &grad_t, o, taps_t);
                 } else {
                     with_scratch(k * width, |col| {
                         im2col(g, xn, tile, col);
@@ -701,7 +689,7 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
                             row_stride: 1,
                             col_stride: width,
                         };
-                        matmul(dst, true, grad, taps_t, threaded);
+                        accumulate_dw_t(&mut acc, &grad_t, o, taps_t);
                     });
                 }
                 acc
@@ -711,7 +699,51 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
             a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
             a
         })
-        .unwrap_or_else(|| vec![0.0; o * k])
+        .unwrap_or_else(|| vec![0.0; o * k]);
+    transpose(&dw_t, k, o, o)
+}
+
+/// `dw_t += (grad_t)ᵀ · taps_t` stored transposed: `dw_t` `[taps, channels_out]`, `grad_t`
+/// `[pixels, channels_out]` (pixel-major), `taps_t` `pixels × taps`; on one core.
+fn accumulate_dw_t(dw_t: &mut [f32], grad_t: &[f32], channels_out: usize, taps_t: Mat<'_>) {
+    let (o, k) = (channels_out, taps_t.cols);
+    matmul(
+        MatMut {
+            data: dw_t,
+            rows: o,
+            cols: k,
+            row_stride: 1,
+            col_stride: o,
+        },
+        true,
+        Mat {
+            data: grad_t,
+            rows: o,
+            cols: taps_t.rows,
+            row_stride: 1,
+            col_stride: o,
+        },
+        taps_t,
+        false,
+    );
+}
+
+/// The transpose (`[cols, rows]`, row-major) of the `rows × cols` matrix at the start of `m`,
+/// whose rows are `stride` apart.
+fn transpose(m: &[f32], rows: usize, cols: usize, stride: usize) -> Vec<f32> {
+    const BLOCK: usize = 16;
+    let mut t = vec![0.0; rows * cols];
+    for r0 in (0..rows).step_by(BLOCK) {
+        for c0 in (0..cols).step_by(BLOCK) {
+            for r in r0..(r0 + BLOCK).min(rows) {
+                let src = &m[r * stride..];
+                for c in c0..(c0 + BLOCK).min(cols) {
+                    t[c * rows + r] = src[c];
+                }
+            }
+        }
+    }
+    t
 }
 
 /// [`backward_weight`] for small images (the deep layers, the cube faces): the whole batch's

@@ -188,6 +188,21 @@ fn conv_small_images_in_groups() {
 }
 
 #[test]
+fn conv_weight_gradient_over_tiles() {
+    // Taps × batch × pixels above the batch-wide bound (144 × 2 × 6144 and 128 × 2 × 6144):
+    // per-thread partial sums over (image, tile) pieces, for a 3×3 and a pointwise convolution.
+    check(Case {
+        batch: 2,
+        ..case([16, 5], [64, 96], 3, 1)
+    });
+    check(Case {
+        batch: 2,
+        bias: false,
+        ..case([128, 3], [64, 96], 1, 1)
+    });
+}
+
+#[test]
 fn conv_one_piece_threaded_product() {
     // One image, one tile: the product itself is threaded.
     check(Case {
@@ -415,6 +430,92 @@ fn adam_follows_the_textbook_and_leaves_shared_tensors_alone() {
             kept.into_data().try_to_vec::<f32>().unwrap(),
             start,
             "a shared tensor was written"
+        );
+    }
+}
+
+#[test]
+#[ignore]
+fn tmp_gemm2() {
+    use crate::raw::gemm::{Mat, MatMut, matmul};
+    for (o, k, px) in [
+        (16usize, 288usize, 1024usize),
+        (64, 576, 1024),
+        (128, 1152, 256),
+        (256, 2304, 256),
+        (512, 4608, 256),
+    ] {
+        let grad: Vec<f32> = (0..o * px).map(|i| (i as f32).sin()).collect();
+        let col: Vec<f32> = (0..k * px).map(|i| (i as f32).cos()).collect();
+        let grad_t: Vec<f32> = (0..o * px).map(|i| (i as f32).sin()).collect();
+        let mut d = vec![0.0; o * k];
+        let time = |f: &mut dyn FnMut()| {
+            f();
+            let t = std::time::Instant::now();
+            for _ in 0..50 {
+                f();
+            }
+            t.elapsed().as_secs_f64() / 50.0 * 1e3
+        };
+        let a = time(&mut || {
+            matmul(
+                MatMut {
+                    data: &mut d,
+                    rows: o,
+                    cols: k,
+                    row_stride: k,
+                    col_stride: 1,
+                },
+                true,
+                Mat {
+                    data: &grad,
+                    rows: o,
+                    cols: px,
+                    row_stride: px,
+                    col_stride: 1,
+                },
+                Mat {
+                    data: &col,
+                    rows: px,
+                    cols: k,
+                    row_stride: 1,
+                    col_stride: px,
+                },
+                false,
+            )
+        });
+        let b = time(&mut || {
+            matmul(
+                MatMut {
+                    data: &mut d,
+                    rows: o,
+                    cols: k,
+                    row_stride: 1,
+                    col_stride: o,
+                },
+                true,
+                Mat {
+                    data: &grad_t,
+                    rows: o,
+                    cols: px,
+                    row_stride: 1,
+                    col_stride: o,
+                },
+                Mat {
+                    data: &col,
+                    rows: px,
+                    cols: k,
+                    row_stride: 1,
+                    col_stride: px,
+                },
+                false,
+            )
+        });
+        let fl = 2.0 * (o * k * px) as f64;
+        println!(
+            "o {o} k {k} px {px}: A {a:.3} ms {:.1} GF/s, B {b:.3} ms {:.1} GF/s",
+            fl / a / 1e6,
+            fl / b / 1e6
         );
     }
 }
