@@ -3,8 +3,33 @@
 
 use rayon::prelude::*;
 
+/// Elements per block of [`pair_sums`], summed in float32 before joining the float64 total.
+const BLOCK: usize = 256;
+/// Independent float32 partial sums in a block: vector lanes, and no chain of dependent adds.
+const LANES: usize = 16;
+
+/// `(Σ f(a, b).0, Σ f(a, b).1)` over the pairs of `a` and `b`, in float64 across blocks of
+/// [`BLOCK`], each summed in [`LANES`] float32 partials (vectorised; a strict float64 chain runs
+/// at one add per 4 cycles).
+fn pair_sums(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> (f32, f32)) -> (f64, f64) {
+    let mut total = (0.0f64, 0.0f64);
+    for (a, b) in a.chunks(BLOCK).zip(b.chunks(BLOCK)) {
+        let (mut s, mut t) = ([0.0f32; LANES], [0.0f32; LANES]);
+        for (a, b) in a.chunks(LANES).zip(b.chunks(LANES)) {
+            for (i, (&x, &y)) in a.iter().zip(b).enumerate() {
+                let (u, v) = f(x, y);
+                s[i] += u;
+                t[i] += v;
+            }
+        }
+        total.0 += s.iter().map(|&v| f64::from(v)).sum::<f64>();
+        total.1 += t.iter().map(|&v| f64::from(v)).sum::<f64>();
+    }
+    total
+}
+
 /// Per-channel mean and biased variance of `x` (`[batch, channels, pixels]`), accumulated in
-/// `f64`: `[mean_0 … mean_c, var_0 … var_c]`.
+/// `f64` across blocks: `[mean_0 … mean_c, var_0 … var_c]`.
 pub fn channel_stats(x: &[f32], batch: usize, channels: usize) -> Vec<f32> {
     let pixels = x.len() / (batch * channels).max(1);
     let count = (batch * pixels) as f64;
@@ -13,10 +38,8 @@ pub fn channel_stats(x: &[f32], batch: usize, channels: usize) -> Vec<f32> {
         .map(|c| {
             (0..batch).fold((0.0, 0.0), |(s, q), n| {
                 let plane = &x[(n * channels + c) * pixels..][..pixels];
-                plane.iter().fold((s, q), |(s, q), &v| {
-                    let v = f64::from(v);
-                    (s + v, q + v * v)
-                })
+                let (ps, pq) = pair_sums(plane, plane, |v, _| (v, v * v));
+                (s + ps, q + pq)
             })
         })
         .collect();
@@ -95,9 +118,8 @@ pub fn backward(
             (0..batch).fold((0.0, 0.0), |(s, t), n| {
                 let at = (n * channels + c) * pixels;
                 let (xp, gp) = (&x[at..][..pixels], &dy[at..][..pixels]);
-                xp.iter().zip(gp).fold((s, t), |(s, t), (&x, &g)| {
-                    (s + f64::from(g), t + f64::from(g * (x - mean) * inv))
-                })
+                let (ps, pt) = pair_sums(xp, gp, |x, g| (g, g * (x - mean) * inv));
+                (s + ps, t + pt)
             })
         })
         .collect();
