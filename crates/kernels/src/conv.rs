@@ -294,14 +294,6 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
         row_stride: k,
         col_stride: 1,
     };
-    let fill_bias = |out: &mut [f32], width: usize, channels: Range<usize>| match bias {
-        Some(b) => {
-            for (row, &v) in out.chunks_exact_mut(width).zip(&b[channels]) {
-                row.fill(v);
-            }
-        }
-        None => out.fill(0.0),
-    };
     let per = g.images_per_product();
     if per > 1 {
         return forward_by_groups(g, x, weights, bias, y, per);
@@ -312,7 +304,11 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
         let pieces = channel_pieces(y, o, p, &blocks);
         let threaded = !enough_pieces(pieces.len());
         pieces.into_par_iter().for_each(|(n, rows, out)| {
-            fill_bias(out, p, rows.clone());
+            if let Some(b) = bias {
+                for (row, &v) in out.chunks_exact_mut(p).zip(&b[rows.clone()]) {
+                    row.fill(v);
+                }
+            }
             let xn = &x[n * k * p..][..k * p];
             matmul(
                 MatMut {
@@ -322,7 +318,7 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
                     row_stride: p,
                     col_stride: 1,
                 },
-                true,
+                bias.is_some(),
                 Mat {
                     data: &w[rows.start * k..],
                     rows: rows.len(),
@@ -517,8 +513,8 @@ fn split_rows<'a>(
         .collect()
 }
 
-/// The input gradient `dx` (`[batch, channels_in, h, w]`, overwritten) of [`forward`] for the
-/// output gradient `dy`.
+/// The input gradient `dx` (`[batch, channels_in, h, w]`, all zeros on entry, as `vec![0.0; n]`
+/// makes it without a pass of its own) of [`forward`] for the output gradient `dy`.
 pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
     if let Some(tap) = g.single_tap() {
         return backward_input(&g.pointwise(), &tap_weights(g, w, tap), dy, dx);
@@ -565,7 +561,6 @@ pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
             );
             return;
         }
-        dxn.fill(0.0);
         for tile in g.tiles() {
             let width = tile.len() * g.out[1];
             let taps = cb.len() * kk;
@@ -626,7 +621,6 @@ fn backward_input_by_groups(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]
         dxs.par_chunks_exact_mut(image)
             .enumerate()
             .for_each(|(n, dxn)| {
-                dxn.fill(0.0);
                 col2im_add_strided(g, &col[n * p..], 0..g.out[0], 0..g.channels_in, dxn, all);
             });
     }
