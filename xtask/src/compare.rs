@@ -13,8 +13,9 @@ use std::process::{Command, Stdio};
 use anyhow::{Context, Result, bail};
 use serde_json::Value;
 
-/// The whole-network rows: (row, label). The `x256` ones are the `--quick` set.
-const NET_ROWS: [(&str, &str); 5] = [
+/// The whole-network rows: (row, label): the speed issue's five, and the default run's step
+/// (`cargo xtask train`: 64×128, batch 4). The `x256` ones are the `--quick` set.
+const NET_ROWS: [(&str, &str); 6] = [
     (
         "forward:unifuse:1x512",
         "forward UniFuse R18 CEE+SE, 1×3×512×1024",
@@ -32,6 +33,10 @@ const NET_ROWS: [(&str, &str); 5] = [
         "train:unifuse:1x512",
         "training step UniFuse R18 CEE+SE, 1×3×512×1024",
     ),
+    (
+        "train:unifuse:4x64",
+        "training step UniFuse R18 CEE+SE, 4×3×64×128 (the default run's)",
+    ),
 ];
 
 /// Where the bench venv goes unless `PANO_BENCH_PYTHON` names an interpreter.
@@ -42,7 +47,7 @@ const TORCH_INDEX: &str = "https://download.pytorch.org/whl/cpu";
 
 pub const HELP: &str = "usage: cargo xtask bench compare [--quick] [--only TEXT] [--threads N]
   times pano and its PyTorch twin (tests/benches/compare.{rs,py}) on the same rows and prints
-  a markdown table: the five network rows, then every convolution of UniFuse R18 at 512×1024
+  a markdown table: the six network rows, then every convolution of UniFuse R18 at 512×1024
   (forward, input gradient, weight gradient), BatchNorm and ELU; ~15 min on 2 cores
   --quick      only the two 256×512 network rows
   --only TEXT  only the rows whose name contains TEXT (e.g. `conv:6,` or `train`)
