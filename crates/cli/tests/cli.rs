@@ -1,5 +1,6 @@
 //! The `pano` binary as a user runs it: `predict` end to end on a small checkpoint (PLY, pole
-//! mask, sizes), `render`, and the refusals of bad option values.
+//! mask, sizes), `render`, the refusals of bad option values and inputs, and a training run
+//! killed twice (`kill -9`) and resumed, against the uninterrupted run.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -528,5 +529,132 @@ fn cubemap_round_trip_and_size_limits() {
         &["c2e", s(&room), s(&back)],
         &["room.png is 256×128", "cube strip"],
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Three epochs of four steps (8 rooms, batch 2) of a MobileNetV2 UniFuse at 64×128, a
+/// checkpoint after each epoch: about 10 s a run on 2 cores.
+const DRILL_RUN: &str = r#"{
+  "model": {"net": "UniFuse", "backbone": "mobilenetv2", "fusion": "cat", "se": false,
+            "height": 64, "width": 128},
+  "data": {"dataset": "synthetic", "workers": 1, "synthetic": [8, 2, 2]},
+  "optim": {"lr": 0.001},
+  "epochs": 3, "batch_size": 2, "pictures": 0, "keep_checkpoints": 2
+}"#;
+
+/// Wait (polling every millisecond) until `done` holds or `child` exits; whether `done` held.
+fn wait_for(child: &mut std::process::Child, mut done: impl FnMut() -> bool) -> bool {
+    loop {
+        if done() {
+            return true;
+        }
+        if child.try_wait().unwrap().is_some() {
+            return done();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+}
+
+/// Every float tensor (weights and BatchNorm statistics) of a saved network, in module order.
+fn weights_of(path: &Path) -> Vec<Vec<f32>> {
+    struct Collect(Vec<Vec<f32>>);
+    impl burn::module::ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<burn::Tensor<D>>) {
+            self.0
+                .push(param.val().into_data().try_to_vec::<f32>().unwrap());
+        }
+    }
+    let (_, net) = pano_model::weights::load_checkpoint(path, &Device::flex()).unwrap();
+    let mut collect = Collect(Vec::new());
+    burn::module::Module::visit(&net, &mut collect);
+    collect.0
+}
+
+#[test]
+fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
+    use std::process::Stdio;
+    let dir = temp_dir("kill-drill");
+    let config = dir.join("drill.json");
+    std::fs::write(&config, DRILL_RUN).unwrap();
+    let args = |run: &Path, resume: bool| {
+        let mut args = vec!["train", "--config", s(&config), "--run-dir", s(run)];
+        if resume {
+            args.push("--resume");
+        }
+        args.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let spawn = |run: &Path, resume: bool| {
+        Command::new(env!("CARGO_BIN_EXE_pano"))
+            .args(args(run, resume))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let full = dir.join("full");
+    let run = pano(
+        &args(&full, false)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+
+    let drill = dir.join("drill");
+    let ckpts = drill.join("checkpoints");
+    let latest = || std::fs::read_to_string(ckpts.join("latest")).unwrap_or_default();
+    // 1. Killed in epoch 2, after epoch 1's checkpoint.
+    let mut child = spawn(&drill, false);
+    assert!(wait_for(&mut child, || latest() == "epoch-0001"));
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(latest(), "epoch-0001", "killed after epoch 2 ended");
+    // 2. Resumed and killed while a checkpoint is being written: as soon as a file appears in
+    // a checkpoint's temporary folder. The kill hit the write when that folder is still there
+    // and its checkpoint is not.
+    let mut hit = None;
+    for epoch in 2..=3 {
+        let tmp = ckpts.join(format!(".epoch-{epoch:04}.tmp"));
+        let writing = || std::fs::read_dir(&tmp).is_ok_and(|mut entries| entries.next().is_some());
+        let mut child = spawn(&drill, true);
+        let seen = wait_for(&mut child, writing);
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(
+            seen,
+            "the resumed run ended without writing checkpoint {epoch}"
+        );
+        if tmp.is_dir() && !ckpts.join(format!("epoch-{epoch:04}")).exists() {
+            hit = Some(epoch);
+            break;
+        }
+    }
+    let hit = hit.expect("no kill landed during a checkpoint write");
+    eprintln!("killed while writing the checkpoint of epoch {hit}");
+    assert_eq!(latest(), format!("epoch-{:04}", hit - 1));
+    // 3. Resumed to the end.
+    let run = pano(
+        &args(&drill, true)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+    for log in ["steps.csv", "epochs.csv"] {
+        let read = |run: &Path| std::fs::read_to_string(run.join(log)).unwrap();
+        assert_eq!(read(&drill), read(&full), "{log} differs");
+    }
+    let steps = std::fs::read_to_string(full.join("steps.csv")).unwrap();
+    assert_eq!(steps.lines().count(), 1 + 12, "{steps}");
+    let (a, b) = (
+        weights_of(&full.join("best/model.bpk")),
+        weights_of(&drill.join("best/model.bpk")),
+    );
+    assert_eq!(a.len(), b.len());
+    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert!(x == y, "tensor {k} of best/ differs");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
