@@ -9,7 +9,8 @@
 //!   encoded with gamma 2.2, `gamma_lut`): exposure to the middle of that range, clip, gamma.
 //! - Radiance `.hdr` is not decoded here, and is refused with a way to convert it.
 //!
-//! A pixel that is NaN or infinite is an error naming the file and the first such pixel.
+//! A pixel that is NaN or infinite is an error naming the file and the first such pixel
+//! (`pano_data::io::read_rgb`).
 
 use std::path::Path;
 
@@ -47,16 +48,6 @@ pub fn tone_map(linear: &mut Image) {
     }
 }
 
-/// The first pixel (row, column) with a non-finite value, and how many values are NaN and how
-/// many infinite.
-fn non_finite(img: &Image) -> Option<((usize, usize), usize, usize)> {
-    let first = img.data.iter().position(|v| !v.is_finite())?;
-    let nan = img.data.iter().filter(|v| v.is_nan()).count();
-    let inf = img.data.iter().filter(|v| v.is_infinite()).count();
-    let pixel = first / img.channels;
-    Some(((pixel / img.width, pixel % img.width), nan, inf))
-}
-
 /// Read the equirectangular panorama at `path` as display RGB in `[0, 1]` (see the module
 /// docs); it must be exactly twice as wide as high.
 pub fn read_panorama(path: &Path) -> Result<Image> {
@@ -71,14 +62,7 @@ pub fn read_panorama(path: &Path) -> Result<Image> {
             path.display()
         );
     }
-    let mut rgb = read_rgb(path)?;
-    if let Some(((row, col), nan, inf)) = non_finite(&rgb) {
-        bail!(
-            "{}: {nan} values are NaN and {inf} infinite (the first at row {row}, column {col}); \
-             every pixel of a panorama needs a finite colour (fill or inpaint them first)",
-            path.display()
-        );
-    }
+    let mut rgb = read_rgb(path)?; // refuses NaN and infinite values
     if is_exr(path)? {
         tone_map(&mut rgb);
     }

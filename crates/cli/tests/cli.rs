@@ -136,6 +136,65 @@ fn only_the_formats_asked_for_are_written() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+#[test]
+fn inputs_with_one_stem_are_refused_before_anything_is_written() {
+    let dir = temp_dir("stems");
+    let (ckpt, room) = checkpoint_and_room(&dir);
+    for sub in ["a", "b"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+        std::fs::copy(&room, dir.join(sub).join("room.png")).unwrap();
+    }
+    let out = dir.join("out");
+    let (a, b) = (dir.join("a/room.png"), dir.join("b/room.png"));
+    refused(
+        &[
+            "predict",
+            "--checkpoint",
+            s(&ckpt),
+            s(&a),
+            s(&b),
+            "-o",
+            s(&out),
+        ],
+        &["room.png would both"],
+    );
+    assert!(!out.exists(), "a refused predict made its output folder");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn data_preview_writes_its_pictures() {
+    let dir = temp_dir("preview");
+    let out = dir.join("preview");
+    let run = pano(&[
+        "data",
+        "preview",
+        "-n",
+        "2",
+        "--height",
+        "32",
+        "-o",
+        s(&out),
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let pngs = std::fs::read_dir(&out)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert!(pngs >= 2, "{pngs} pictures in {}", out.display());
+    refused(
+        &["data", "preview", "--height", "100000", "-o", s(&out)],
+        &["--height", "100000"],
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// Run `pano` with `args` and check it fails with every one of `expect` in its message.
 fn refused(args: &[&str], expect: &[&str]) {
     let run = pano(args);
@@ -235,14 +294,10 @@ fn exr_panorama(path: &Path, h: usize, first: Option<f32>) {
     write_rgb(path, &img).unwrap();
 }
 
-/// Patch an EXR's `dataWindow` to declare `w × h` pixels (the data stays small).
+/// Patch an EXR file to declare `w × h` pixels (the data stays small).
 fn declare_exr_size(path: &Path, w: i32, h: i32) {
     let mut bytes = std::fs::read(path).unwrap();
-    let key = b"dataWindow\0box2i\0";
-    let at = bytes.windows(key.len()).position(|k| k == key).unwrap() + key.len() + 4;
-    for (k, v) in [0, 0, w - 1, h - 1].into_iter().enumerate() {
-        bytes[at + 4 * k..at + 4 * k + 4].copy_from_slice(&v.to_le_bytes());
-    }
+    pano_tests::declare_exr_size(&mut bytes, w, h);
     std::fs::write(path, bytes).unwrap();
 }
 

@@ -311,7 +311,7 @@ pub struct Sample {
 ///
 /// File datasets need `data_path` and a split list ([`SplitSel::list`]); each line is checked
 /// for shape (and for 3D60, rotation and view) here, and files are read only by
-/// [`Dataset::load`]. `synthetic` needs neither.
+/// [`Dataset::load`]; a list without a sample line is an error. `synthetic` needs neither.
 pub fn open(
     kind: DatasetKind,
     data_path: Option<&Path>,
@@ -366,6 +366,13 @@ pub fn open(
             .into_iter()
             .map(|e| resolve(&spec, root, &list, e))
             .collect::<Result<Vec<_>, _>>()?;
+        if entries.is_empty() {
+            return Err(DataError::Format {
+                path: list,
+                expected: "a split list with at least one `<rgb> <depth>` line".into(),
+                found: "no sample line".into(),
+            });
+        }
         Source::Files {
             root: root.to_path_buf(),
             list,

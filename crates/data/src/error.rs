@@ -30,8 +30,10 @@ pub enum DataError {
         /// The decoder's message.
         cause: exr::error::Error,
     },
-    /// The image decodes but is not in the format the dataset declares (e.g. an 8-bit PNG
-    /// where a 16-bit depth map is expected: a wrong depth scale waiting to happen).
+    /// The file is not in the format expected: an image that decodes but is not in the format
+    /// the dataset declares (e.g. an 8-bit PNG where a 16-bit depth map is expected: a wrong
+    /// depth scale waiting to happen), holds NaN colours, or is empty; a split list with no
+    /// sample.
     #[error("{path}: expected {expected}, found {found}")]
     Format {
         /// The file.

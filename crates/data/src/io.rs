@@ -89,9 +89,38 @@ fn jpeg_is_complete(bytes: &[u8]) -> bool {
     tail.windows(2).any(|w| w == [0xFF, 0xD9])
 }
 
-fn decode(path: &Path) -> Result<DynamicImage, DataError> {
+/// Read an image file's bytes; an empty file is an error saying so (a decoder would only say
+/// that it cannot tell the format).
+fn read_image_file(path: &Path) -> Result<Vec<u8>, DataError> {
     let bytes = std::fs::read(path).map_err(|e| io_error(path, e))?;
-    decode_bytes(path, &bytes)
+    if bytes.is_empty() {
+        return Err(DataError::Format {
+            path: path.to_path_buf(),
+            expected: "an image (PNG, JPEG or OpenEXR)".into(),
+            found: "an empty file".into(),
+        });
+    }
+    Ok(bytes)
+}
+
+fn decode(path: &Path) -> Result<DynamicImage, DataError> {
+    decode_bytes(path, &read_image_file(path)?)
+}
+
+/// Refuse an image whose header declares more than [`crate::MAX_HEIGHT`] rows or twice that
+/// many columns, before any decoder allocates from it.
+fn check_declared_size(path: &Path, format: &str, w: usize, h: usize) -> Result<(), DataError> {
+    let max = [2 * crate::MAX_HEIGHT, crate::MAX_HEIGHT];
+    if w > max[0] || h > max[1] {
+        return Err(DataError::Size {
+            path: path.to_path_buf(),
+            message: format!(
+                "the {format} header declares {w}×{h} pixels; at most {}×{} are read",
+                max[0], max[1]
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Decode an image held in memory (e.g. read from a zip archive); `path` names it in errors.
@@ -104,14 +133,19 @@ pub(crate) fn decode_bytes(path: &Path, bytes: &[u8]) -> Result<DynamicImage, Da
         path: path.to_path_buf(),
         cause,
     };
-    if bytes.starts_with(&EXR_MAGIC) {
-        check_exr_size(path, bytes)?;
-    }
     if reader.format() == Some(ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
         return Err(corrupt(ImageError::Decoding(DecodingError::new(
             ImageFormatHint::Exact(ImageFormat::Jpeg),
             "truncated JPEG (no end-of-image marker)",
         ))));
+    }
+    if bytes.starts_with(&EXR_MAGIC) {
+        check_exr_size(path, bytes)?;
+    } else if let Some(format) = reader.format() {
+        let header = ImageReader::with_format(std::io::Cursor::new(bytes), format);
+        let (w, h) = header.into_dimensions().map_err(corrupt)?;
+        let name = format!("{format:?}").to_uppercase();
+        check_declared_size(path, &name, w as usize, h as usize)?;
     }
     reader.decode().map_err(|source| match source {
         // A truncated file is corrupt, not unreadable.
@@ -122,7 +156,9 @@ pub(crate) fn decode_bytes(path: &Path, bytes: &[u8]) -> Result<DynamicImage, Da
     })
 }
 
-/// Read a colour image as RGB in `[0, 1]` (any bit depth; EXR values are taken as they are).
+/// Read a colour image as RGB in `[0, 1]` (any bit depth, grey and alpha as OpenCV's
+/// `IMREAD_COLOR` takes them: grey to three equal channels, alpha dropped; EXR values are
+/// taken as they are). A NaN or infinite value (EXR) is an error naming the first such pixel.
 pub fn read_rgb(path: &Path) -> Result<Image, DataError> {
     let img = decode(path)?;
     let (w, h) = (img.width() as usize, img.height() as usize);
@@ -137,6 +173,18 @@ pub fn read_rgb(path: &Path) -> Result<Image, DataError> {
         }
         other => other.into_rgb32f().into_raw(),
     };
+    if let Some(first) = data.iter().position(|v| !v.is_finite()) {
+        let nan = data.iter().filter(|v| v.is_nan()).count();
+        let inf = data.iter().filter(|v| v.is_infinite()).count();
+        let (row, col) = (first / 3 / w, first / 3 % w);
+        return Err(DataError::Format {
+            path: path.to_path_buf(),
+            expected: "a finite colour in every pixel (fill or inpaint the others first)".into(),
+            found: format!(
+                "{nan} values are NaN and {inf} infinite (the first at row {row}, column {col})"
+            ),
+        });
+    }
     Ok(Image::new(h, w, 3, data))
 }
 
@@ -250,33 +298,24 @@ pub fn read_depth(path: &Path, format: DepthFormat) -> Result<Image, DataError> 
 /// The first bytes of every OpenEXR file.
 const EXR_MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
 
-/// Refuse an OpenEXR file whose header declares a layer larger than
-/// [`crate::MAX_HEIGHT`] × 2·[`crate::MAX_HEIGHT`], before any decoder allocates from it (the
-/// `exr` crate would allocate the declared size and abort the process).
+/// Refuse an OpenEXR file whose header declares a layer larger than 2·[`crate::MAX_HEIGHT`] ×
+/// [`crate::MAX_HEIGHT`], before any decoder allocates from it (the `exr` crate would allocate
+/// the declared size and abort the process).
 fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     let meta =
         exr::meta::MetaData::read_from_buffered(bytes, false).map_err(|cause| DataError::Exr {
             path: path.to_path_buf(),
             cause,
         })?;
-    let max = [2 * crate::MAX_HEIGHT, crate::MAX_HEIGHT];
     for header in meta.headers.iter() {
-        let (w, h) = (header.layer_size.width(), header.layer_size.height());
-        if w > max[0] || h > max[1] {
-            return Err(DataError::Size {
-                path: path.to_path_buf(),
-                message: format!(
-                    "the EXR header declares {w}×{h} pixels; at most {}×{} are read",
-                    max[0], max[1]
-                ),
-            });
-        }
+        let size = header.layer_size;
+        check_declared_size(path, "EXR", size.width(), size.height())?;
     }
     Ok(())
 }
 
 fn read_exr_grey(path: &Path) -> Result<Image, DataError> {
-    let bytes = std::fs::read(path).map_err(|e| io_error(path, e))?;
+    let bytes = read_image_file(path)?;
     check_exr_size(path, &bytes)?;
     let image = exr::prelude::read()
         .no_deep_data()

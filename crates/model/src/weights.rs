@@ -439,14 +439,23 @@ pub fn save_checkpoint(
     })
 }
 
-/// Whether `path` starts with the burnpack magic number.
+/// Whether `path` starts with the burnpack magic number; an empty file is an error saying so
+/// (the PyTorch reader would only say that it finds no header).
 fn is_burnpack(path: &Path) -> Result<bool, WeightsError> {
     use std::io::Read;
     let mut magic = [0u8; 4];
-    let mut file = std::fs::File::open(path).map_err(|cause| WeightsError::Io {
+    let io = |cause| WeightsError::Io {
         path: path.to_path_buf(),
         cause,
-    })?;
+    };
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    if file.metadata().map_err(io)?.len() == 0 {
+        return Err(WeightsError::Read {
+            path: path.to_path_buf(),
+            format: "burnpack or PyTorch",
+            cause: "the file is empty".into(),
+        });
+    }
     Ok(file.read_exact(&mut magic).is_ok() && magic == MAGIC_NUMBER.to_le_bytes())
 }
 
