@@ -565,6 +565,34 @@ fn bpk(config: NetConfig) -> Vec<u8> {
     written("m.bpk", |p| save_checkpoint(&net, &config, p).unwrap())
 }
 
+/// The golden miniature reference checkpoint `legacy_pth/zip.pth` with the opcode of its
+/// pickle at `at` (a one-byte integer, `K n`, asserted) replaced by a 4-byte one of
+/// 2^31 − 1 (`J …`), as a new (stored) zip. The pickle at 157 is the first tensor's storage
+/// size (108), at 166 the first dimension of its shape (4).
+fn pth_declaring_huge(at: usize, was: u8) -> Vec<u8> {
+    use std::io::{Read, Write};
+    let golden = std::fs::read(crate::model::golden_path("legacy_pth", "zip.pth")).unwrap();
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(golden)).unwrap();
+    let mut out = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let stored =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for k in 0..archive.len() {
+        let mut entry = archive.by_index(k).unwrap();
+        let name = entry.name().unwrap().to_string();
+        let mut data = Vec::new();
+        entry.read_to_end(&mut data).unwrap();
+        if name.ends_with("data.pkl") {
+            assert_eq!(data[at..at + 2], [b'K', was], "the golden pickle changed");
+            let mut huge = vec![b'J'];
+            huge.extend_from_slice(&i32::MAX.to_le_bytes());
+            data.splice(at..at + 2, huge);
+        }
+        out.start_file(name, stored).unwrap();
+        out.write_all(&data).unwrap();
+    }
+    out.finish().unwrap().into_inner()
+}
+
 #[test]
 fn every_list_config_and_checkpoint_reader_against_bad_files() {
     let equi = NetConfig::equi(Backbone::ResNet18);
@@ -745,6 +773,21 @@ fn every_list_config_and_checkpoint_reader_against_bad_files() {
             "model.pth",
             vec![],
             Gives::Error(&["the file is empty"]),
+        ),
+        (
+            ".pth whose pickle declares a storage of 2^31 - 1 floats",
+            checkpoint,
+            "model.pth",
+            pth_declaring_huge(157, 108),
+            // Burn reads the stored bytes, not the declared size; the tensor is what it is.
+            Gives::Error(&["tensor `equi_encoder.conv1.weight` has shape [4, 3, 3, 3]"]),
+        ),
+        (
+            ".pth whose pickle declares a tensor of 2^31 - 1 × 3 × 3 × 3",
+            checkpoint,
+            "model.pth",
+            pth_declaring_huge(166, 4),
+            Gives::Error(&["shape [2147483647, 3, 3, 3]", "storage '0' declares 108"]),
         ),
         (
             "truncated .pth",
