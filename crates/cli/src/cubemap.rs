@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail, ensure};
 use clap::{Args, ValueEnum};
-use pano_data::MAX_HEIGHT;
+use pano_data::MAX_IMAGE_HEIGHT;
 use pano_data::io::{read_rgb, write_rgb, write_through};
 use pano_geometry::{Face, Image, Interp, SampleMap, dice_to_strip, strip_to_dice};
 
@@ -83,9 +83,9 @@ pub fn e2c(args: E2cArgs) -> Result<()> {
     }
     let n = args.face_size.unwrap_or(erp.height / 2);
     ensure!(
-        (1..=MAX_HEIGHT / 2).contains(&n),
+        (1..=MAX_IMAGE_HEIGHT / 2).contains(&n),
         "--face-size must be from 1 to {}, got {n}",
-        MAX_HEIGHT / 2
+        MAX_IMAGE_HEIGHT / 2
     );
     let strip = SampleMap::e2c(erp.height, erp.width, n, Interp::Bilinear).apply(&erp);
     match args.layout {
@@ -127,8 +127,8 @@ pub fn c2e(args: C2eArgs) -> Result<()> {
     let n = strip.height;
     let h = args.height.unwrap_or(2 * n);
     ensure!(
-        (2..=MAX_HEIGHT).contains(&h) && h.is_multiple_of(2),
-        "--height must be an even number from 2 to {MAX_HEIGHT}, got {h}"
+        (2..=MAX_IMAGE_HEIGHT).contains(&h) && h.is_multiple_of(2),
+        "--height must be an even number from 2 to {MAX_IMAGE_HEIGHT}, got {h}"
     );
     let erp = SampleMap::c2e(n, h, 2 * h, Interp::Bilinear).apply(&strip);
     Ok(write_through(&args.output, |t| write_rgb(t, &erp))?)

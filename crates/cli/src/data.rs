@@ -11,15 +11,17 @@ use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use pano_data::MAX_HEIGHT;
+use pano_data::MAX_IMAGE_HEIGHT;
 use pano_data::colormap::{colorize, measured_range};
 use pano_data::io::write_rgb;
 use pano_data::{
-    Augment, DatasetKind, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, OpenOptions, Split,
-    SplitSel, SyntheticSplits, open,
+    Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel, SyntheticSplits,
+    denormalised, open,
 };
 use pano_geometry::Image;
+use pano_geometry::depth::mask_is_valid;
 use pano_train::progress::Progress;
+use pano_train::samples::{DEPTH_RANGE, masked};
 
 /// Arguments of `pano data`.
 #[derive(Args, Debug)]
@@ -211,8 +213,8 @@ pub fn run(args: DataArgs) -> Result<()> {
         DataCommand::Prepare(a) => prepare(a),
         DataCommand::Synthesize(a) => {
             ensure!(
-                (2..=MAX_HEIGHT).contains(&a.height) && a.height.is_multiple_of(2),
-                "--height must be even, from 2 to {MAX_HEIGHT}, got {}",
+                (2..=MAX_IMAGE_HEIGHT).contains(&a.height) && a.height.is_multiple_of(2),
+                "--height must be even, from 2 to {MAX_IMAGE_HEIGHT}, got {}",
                 a.height
             );
             let n = pano_data::mock::write_synthetic_copy(
@@ -327,16 +329,12 @@ fn to_image(t: Tensor<4>, denormalise: bool) -> Result<Image> {
         .into_data()
         .try_into_vec::<f32>()
         .map_err(|e| anyhow::anyhow!("reading a tensor back: {e:?}"))?;
+    let chw = if denormalise { denormalised(&chw) } else { chw };
     let n = h * w;
     let mut data = vec![0f32; n * c];
     for k in 0..c {
         for p in 0..n {
-            let v = chw[k * n + p];
-            data[p * c + k] = if denormalise {
-                v * IMAGENET_STD[k] + IMAGENET_MEAN[k]
-            } else {
-                v
-            };
+            data[p * c + k] = chw[k * n + p];
         }
     }
     Ok(Image::new(h, w, c, data))
@@ -363,8 +361,8 @@ fn preview(args: PreviewArgs) -> Result<()> {
     };
     let h = args.height;
     ensure!(
-        (32..=MAX_HEIGHT).contains(&h) && h.is_multiple_of(2),
-        "--height must be an even number from 32 to {MAX_HEIGHT}, got {h}"
+        (32..=MAX_IMAGE_HEIGHT).contains(&h) && h.is_multiple_of(2),
+        "--height must be an even number from 32 to {MAX_IMAGE_HEIGHT}, got {h}"
     );
     let dataset = open(
         args.dataset,
@@ -396,20 +394,11 @@ fn preview(args: PreviewArgs) -> Result<()> {
         write_rgb(&stem("cube"), &to_image(batch.cube, true)?)?;
         let depth = to_image(batch.depth, false)?;
         let mask = to_image(batch.mask, false)?;
-        let shown = Image::new(
-            depth.height,
-            depth.width,
-            1,
-            depth
-                .data
-                .iter()
-                .zip(&mask.data)
-                .map(|(&d, &m)| if m > 0.5 { d } else { 0.0 })
-                .collect(),
-        );
-        let (lo, hi) = measured_range(&shown).unwrap_or((0.0, 10.0));
+        let shown = masked(&depth, &mask);
+        let (lo, hi) = measured_range(&shown).unwrap_or(DEPTH_RANGE);
         write_rgb(&stem("depth"), &colorize(&shown, lo, hi))?;
-        let valid = mask.data.iter().filter(|&&m| m > 0.5).count() as f32 / mask.data.len() as f32;
+        let valid =
+            mask.data.iter().filter(|&&m| mask_is_valid(m)).count() as f32 / mask.data.len() as f32;
         writeln!(
             out,
             "{}: sample {} depth {lo:.2}..{hi:.2} m (blue..red), {:.1}% valid",

@@ -18,10 +18,11 @@ use burn::prelude::*;
 use clap::{Args, ValueEnum};
 use pano_data::io::{DepthFormat, write_depth, write_rgb, write_through};
 use pano_data::resize::{Filter, resize};
-use pano_data::{IMAGENET_MEAN, IMAGENET_STD, colorize};
-use pano_geometry::{Erp, Image, Interp, SampleMap};
+use pano_data::{apply_chw, colorize, normalised_chw};
+use pano_geometry::depth::MAX_DEPTH;
+use pano_geometry::{Erp, Image, SampleMap};
+use pano_model::DepthNet;
 use pano_model::weights::load_checkpoint;
-use pano_model::{DepthNet, MAX_DEPTH};
 use pano_train::checkpoint::write_atomic;
 use pano_train::config::net_summary;
 use pano_train::ply::{PointCloud, write_ply};
@@ -185,18 +186,6 @@ fn write_npy(path: &Path, depth: &Image) -> Result<()> {
     Ok(write_atomic(path, &bytes)?)
 }
 
-/// HWC RGB in `[0, 1]` → ImageNet-normalised CHW values.
-fn normalised_chw(rgb: &Image) -> Vec<f32> {
-    let n = rgb.height * rgb.width;
-    let mut chw = vec![0f32; 3 * n];
-    for (p, px) in rgb.data.chunks_exact(3).enumerate() {
-        for k in 0..3 {
-            chw[k * n + p] = (px[k] - IMAGENET_MEAN[k]) / IMAGENET_STD[k];
-        }
-    }
-    chw
-}
-
 /// What the stages share: sizes, the cube map and the output options.
 pub struct Plan {
     /// The network's `[height, width]`.
@@ -242,13 +231,10 @@ fn load(file: &Path, plan: &Plan) -> Result<(Job, NetInput)> {
     } else {
         resize(&rgb, nh, nw, Filter::Linear)
     };
-    let input = NetInput {
-        equi: normalised_chw(&resized),
-        cube: plan
-            .cube_map
-            .as_ref()
-            .map(|m| normalised_chw(&m.apply(&resized))),
-    };
+    // The loader's arithmetic: normalise, then E2C of the normalised image.
+    let equi = normalised_chw(&resized);
+    let cube = plan.cube_map.as_ref().map(|m| apply_chw(m, &equi));
+    let input = NetInput { equi, cube };
     let rgb = match plan.size {
         OutputSize::Network => resized,
         OutputSize::Input => rgb,
@@ -464,7 +450,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
     let plan = Plan {
         net_size,
         cube_map: matches!(net, DepthNet::UniFuse(_))
-            .then(|| SampleMap::e2c(net_size[0], net_size[1], net_size[0] / 2, Interp::Bilinear)),
+            .then(|| SampleMap::network_e2c(net_size[0], net_size[1])),
         size: args.size,
         formats,
         max_depth: args.max_depth,
@@ -564,12 +550,7 @@ mod tests {
     fn plan(dir: &Path, net_size: [usize; 2], size: OutputSize, poles: Option<f64>) -> Plan {
         Plan {
             net_size,
-            cube_map: Some(SampleMap::e2c(
-                net_size[0],
-                net_size[1],
-                net_size[0] / 2,
-                Interp::Bilinear,
-            )),
+            cube_map: Some(SampleMap::network_e2c(net_size[0], net_size[1])),
             size,
             formats: vec![Format::Npy, Format::Png16, Format::Colour, Format::Ply],
             max_depth: 4.0,

@@ -7,10 +7,11 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use pano_geometry::depth::{is_measured, is_valid_depth};
 use rayon::prelude::*;
 
 use crate::DataError;
-use crate::dataset::{DatasetKind, apply_clamp, is_valid_depth, read_native, resolve};
+use crate::dataset::{DatasetKind, apply_clamp, read_native, resolve};
 use crate::split::parse_split;
 
 /// Depth histogram resolution for the median: 1 mm bins up to this many metres.
@@ -171,7 +172,7 @@ pub fn check(
                         acc.hist = vec![0; HIST_BINS + 1];
                     }
                     for &d in &depth.data {
-                        if d.is_finite() && d > 0.0 {
+                        if is_measured(d) {
                             acc.min = acc.min.min(d);
                             acc.max = acc.max.max(d);
                             let bin = ((d / HIST_MAX_M) * HIST_BINS as f32) as usize;

@@ -5,6 +5,7 @@
 //! picture of the project reads the same way: near is blue, far is red.
 
 use pano_geometry::Image;
+use pano_geometry::depth::is_measured;
 
 /// Turbo colour of `x` in `[0, 1]` (clamped): dark blue at 0, green-yellow at 0.5, dark red at 1.
 /// Anton Mikhailov's degree-5 polynomial fit of the Turbo table (max error about 0.02).
@@ -39,12 +40,6 @@ pub fn turbo(x: f32) -> [f32; 3] {
         v.clamp(0.0, 1.0)
     };
     [poly(&R), poly(&G), poly(&B)]
-}
-
-/// Whether a depth value is a measurement (finite and positive). Colour maps show the others
-/// as black; the training mask is stricter (`0 < d ≤ 10`).
-pub fn is_measured(d: f32) -> bool {
-    d.is_finite() && d > 0.0
 }
 
 /// Colour a single-channel depth image (metres): `min` maps to the blue end, `max` to the red

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use pano_geometry::Image;
+use pano_geometry::depth::is_valid_depth;
 use serde::{Deserialize, Serialize};
 
 use crate::DataError;
@@ -13,14 +14,6 @@ use crate::io::{DepthFormat, read_depth, read_rgb};
 use crate::resize::{Filter, resize};
 use crate::split::{ResolvedEntry, SplitEntry, confined, read_split, recover_3d60};
 use crate::synthetic::Scene;
-
-/// Predictions and valid ground truth lie in `(0, MAX_DEPTH]` metres (spec §1.1, §5).
-pub const MAX_DEPTH: f32 = 10.0;
-
-/// The validity mask of the reference (`gt > 0 & gt <= 10 & !isnan`).
-pub fn is_valid_depth(d: f32) -> bool {
-    d > 0.0 && d <= MAX_DEPTH // false for NaN
-}
 
 /// The datasets `pano` reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]

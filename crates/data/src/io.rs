@@ -251,7 +251,7 @@ pub fn read_depth(path: &Path, format: DepthFormat) -> Result<Image, DataError> 
 const EXR_MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
 
 /// Refuse an OpenEXR file whose header declares a layer larger than
-/// [`crate::MAX_HEIGHT`] × 2·[`crate::MAX_HEIGHT`], before any decoder allocates from it (the
+/// [`crate::MAX_IMAGE_HEIGHT`] × 2·[`crate::MAX_IMAGE_HEIGHT`], before any decoder allocates from it (the
 /// `exr` crate would allocate the declared size and abort the process).
 fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     let meta =
@@ -259,7 +259,7 @@ fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
             path: path.to_path_buf(),
             cause,
         })?;
-    let max = [2 * crate::MAX_HEIGHT, crate::MAX_HEIGHT];
+    let max = [2 * crate::MAX_IMAGE_HEIGHT, crate::MAX_IMAGE_HEIGHT];
     for header in meta.headers.iter() {
         let (w, h) = (header.layer_size.width(), header.layer_size.height());
         if w > max[0] || h > max[1] {

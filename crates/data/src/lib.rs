@@ -49,20 +49,21 @@ pub mod synthetic;
 pub use augment::{Augment, Draw, JITTER_FACTOR, JITTER_HUE, Jitter, JitterOp, flip, roll};
 pub use colormap::colorize;
 pub use dataset::{
-    Clamp, Dataset, DatasetKind, DatasetSpec, MAX_DEPTH, OpenOptions, Sample, Split, SplitSel,
-    SyntheticSplits, YawRange, is_valid_depth, open,
+    Clamp, Dataset, DatasetKind, DatasetSpec, OpenOptions, Sample, Split, SplitSel,
+    SyntheticSplits, YawRange, open,
 };
 pub use error::DataError;
 pub use loader::{
-    Batch, CubeOn, Epoch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, Prepared, is_cpu,
-    prepare_sample,
+    Batch, CubeOn, Epoch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, Prepared, apply_chw,
+    denormalised, is_cpu, normalised_chw, prepare_sample,
 };
 pub use rng::Rng;
 
 /// The largest panorama height (its width twice that) any command makes, and the largest image
 /// side it reads: 8192×16384 RGB in float is 1.5 GiB. Larger sizes are refused with an error
-/// instead of aborting on allocation.
-pub const MAX_HEIGHT: usize = 8192;
+/// instead of aborting on allocation. Networks are built for smaller sizes
+/// (`pano_model::MAX_NET_HEIGHT`); larger images are resized to the network's size.
+pub const MAX_IMAGE_HEIGHT: usize = 8192;
 
 #[cfg(test)]
 mod tests;

@@ -20,12 +20,13 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 
 use burn::prelude::*;
+use pano_geometry::depth::is_valid_depth;
 use pano_geometry::tensor::Resampler;
-use pano_geometry::{Image, Interp, SampleMap};
+use pano_geometry::{Image, SampleMap};
 
 use crate::DataError;
 use crate::augment::{Augment, Draw};
-use crate::dataset::{Dataset, is_valid_depth};
+use crate::dataset::Dataset;
 use crate::rng::Rng;
 
 /// Keys the epoch's shuffle apart from the per-sample draws.
@@ -47,7 +48,8 @@ pub struct Batch {
     pub cube: Tensor<4>,
     /// `[b, 1, h, w]` depth in metres (clamped values kept, spec §5).
     pub depth: Tensor<4>,
-    /// `[b, 1, h, w]` 1.0 where `0 < d <= 10` (and not NaN), else 0.0.
+    /// `[b, 1, h, w]` 1.0 where the depth is valid ([`is_valid_depth`]), else 0.0; read it
+    /// with [`pano_geometry::depth::mask_is_valid`].
     pub mask: Tensor<4>,
     /// The dataset index of each sample.
     pub indices: Vec<usize>,
@@ -171,8 +173,26 @@ fn normalised(chw: &[f32]) -> Vec<f32> {
     out
 }
 
-/// Apply an RGB resampling map to a CHW buffer (3 planes), giving CHW.
-fn apply_chw(map: &SampleMap, chw: &[f32]) -> Vec<f32> {
+/// The network input of an HWC RGB image in `[0, 1]`: ImageNet-normalised CHW values, with
+/// exactly the loader's arithmetic (so inference rounds as training did).
+pub fn normalised_chw(rgb: &Image) -> Vec<f32> {
+    normalised(&to_chw(rgb))
+}
+
+/// The inverse of [`normalised_chw`] on a CHW buffer (3 planes): RGB in `[0, 1]` again, for
+/// pictures of network inputs.
+pub fn denormalised(chw: &[f32]) -> Vec<f32> {
+    let n = chw.len() / 3;
+    let mut out = Vec::with_capacity(chw.len());
+    for (k, plane) in chw.chunks_exact(n).enumerate() {
+        out.extend(plane.iter().map(|v| v * IMAGENET_STD[k] + IMAGENET_MEAN[k]));
+    }
+    out
+}
+
+/// Apply an RGB resampling map to a CHW buffer (3 planes), giving CHW: the cube strip of a
+/// normalised input when `map` is [`SampleMap::network_e2c`].
+pub fn apply_chw(map: &SampleMap, chw: &[f32]) -> Vec<f32> {
     let n_src = map.src_height * map.src_width;
     let n_dst = map.dst_height * map.dst_width;
     let mut out = Vec::with_capacity(3 * n_dst);
@@ -265,14 +285,8 @@ impl Loader {
             ..config
         };
         let (e2c, cube_map) = match config.cube_on {
-            CubeOn::Auto | CubeOn::Device => (
-                Some(Resampler::e2c(h, w, h / 2, Interp::Bilinear, device)),
-                None,
-            ),
-            CubeOn::Workers => (
-                None,
-                Some(Arc::new(SampleMap::e2c(h, w, h / 2, Interp::Bilinear))),
-            ),
+            CubeOn::Auto | CubeOn::Device => (Some(Resampler::network_e2c(h, w, device)), None),
+            CubeOn::Workers => (None, Some(Arc::new(SampleMap::network_e2c(h, w)))),
         };
         Self {
             dataset: Arc::new(dataset),

@@ -975,7 +975,7 @@ fn place(rng: &mut Rng, size: V3, radius: f32, against_wall: bool) -> Option<(f3
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dataset::is_valid_depth;
+    use pano_geometry::depth::is_valid_depth;
 
     /// A 4 × 3 × 6 m room, camera at (1, 1.5, 2); the 32 × 64 pixel (15, 32) looks at
     /// lon = lat = π/64, so it hits the front wall z = 6 at t = 4 / (cos(π/64)·cos(π/64)).

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use image::{ImageBuffer, Luma, RgbImage};
+use pano_geometry::depth::is_valid_depth;
 use pano_geometry::{Image, Interp, SampleMap};
 
 use crate::io::{DepthFormat, write_depth, write_rgb};

@@ -41,6 +41,7 @@
 //! * Depth in a cubemap face can be ray length or z-depth; [`ray_to_z_factor`] converts.
 
 mod cube;
+pub mod depth;
 mod image;
 mod map;
 mod sphere;

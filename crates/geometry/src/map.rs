@@ -137,6 +137,13 @@ impl SampleMap {
         map
     }
 
+    /// The E2C of a network input (`erp_h × erp_w`): bilinear, faces of `erp_h / 2` pixels, the
+    /// cube strip both UniFuse encoders see (UniFuse `datasets/util.py::Equirec2Cube`, built by
+    /// every dataset with `cube_h = equi_h // 2`).
+    pub fn network_e2c(erp_h: usize, erp_w: usize) -> Self {
+        Self::e2c(erp_h, erp_w, erp_h / 2, Interp::Bilinear)
+    }
+
     /// Strip F R B L U D (`face_size × 6·face_size`) → ERP (`erp_h × erp_w`), spec §2.2: each ERP
     /// pixel samples the face [`face_type`] assigns it at [`face_uv`], with `align_corners = true`
     /// (u = −1 is the centre of the face's first column) and border clamping; faces never blend.

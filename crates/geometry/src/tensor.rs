@@ -62,6 +62,11 @@ impl Resampler {
         Self::new(&SampleMap::e2c(erp_h, erp_w, face_size, interp), device)
     }
 
+    /// [`SampleMap::network_e2c`] on `device`.
+    pub fn network_e2c(erp_h: usize, erp_w: usize, device: &Device) -> Self {
+        Self::new(&SampleMap::network_e2c(erp_h, erp_w), device)
+    }
+
     /// The `[height, width]` this resampler reads.
     pub fn src_size(&self) -> [usize; 2] {
         [self.src_height, self.src_width]

@@ -3,15 +3,12 @@
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
 
+use pano_geometry::depth::MAX_DEPTH;
+
 use crate::layers::{Conv3x3, Conv3x3Config, ConvBlock, ConvBlockConfig, upsample};
 
 /// Decoder channels `num_ch_dec` (spec §1.2), index `k` for level `k + 1`.
 pub const DECODER_CHANNELS: [usize; 5] = [16, 32, 64, 128, 256];
-
-/// Depth range of the head: predictions lie in `(0, MAX_DEPTH)` metres. The reference stores
-/// it as a frozen `max_depth` parameter equal to 10 for every dataset (spec §1.1); here it is a
-/// constant.
-pub const MAX_DEPTH: f32 = 10.0;
 
 /// The decoder. Index `k` of `upconv`/`deconv` is the reference's `upconv_{k+1}` /
 /// `deconv_{k+1}`, the module of level `k + 1`, next to skip feature `k`.
@@ -70,7 +67,9 @@ impl Decoder {
     ///
     /// # Shapes
     /// - `features[k]`: `[batch, encoder_channels[k], h / 2^(k+1), w / 2^(k+1)]`
-    /// - output: `[batch, 1, h, w]`, values in `(0, MAX_DEPTH)`
+    /// - output: `[batch, 1, h, w]`, values in `(0, MAX_DEPTH)`: the reference stores the
+    ///   range as a frozen `max_depth` parameter, 10 for every dataset; here it is the shared
+    ///   constant [`MAX_DEPTH`]
     pub fn forward(&self, features: [Tensor<4>; 5]) -> Tensor<4> {
         let [f0, f1, f2, f3, f4] = features;
         let mut x = upsample(self.upconv[4].forward(f4)); // [b, 256, h/16, w/16]

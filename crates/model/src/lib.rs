@@ -43,8 +43,9 @@ pub mod net;
 pub mod resnet;
 pub mod weights;
 
-pub use decoder::MAX_DEPTH;
 pub use encoder::Backbone;
 pub use fusion::FusionKind;
-pub use net::{ConfigError, DepthNet, MAX_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE};
+pub use net::{
+    ConfigError, DepthNet, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
+};
 pub use weights::WeightsError;

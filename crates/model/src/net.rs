@@ -6,7 +6,6 @@ use std::str::FromStr;
 
 use burn::module::{ModuleVisitor, Param};
 use burn::prelude::*;
-use pano_geometry::Interp;
 use pano_geometry::tensor::Resampler;
 
 use crate::decoder::{Decoder, DecoderConfig};
@@ -54,8 +53,15 @@ impl FromStr for NetKind {
 pub const SIZE_MULTIPLE: usize = 32;
 
 /// The largest input height a network is built for (4096×8192 needs tens of GiB to train); a
-/// checkpoint whose stored size is larger is refused instead of exhausting memory.
-pub const MAX_HEIGHT: usize = 4096;
+/// checkpoint whose stored size is larger is refused instead of exhausting memory. Images may
+/// be larger (`pano_data::MAX_IMAGE_HEIGHT`): they are resized to the network's size.
+pub const MAX_NET_HEIGHT: usize = 4096;
+
+/// Whether a network can be built for inputs `height` pixels high (and `2·height` wide): a
+/// positive multiple of [`SIZE_MULTIPLE`] up to [`MAX_NET_HEIGHT`].
+pub fn is_supported_height(height: usize) -> bool {
+    height > 0 && height.is_multiple_of(SIZE_MULTIPLE) && height <= MAX_NET_HEIGHT
+}
 
 /// An invalid [`NetConfig`].
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -63,7 +69,7 @@ pub enum ConfigError {
     /// The input size is not `h × 2h` with `h` a positive multiple of 32.
     #[error(
         "network input {height}×{width} is not supported: the height must be a positive \
-         multiple of {SIZE_MULTIPLE} up to {MAX_HEIGHT} and the width twice the height (e.g. \
+         multiple of {SIZE_MULTIPLE} up to {MAX_NET_HEIGHT} and the width twice the height (e.g. \
          256×512, 512×1024)"
     )]
     Size {
@@ -121,7 +127,7 @@ impl NetConfig {
     /// Check the input size.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let (h, w) = (self.height, self.width);
-        if h == 0 || h % SIZE_MULTIPLE != 0 || h > MAX_HEIGHT || w != 2 * h {
+        if !is_supported_height(h) || w != 2 * h {
             return Err(ConfigError::Size {
                 height: h,
                 width: w,
@@ -162,7 +168,7 @@ impl NetConfig {
                 c2e: (0..5)
                     .map(|k| Resampler::c2e(h >> (k + 2), h >> (k + 1), w >> (k + 1), device))
                     .collect(),
-                e2c: Resampler::e2c(h, w, h / 2, Interp::Bilinear, device),
+                e2c: Resampler::network_e2c(h, w, device),
                 height: h,
                 width: w,
             }),

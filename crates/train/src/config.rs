@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pano_data::DatasetKind;
-use pano_model::{FusionKind, MAX_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE};
+use pano_model::{
+    FusionKind, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError, io_error};
@@ -247,11 +249,11 @@ impl ExperimentConfig {
             })
         };
         let (h, w) = (self.model.height, self.model.width);
-        if h == 0 || !h.is_multiple_of(SIZE_MULTIPLE) || h > MAX_HEIGHT {
+        if !is_supported_height(h) {
             return bad(
                 "model.height",
                 format!(
-                    "must be a positive multiple of {SIZE_MULTIPLE} up to {MAX_HEIGHT}, got {h}"
+                    "must be a positive multiple of {SIZE_MULTIPLE} up to {MAX_NET_HEIGHT}, got {h}"
                 ),
             );
         }

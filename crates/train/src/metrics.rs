@@ -1,11 +1,10 @@
 //! The reference's nine depth metrics (`metrics.py`, spec §4), per image, and their average.
 
+use pano_geometry::depth::{MAX_DEPTH, mask_is_valid};
 use serde::{Deserialize, Serialize};
 
 /// Depths are clamped to `[MIN_DEPTH, MAX_DEPTH]` metres before the metrics, as the reference does.
 pub const MIN_DEPTH: f64 = 0.1;
-/// See [`MIN_DEPTH`].
-pub const MAX_DEPTH: f64 = 10.0;
 
 /// The nine metrics of one image (or their mean over images), in the reference's printed order.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -74,7 +73,7 @@ impl DepthMetrics {
         }
     }
 
-    /// The metrics of one image over the pixels where `mask > 0.5`, with the reference's clamps
+    /// The metrics of one image over the pixels where the mask is valid ([`mask_is_valid`]), with the reference's clamps
     /// (`gt, pred < 0.1 → 0.1`, `gt > 10 → 10`) and, if asked, median alignment
     /// (`pred · median(gt)/median(pred)`, lower medians as `torch.median`). `None` if no pixel is
     /// valid.
@@ -87,8 +86,11 @@ impl DepthMetrics {
             .iter()
             .zip(pred)
             .zip(mask)
-            .filter(|(_, m)| **m > 0.5)
-            .map(|((&g, &p), _)| (clamp_depth(g as f64).min(MAX_DEPTH), clamp_depth(p as f64)))
+            .filter(|(_, m)| mask_is_valid(**m))
+            .map(|((&g, &p), _)| {
+                let g = clamp_depth(g as f64).min(f64::from(MAX_DEPTH));
+                (g, clamp_depth(p as f64))
+            })
             .unzip();
         if g.is_empty() {
             return None;

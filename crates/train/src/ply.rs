@@ -10,6 +10,7 @@
 
 use std::path::Path;
 
+use pano_geometry::depth::is_measured;
 use pano_geometry::{Erp, Image};
 
 use crate::checkpoint::write_atomic;
@@ -45,7 +46,7 @@ impl PointCloud {
         for row in 0..depth.height {
             for col in 0..depth.width {
                 let d = depth.get(row, col, 0);
-                if !(d.is_finite() && d > 0.0) {
+                if !is_measured(d) {
                     continue;
                 }
                 let dir = erp.pixel_centre(row, col).dir();

@@ -9,12 +9,13 @@ use pano_data::Batch;
 use pano_data::colormap::colorize;
 use pano_data::io::write_rgb;
 use pano_geometry::Image;
+use pano_geometry::depth::{MAX_DEPTH, mask_is_valid};
 
 use crate::error::{Result, io_error};
 use crate::ply::{PointCloud, write_ply};
 
 /// The colour range of depth pictures, metres.
-pub const DEPTH_RANGE: (f32, f32) = (0.0, 10.0);
+pub const DEPTH_RANGE: (f32, f32) = (0.0, MAX_DEPTH);
 
 /// Image `i` of a `[b, c, h, w]` batch as an HWC [`Image`].
 pub fn batch_image(t: &Tensor<4>, i: usize) -> Image {
@@ -29,12 +30,12 @@ pub fn batch_image(t: &Tensor<4>, i: usize) -> Image {
 }
 
 /// Depth pictures with the invalid pixels of `mask` shown black.
-fn masked(depth: &Image, mask: &Image) -> Image {
+pub fn masked(depth: &Image, mask: &Image) -> Image {
     let data = depth
         .data
         .iter()
         .zip(&mask.data)
-        .map(|(&d, &m)| if m > 0.5 { d } else { 0.0 })
+        .map(|(&d, &m)| if mask_is_valid(m) { d } else { 0.0 })
         .collect();
     Image::new(depth.height, depth.width, 1, data)
 }
