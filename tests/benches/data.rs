@@ -15,7 +15,8 @@ use pano_data::io::{DepthFormat, write_depth, write_rgb};
 use pano_data::resize::{Filter, resize};
 use pano_data::synthetic::Scene;
 use pano_data::{
-    CubeOn, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel, SyntheticSplits, open,
+    CubeStrip, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, SyntheticSplits,
+    open,
 };
 
 const H: usize = 512;
@@ -72,11 +73,11 @@ fn write_matterport(root: &Path, n: usize, h: usize) -> std::path::PathBuf {
     path
 }
 
-fn run(name: &str, make: &dyn Fn() -> pano_data::Dataset, workers: usize, cube_on: CubeOn) {
+fn run(name: &str, make: &dyn Fn() -> pano_data::Dataset, workers: usize, cube_strip: CubeStrip) {
     let device = Device::flex();
     let config = LoaderConfig {
         workers,
-        cube_on,
+        cube_strip,
         ..LoaderConfig::train(BATCH, 1)
     };
     let loader = Loader::new(make(), config, &device);
@@ -91,7 +92,7 @@ fn run(name: &str, make: &dyn Fn() -> pano_data::Dataset, workers: usize, cube_o
     }
     let s = start.elapsed().as_secs_f64();
     let cpu = cpu_seconds().zip(cpu0).map(|(a, b)| a - b);
-    report(&format!("{name}, cube on {cube_on:?}"), samples, s, cpu);
+    report(&format!("{name}, cube on {cube_strip:?}"), samples, s, cpu);
 }
 
 /// One line: wall rate, and samples per CPU-second (what each busy core delivers).
@@ -126,15 +127,15 @@ fn main() {
             open(
                 DatasetKind::Synthetic,
                 None,
-                SplitSel::synthetic(Split::Train),
+                SplitSpec::synthetic(Split::Train),
                 H,
                 W,
                 &opts,
             )
             .unwrap()
         };
-        for cube_on in [CubeOn::Device, CubeOn::Workers] {
-            run("synthetic renderer", &make, workers, cube_on);
+        for cube_strip in [CubeStrip::Device, CubeStrip::Workers] {
+            run("synthetic renderer", &make, workers, cube_strip);
         }
     }
 }
@@ -177,15 +178,15 @@ fn files(n: usize, workers: usize) {
             open(
                 DatasetKind::Matterport3d,
                 Some(&dir),
-                SplitSel::list(Split::Train, &list),
+                SplitSpec::list(Split::Train, &list),
                 H,
                 W,
                 &opts,
             )
             .unwrap()
         };
-        for cube_on in [CubeOn::Device, CubeOn::Workers] {
-            run(label, &make, workers, cube_on);
+        for cube_strip in [CubeStrip::Device, CubeStrip::Workers] {
+            run(label, &make, workers, cube_strip);
         }
     }
     std::fs::remove_dir_all(&root).ok();

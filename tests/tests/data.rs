@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use pano_data::check::check;
 use pano_data::mock::write_synthetic_copy;
 use pano_data::split::{SplitEntry, read_split, recover_3d60};
-use pano_data::{DatasetKind, OpenOptions, Split, SplitSel, open};
+use pano_data::{DatasetKind, OpenOptions, Split, SplitSpec, open};
 
 fn splits_dir() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/splits");
@@ -118,7 +118,7 @@ fn real_split_lists_parse_with_expected_patterns_and_counts() {
         }
         // Each list opens as its dataset (every 3D60 rotation parses, only Left_Down views).
         let kind: DatasetKind = kind.parse().unwrap();
-        let split = SplitSel::list(Split::Test, &path);
+        let split = SplitSpec::list(Split::Test, &path);
         let ds = open(
             kind,
             Some(Path::new("/data")),

@@ -16,7 +16,7 @@ use burn::prelude::Device;
 use pano_data::io::write_rgb;
 use pano_data::synthetic::Scene;
 use pano_model::NetConfig;
-use pano_model::weights::save_checkpoint;
+use pano_model::weights::save_net;
 
 const IMAGES: usize = 4;
 const HEIGHT: usize = 512;
@@ -52,7 +52,7 @@ fn main() {
     std::fs::create_dir_all(&many).unwrap();
     let config = NetConfig::unifuse_resnet18().with_size(HEIGHT);
     let ckpt = dir.join("unifuse_r18.bpk");
-    save_checkpoint(&config.init(&Device::flex()).unwrap(), &config, &ckpt).unwrap();
+    save_net(&config.init(&Device::flex()).unwrap(), &config, &ckpt).unwrap();
     for i in 0..IMAGES {
         let (rgb, _) = Scene::generate(1, i as u64).render(HEIGHT, 2 * HEIGHT);
         write_rgb(&many.join(format!("room{i}.png")), &rgb).unwrap();

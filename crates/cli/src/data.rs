@@ -15,7 +15,7 @@ use pano_data::MAX_IMAGE_HEIGHT;
 use pano_data::colormap::{colorize, measured_range};
 use pano_data::io::write_rgb;
 use pano_data::{
-    Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel, SyntheticSplits,
+    Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, SyntheticSplits,
     denormalised, open,
 };
 use pano_geometry::Image;
@@ -344,12 +344,12 @@ fn preview(args: PreviewArgs) -> Result<()> {
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating {}", args.output.display()))?;
     let split = match args.dataset {
-        DatasetKind::Synthetic => SplitSel::synthetic(args.split_name),
+        DatasetKind::Synthetic => SplitSpec::synthetic(args.split_name),
         _ => {
             let Some(list) = args.split.clone() else {
                 bail!("--dataset {} needs --split <LIST>", args.dataset)
             };
-            SplitSel::list(args.split_name, list)
+            SplitSpec::list(args.split_name, list)
         }
     };
     let opts = OpenOptions {

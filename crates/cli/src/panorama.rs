@@ -16,14 +16,12 @@ use std::path::Path;
 use anyhow::{Result, bail};
 use image::{ImageFormat, ImageReader};
 use pano_data::io::read_rgb;
+use pano_data::synthetic::{EXPOSURE_TARGETS, GAMMA};
 use pano_geometry::Image;
 
 /// Mean linear value an EXR panorama is exposed to: the middle of the synthetic renderer's
-/// random exposure targets (0.16–0.32).
-pub const EXPOSURE_TARGET: f32 = 0.24;
-
-/// Display gamma of the training images (the synthetic renderer's `x^(1/2.2)`).
-pub const GAMMA: f32 = 2.2;
+/// random exposure targets ([`EXPOSURE_TARGETS`], 0.16–0.32).
+pub const EXPOSURE_TARGET: f32 = ((EXPOSURE_TARGETS.0 + EXPOSURE_TARGETS.1) / 2.0) as f32;
 
 fn is_exr(path: &Path) -> Result<bool> {
     let reader = ImageReader::open(path)
@@ -33,7 +31,7 @@ fn is_exr(path: &Path) -> Result<bool> {
 }
 
 /// Linear RGB → display RGB in `[0, 1]`: scale the mean (of the non-negative values) to
-/// [`EXPOSURE_TARGET`], clip to `[0, 1]`, apply `x^(1/GAMMA)`. An all-black image stays black.
+/// [`EXPOSURE_TARGET`], clip to `[0, 1]`, apply `x^(1/GAMMA)` ([`GAMMA`], the renderer's). An all-black image stays black.
 pub fn tone_map(linear: &mut Image) {
     let n = linear.data.len().max(1) as f64;
     let mean = linear.data.iter().map(|&v| v.max(0.0) as f64).sum::<f64>() / n;

@@ -22,7 +22,7 @@ use pano_data::{apply_chw, colorize, normalised_chw};
 use pano_geometry::depth::MAX_DEPTH;
 use pano_geometry::{Erp, Image, SampleMap};
 use pano_model::DepthNet;
-use pano_model::weights::load_checkpoint;
+use pano_model::weights::load_net;
 use pano_train::checkpoint::write_atomic;
 use pano_train::config::net_summary;
 use pano_train::ply::{PointCloud, write_ply};
@@ -440,7 +440,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
         );
     }
     let device = args.backend.device()?;
-    let (config, net) = load_checkpoint(&ckpt, &device)?;
+    let (config, net) = load_net(&ckpt, &device)?;
     eprintln!("{}: {}", ckpt.display(), net_summary(&config));
     let net_size = net.input_size();
     let mut formats = args.format.clone();

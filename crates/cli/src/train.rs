@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use pano_data::{DatasetKind, Split};
-use pano_model::weights::load_checkpoint as load_net;
+use pano_model::weights::load_net;
 use pano_model::{Backbone, FusionKind, NetKind};
 use pano_train::checkpoint::write_atomic;
 use pano_train::config::ExperimentConfig;

@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use burn::prelude::Device;
 use pano_data::io::write_rgb;
 use pano_data::synthetic::Scene;
-use pano_model::weights::save_checkpoint;
+use pano_model::weights::save_net;
 use pano_model::{Backbone, NetConfig};
 use pano_train::ply::read_ply;
 
@@ -39,7 +39,7 @@ fn checkpoint_and_room(dir: &Path) -> (PathBuf, PathBuf) {
     device.seed(3);
     let net = config.init(&device).unwrap();
     let ckpt = dir.join("equi.bpk");
-    save_checkpoint(&net, &config, &ckpt).unwrap();
+    save_net(&net, &config, &ckpt).unwrap();
     let (rgb, _) = Scene::empty_room([4.0, 2.8, 5.0], [1.5, 1.4, 2.0]).render(128, 256);
     let room = dir.join("room.png");
     write_rgb(&room, &rgb).unwrap();

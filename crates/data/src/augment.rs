@@ -76,7 +76,7 @@ pub struct Jitter {
 
 /// What the augmentation decided for one sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Draw {
+pub struct AugmentDraw {
     /// Columns to roll right (`np.roll(img, k, axis=1)`).
     pub roll: usize,
     /// Whether to flip left-right.
@@ -85,9 +85,9 @@ pub struct Draw {
     pub jitter: Option<Jitter>,
 }
 
-impl Draw {
+impl AugmentDraw {
     /// No change.
-    pub const IDENTITY: Draw = Draw {
+    pub const IDENTITY: AugmentDraw = AugmentDraw {
         roll: 0,
         flip: false,
         jitter: None,
@@ -96,7 +96,7 @@ impl Draw {
     /// Draw one sample's augmentation: roll in `0..=yaw_max` (if `aug.yaw`), flip with p = 0.5
     /// (if `aug.flip`), jitter with p = 0.5 (if `aug.color`). The same random numbers are drawn
     /// whatever the switches, so turning one off does not change the others.
-    pub fn new(rng: &mut Rng, aug: Augment, yaw_max: usize) -> Draw {
+    pub fn new(rng: &mut Rng, aug: Augment, yaw_max: usize) -> AugmentDraw {
         let roll = rng.inclusive(0, yaw_max);
         let flip = rng.chance(0.5);
         let jittered = rng.chance(0.5);
@@ -112,7 +112,7 @@ impl Draw {
             JitterOp::Hue,
         ];
         rng.shuffle(&mut order);
-        Draw {
+        AugmentDraw {
             roll: if aug.yaw { roll } else { 0 },
             flip: aug.flip && flip,
             jitter: (aug.color && jittered).then_some(Jitter {
@@ -288,7 +288,7 @@ mod tests {
         let img = ramp(2, 7, 3);
         for roll_by in [0, 1, 3, 7, 9] {
             for flipped in [false, true] {
-                let d = Draw {
+                let d = AugmentDraw {
                     roll: roll_by,
                     flip: flipped,
                     jitter: None,
@@ -378,11 +378,11 @@ mod tests {
     #[test]
     fn draws_respect_switches_and_ranges() {
         for k in 0..200u64 {
-            let all = Draw::new(&mut Rng::new(&[k]), Augment::ALL, 16);
-            let none = Draw::new(&mut Rng::new(&[k]), Augment::NONE, 16);
-            assert_eq!(none, Draw::IDENTITY);
+            let all = AugmentDraw::new(&mut Rng::new(&[k]), Augment::ALL, 16);
+            let none = AugmentDraw::new(&mut Rng::new(&[k]), Augment::NONE, 16);
+            assert_eq!(none, AugmentDraw::IDENTITY);
             assert!(all.roll <= 16);
-            let only_flip = Draw::new(
+            let only_flip = AugmentDraw::new(
                 &mut Rng::new(&[k]),
                 Augment {
                     flip: true,
@@ -399,8 +399,8 @@ mod tests {
             }
         }
         // Both halves of p = 0.5 and the ends of the roll range occur.
-        let draws: Vec<Draw> = (0..400u64)
-            .map(|k| Draw::new(&mut Rng::new(&[k]), Augment::ALL, 4))
+        let draws: Vec<AugmentDraw> = (0..400u64)
+            .map(|k| AugmentDraw::new(&mut Rng::new(&[k]), Augment::ALL, 4))
             .collect();
         assert!(draws.iter().any(|d| d.flip) && draws.iter().any(|d| !d.flip));
         assert!(

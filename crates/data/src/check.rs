@@ -76,7 +76,7 @@ impl CheckReport {
     }
 }
 
-struct Acc {
+struct CheckTally {
     ok: usize,
     problems: Vec<Problem>,
     sizes: BTreeMap<(usize, usize), usize>,
@@ -87,9 +87,9 @@ struct Acc {
     pixels: u64,
 }
 
-impl Acc {
+impl CheckTally {
     fn new() -> Self {
-        Acc {
+        CheckTally {
             ok: 0,
             problems: Vec::new(),
             sizes: BTreeMap::new(),
@@ -101,7 +101,7 @@ impl Acc {
         }
     }
 
-    fn merge(mut self, o: Acc) -> Acc {
+    fn merge(mut self, o: CheckTally) -> CheckTally {
         self.ok += o.ok;
         self.problems.extend(o.problems);
         for (k, v) in o.sizes {
@@ -159,7 +159,7 @@ pub fn check(
     }
     let acc = entries
         .par_iter()
-        .fold(Acc::new, |mut acc, entry| {
+        .fold(CheckTally::new, |mut acc, entry| {
             let result = read_native(&spec, entry);
             progress();
             match result {
@@ -198,7 +198,7 @@ pub fn check(
             }
             acc
         })
-        .reduce(Acc::new, Acc::merge);
+        .reduce(CheckTally::new, CheckTally::merge);
 
     let mut report = CheckReport {
         kind,

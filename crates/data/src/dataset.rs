@@ -207,7 +207,7 @@ impl Split {
 
 /// Which samples to open: a split, and for file datasets the split list to read.
 #[derive(Clone, Debug, PartialEq)]
-pub struct SplitSel {
+pub struct SplitSpec {
     /// Train, val or test.
     pub split: Split,
     /// The split list (`<rgb> <depth>` per line); required for file datasets, must be `None`
@@ -215,7 +215,7 @@ pub struct SplitSel {
     pub list: Option<PathBuf>,
 }
 
-impl SplitSel {
+impl SplitSpec {
     /// A split read from a split list.
     pub fn list(split: Split, path: impl Into<PathBuf>) -> Self {
         Self {
@@ -242,6 +242,18 @@ pub struct SyntheticSplits {
     pub val: usize,
     /// Test scenes.
     pub test: usize,
+}
+
+impl SyntheticSplits {
+    /// The splits of `seed` with `[train, val, test]` scenes (the form configs store).
+    pub fn from_counts(seed: u64, [train, val, test]: [usize; 3]) -> Self {
+        Self {
+            seed,
+            train,
+            val,
+            test,
+        }
+    }
 }
 
 impl Default for SyntheticSplits {
@@ -302,13 +314,13 @@ pub struct Sample {
 /// Open a dataset split at `height × width` (`width = 2·height`, `height` even, so the cube
 /// faces are `height/2`).
 ///
-/// File datasets need `data_path` and a split list ([`SplitSel::list`]); each line is checked
+/// File datasets need `data_path` and a split list ([`SplitSpec::list`]); each line is checked
 /// for shape (and for 3D60, rotation and view) here, and files are read only by
 /// [`Dataset::load`]. `synthetic` needs neither.
 pub fn open(
     kind: DatasetKind,
     data_path: Option<&Path>,
-    split: SplitSel,
+    split: SplitSpec,
     height: usize,
     width: usize,
     opts: &OpenOptions,

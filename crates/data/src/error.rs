@@ -97,6 +97,14 @@ pub enum DataError {
     /// Options that cannot work together (no data path for a file dataset, a bad size, ...).
     #[error("{0}")]
     Config(String),
+    /// Loading a sample panicked in a loader thread: a bug, not bad data (that is an `Err`).
+    #[error("loading sample {index} panicked: {message}")]
+    WorkerPanic {
+        /// The dataset index of the sample.
+        index: usize,
+        /// The panic's message.
+        message: String,
+    },
 }
 
 impl DataError {

@@ -19,9 +19,9 @@
 //!
 //! ```no_run
 //! use burn::prelude::Device;
-//! use pano_data::{DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel, open};
+//! use pano_data::{DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, open};
 //!
-//! let ds = open(DatasetKind::Synthetic, None, SplitSel::synthetic(Split::Train), 64, 128,
+//! let ds = open(DatasetKind::Synthetic, None, SplitSpec::synthetic(Split::Train), 64, 128,
 //!               &OpenOptions::default())?;
 //! let loader = Loader::new(ds, LoaderConfig::train(4, 42), &Device::flex());
 //! for batch in loader.epoch(0) {
@@ -46,16 +46,16 @@ mod rng;
 pub mod split;
 pub mod synthetic;
 
-pub use augment::{Augment, Draw, JITTER_FACTOR, JITTER_HUE, Jitter, JitterOp, flip, roll};
+pub use augment::{Augment, AugmentDraw, JITTER_FACTOR, JITTER_HUE, Jitter, JitterOp, flip, roll};
 pub use colormap::colorize;
 pub use dataset::{
-    Clamp, Dataset, DatasetKind, DatasetSpec, OpenOptions, Sample, Split, SplitSel,
+    Clamp, Dataset, DatasetKind, DatasetSpec, OpenOptions, Sample, Split, SplitSpec,
     SyntheticSplits, YawRange, open,
 };
 pub use error::DataError;
 pub use loader::{
-    Batch, CubeOn, Epoch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, Prepared, apply_chw,
-    denormalised, is_cpu, normalised_chw, prepare_sample,
+    Batch, CubeStrip, Epoch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, PreparedSample,
+    apply_chw, denormalised, is_cpu, normalised_chw, prepare_sample,
 };
 pub use rng::Rng;
 

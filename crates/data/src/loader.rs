@@ -7,9 +7,9 @@
 //!
 //! The cube strip is the E2C (spec §2.1, in float) of the same augmented, normalised ERP image.
 //! E2C is a convex combination of pixels, so it commutes with the per-channel normalisation.
-//! [`CubeOn::Device`] computes it on the batch's device with [`Resampler::e2c`], so a GPU run
-//! does no CPU resampling; [`CubeOn::Workers`] computes it on the CPU worker threads instead.
-//! [`CubeOn::Auto`] (the default) picks `Workers` on the CPU backends (flex, ndarray), where it
+//! [`CubeStrip::Device`] computes it on the batch's device with [`Resampler::e2c`], so a GPU run
+//! does no CPU resampling; [`CubeStrip::Workers`] computes it on the CPU worker threads instead.
+//! [`CubeStrip::Auto`] (the default) picks `Workers` on the CPU backends (flex, ndarray), where it
 //! measured about twice as fast as the tensor gather (which would also run on the training
 //! thread), and `Device` everywhere else.
 
@@ -25,7 +25,7 @@ use pano_geometry::tensor::Resampler;
 use pano_geometry::{Image, SampleMap};
 
 use crate::DataError;
-use crate::augment::{Augment, Draw};
+use crate::augment::{Augment, AugmentDraw};
 use crate::dataset::Dataset;
 use crate::rng::Rng;
 
@@ -57,7 +57,7 @@ pub struct Batch {
 
 /// Where the cube strip is computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-pub enum CubeOn {
+pub enum CubeStrip {
     /// `Workers` on a CPU device, `Device` on any other.
     #[default]
     Auto,
@@ -67,12 +67,12 @@ pub enum CubeOn {
     Workers,
 }
 
-impl CubeOn {
+impl CubeStrip {
     /// Resolve `Auto` for `device`.
-    pub fn resolve(self, device: &Device) -> CubeOn {
+    pub fn resolve(self, device: &Device) -> CubeStrip {
         match self {
-            CubeOn::Auto if is_cpu(device) => CubeOn::Workers,
-            CubeOn::Auto => CubeOn::Device,
+            CubeStrip::Auto if is_cpu(device) => CubeStrip::Workers,
+            CubeStrip::Auto => CubeStrip::Device,
             other => other,
         }
     }
@@ -105,7 +105,7 @@ pub struct LoaderConfig {
     /// Skip samples that fail to load (counted per epoch) instead of stopping with the error.
     pub skip_bad: bool,
     /// Where the cube strip is computed.
-    pub cube_on: CubeOn,
+    pub cube_strip: CubeStrip,
 }
 
 impl LoaderConfig {
@@ -120,7 +120,7 @@ impl LoaderConfig {
             prefetch: 2,
             augment: Augment::ALL,
             skip_bad: false,
-            cube_on: CubeOn::Auto,
+            cube_strip: CubeStrip::Auto,
         }
     }
 
@@ -137,14 +137,14 @@ impl LoaderConfig {
 
 /// One sample ready for batching, channel-major.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Prepared {
+pub struct PreparedSample {
     /// Dataset index.
     pub index: usize,
     /// `3·h·w` un-jittered RGB in `[0, 1]`.
     pub rgb: Vec<f32>,
     /// `3·h·w` normalised network input.
     pub equi: Vec<f32>,
-    /// `3·(h/2)·3h` normalised cube strip, with [`CubeOn::Workers`].
+    /// `3·(h/2)·3h` normalised cube strip, with [`CubeStrip::Workers`].
     pub cube: Option<Vec<f32>>,
     /// `h·w` metres.
     pub depth: Vec<f32>,
@@ -222,9 +222,9 @@ struct Job {
 }
 
 impl Job {
-    fn prepare(&self, position: usize, index: usize) -> Result<Prepared, DataError> {
+    fn prepare(&self, position: usize, index: usize) -> Result<PreparedSample, DataError> {
         let mut rng = Rng::new(&[self.seed, self.epoch, position as u64]);
-        let draw = Draw::new(&mut rng, self.augment, self.dataset.yaw_max());
+        let draw = AugmentDraw::new(&mut rng, self.augment, self.dataset.yaw_max());
         prepare_sample(&self.dataset, index, &draw, self.cube_map.as_deref())
     }
 }
@@ -235,9 +235,9 @@ impl Job {
 pub fn prepare_sample(
     dataset: &Dataset,
     index: usize,
-    draw: &Draw,
+    draw: &AugmentDraw,
     cube_map: Option<&SampleMap>,
-) -> Result<Prepared, DataError> {
+) -> Result<PreparedSample, DataError> {
     let sample = dataset.load(index)?;
     let rgb = draw.geometric(sample.rgb);
     let depth = draw.geometric(sample.depth);
@@ -256,7 +256,7 @@ pub fn prepare_sample(
         .iter()
         .map(|&d| if is_valid_depth(d) { 1.0 } else { 0.0 })
         .collect();
-    Ok(Prepared {
+    Ok(PreparedSample {
         index,
         rgb: rgb_chw,
         equi,
@@ -281,12 +281,14 @@ impl Loader {
         assert!(config.batch_size > 0, "batch size must be at least 1");
         let (h, w) = (dataset.height(), dataset.width());
         let config = LoaderConfig {
-            cube_on: config.cube_on.resolve(device),
+            cube_strip: config.cube_strip.resolve(device),
             ..config
         };
-        let (e2c, cube_map) = match config.cube_on {
-            CubeOn::Auto | CubeOn::Device => (Some(Resampler::network_e2c(h, w, device)), None),
-            CubeOn::Workers => (None, Some(Arc::new(SampleMap::network_e2c(h, w)))),
+        let (e2c, cube_map) = match config.cube_strip {
+            CubeStrip::Auto | CubeStrip::Device => {
+                (Some(Resampler::network_e2c(h, w, device)), None)
+            }
+            CubeStrip::Workers => (None, Some(Arc::new(SampleMap::network_e2c(h, w)))),
         };
         Self {
             dataset: Arc::new(dataset),
@@ -317,7 +319,7 @@ impl Loader {
         &self.dataset
     }
 
-    /// The configuration (with [`CubeOn::Auto`] resolved).
+    /// The configuration (with [`CubeStrip::Auto`] resolved).
     pub fn config(&self) -> &LoaderConfig {
         &self.config
     }
@@ -388,7 +390,7 @@ struct Shared {
     window: usize,
 }
 
-type Item = (usize, Result<Prepared, DataError>);
+type Item = (usize, Result<PreparedSample, DataError>);
 
 fn worker(shared: &Shared, tx: &Sender<Item>) {
     loop {
@@ -417,9 +419,10 @@ fn worker(shared: &Shared, tx: &Sender<Item>) {
                 .map(String::as_str)
                 .or_else(|| panic.downcast_ref::<&str>().copied())
                 .unwrap_or("unknown panic");
-            Err(DataError::Config(format!(
-                "loading sample {index} panicked: {msg}"
-            )))
+            Err(DataError::WorkerPanic {
+                index,
+                message: msg.to_string(),
+            })
         });
         if tx.send((pos, result)).is_err() {
             return;
@@ -432,7 +435,7 @@ pub struct Epoch {
     shared: Arc<Shared>,
     rx: Receiver<Item>,
     handles: Vec<JoinHandle<()>>,
-    pending: BTreeMap<usize, Result<Prepared, DataError>>,
+    pending: BTreeMap<usize, Result<PreparedSample, DataError>>,
     next: usize,
     total: usize,
     inline: bool,
@@ -456,7 +459,7 @@ impl Epoch {
         &self.skipped
     }
 
-    fn take(&mut self, pos: usize) -> Result<Prepared, DataError> {
+    fn take(&mut self, pos: usize) -> Result<PreparedSample, DataError> {
         let result = if self.inline {
             self.shared.job.prepare(pos, self.shared.order[pos])
         } else {
@@ -476,9 +479,9 @@ impl Epoch {
         result
     }
 
-    fn assemble(&self, items: Vec<Prepared>) -> Batch {
+    fn assemble(&self, items: Vec<PreparedSample>) -> Batch {
         let (b, h, w) = (items.len(), self.height, self.width);
-        let cat = |f: &dyn Fn(&Prepared) -> &[f32]| -> Vec<f32> {
+        let cat = |f: &dyn Fn(&PreparedSample) -> &[f32]| -> Vec<f32> {
             let mut v = Vec::with_capacity(b * f(&items[0]).len());
             for it in &items {
                 v.extend_from_slice(f(it));

@@ -453,17 +453,17 @@ fn random_material(
     let alt = match pattern {
         Pattern::Tiles => base.map(|c| c * 0.5),
         _ if rng.chance(0.5) => {
-            let f = rng_f(rng, 0.5, 0.8);
+            let f = uniform_f32(rng, 0.5, 0.8);
             base.map(|c| c * f)
         }
         _ => colour(rng, sat, val),
     };
     let scale = match pattern {
         Pattern::Plain => 1.0,
-        Pattern::Checker | Pattern::Tiles => rng_f(rng, 0.2, 0.6),
-        Pattern::Stripes => rng_f(rng, 0.05, 0.3),
-        Pattern::Planks => rng_f(rng, 0.12, 0.25),
-        Pattern::Noise => rng_f(rng, 0.3, 1.2),
+        Pattern::Checker | Pattern::Tiles => uniform_f32(rng, 0.2, 0.6),
+        Pattern::Stripes => uniform_f32(rng, 0.05, 0.3),
+        Pattern::Planks => uniform_f32(rng, 0.12, 0.25),
+        Pattern::Noise => uniform_f32(rng, 0.3, 1.2),
     };
     Material {
         base,
@@ -474,7 +474,8 @@ fn random_material(
     }
 }
 
-fn rng_f(rng: &mut Rng, lo: f64, hi: f64) -> f32 {
+/// A uniform draw from `[lo, hi)` as `f32`.
+fn uniform_f32(rng: &mut Rng, lo: f64, hi: f64) -> f32 {
     rng.range(lo, hi) as f32
 }
 
@@ -505,9 +506,9 @@ impl Scene {
         let mut rng = Rng::new(&[0x5ce7e, seed, index]);
         let size = loop {
             let s = [
-                rng_f(&mut rng, 2.5, 7.5),
-                rng_f(&mut rng, 2.4, 3.4),
-                rng_f(&mut rng, 2.5, 7.5),
+                uniform_f32(&mut rng, 2.5, 7.5),
+                uniform_f32(&mut rng, 2.4, 3.4),
+                uniform_f32(&mut rng, 2.5, 7.5),
             ];
             if dot(s, s).sqrt() <= MAX_ROOM_DIAGONAL {
                 break s;
@@ -515,9 +516,9 @@ impl Scene {
         };
         let (sx, sy, sz) = (size[0], size[1], size[2]);
         let camera = [
-            rng_f(&mut rng, 0.6, (sx - 0.6) as f64),
-            rng_f(&mut rng, 0.9, (sy - 0.5).min(1.9) as f64),
-            rng_f(&mut rng, 0.6, (sz - 0.6) as f64),
+            uniform_f32(&mut rng, 0.6, (sx - 0.6) as f64),
+            uniform_f32(&mut rng, 0.9, (sy - 0.5).min(1.9) as f64),
+            uniform_f32(&mut rng, 0.6, (sz - 0.6) as f64),
         ];
         use Pattern::*;
         let wall = random_material(
@@ -552,14 +553,14 @@ impl Scene {
             let yaw = if rng.chance(0.6) {
                 0.0
             } else {
-                rng_f(&mut rng, 0.0, PI as f64)
+                uniform_f32(&mut rng, 0.0, PI as f64)
             };
             let pieces: Vec<Shape> = if kind < 0.45 {
                 // Cabinet, bed, sofa, shelf: a box on the floor.
                 let half = [
-                    rng_f(&mut rng, 0.2, 1.0),
-                    rng_f(&mut rng, 0.15, 0.9_f64.min((sy as f64 - 0.2) / 2.0)),
-                    rng_f(&mut rng, 0.2, 0.6),
+                    uniform_f32(&mut rng, 0.2, 1.0),
+                    uniform_f32(&mut rng, 0.15, 0.9_f64.min((sy as f64 - 0.2) / 2.0)),
+                    uniform_f32(&mut rng, 0.2, 0.6),
                 ];
                 let Some((x, z)) = place(&mut rng, size, half[0].hypot(half[2]), against_wall)
                 else {
@@ -572,8 +573,11 @@ impl Scene {
                 }]
             } else if kind < 0.7 {
                 // Table: a top on four legs.
-                let (hx, hz) = (rng_f(&mut rng, 0.3, 0.8), rng_f(&mut rng, 0.25, 0.45));
-                let top = rng_f(&mut rng, 0.68, 0.78);
+                let (hx, hz) = (
+                    uniform_f32(&mut rng, 0.3, 0.8),
+                    uniform_f32(&mut rng, 0.25, 0.45),
+                );
+                let top = uniform_f32(&mut rng, 0.68, 0.78);
                 let Some((x, z)) = place(&mut rng, size, hx.hypot(hz), false) else {
                     continue;
                 };
@@ -596,8 +600,8 @@ impl Scene {
                 v
             } else if kind < 0.92 {
                 // Stool, bin, round table base.
-                let radius = rng_f(&mut rng, 0.12, 0.45);
-                let height = rng_f(&mut rng, 0.3, 1.1);
+                let radius = uniform_f32(&mut rng, 0.12, 0.45);
+                let height = uniform_f32(&mut rng, 0.3, 1.1);
                 let Some((x, z)) = place(&mut rng, size, radius, against_wall) else {
                     continue;
                 };
@@ -610,7 +614,7 @@ impl Scene {
                 }]
             } else {
                 // Pillar to the ceiling.
-                let radius = rng_f(&mut rng, 0.12, 0.3);
+                let radius = uniform_f32(&mut rng, 0.12, 0.3);
                 let Some((x, z)) = place(&mut rng, size, radius, true) else {
                     continue;
                 };
@@ -642,8 +646,8 @@ impl Scene {
             let (w, v, material) = if kind < 0.3 {
                 let m = random_material(&mut rng, &[Plain, Planks, Noise], (0.1, 0.6), (0.15, 0.6));
                 (
-                    rng_f(&mut rng, 0.8, 1.0),
-                    [0.0, rng_f(&mut rng, 1.95, 2.15)],
+                    uniform_f32(&mut rng, 0.8, 1.0),
+                    [0.0, uniform_f32(&mut rng, 1.95, 2.15)],
                     m,
                 )
             } else if kind < 0.7 {
@@ -653,9 +657,9 @@ impl Scene {
                     (0.3, 0.9),
                     (0.1, 0.9),
                 );
-                let h = rng_f(&mut rng, 0.3, 0.9);
-                let y = rng_f(&mut rng, 1.1, (sy - h - 0.2).max(1.2) as f64);
-                (rng_f(&mut rng, 0.3, 1.4), [y, y + h], m)
+                let h = uniform_f32(&mut rng, 0.3, 0.9);
+                let y = uniform_f32(&mut rng, 1.1, (sy - h - 0.2).max(1.2) as f64);
+                (uniform_f32(&mut rng, 0.3, 1.4), [y, y + h], m)
             } else {
                 let mut m = Material::plain(mix(
                     colour(&mut rng, (0.05, 0.3), (0.8, 1.0)),
@@ -665,18 +669,18 @@ impl Scene {
                 m.pattern = Pattern::Noise;
                 m.alt = [0.9, 0.95, 1.0];
                 m.scale = 0.5;
-                m.emit = rng_f(&mut rng, 0.6, 1.2);
-                let y0 = rng_f(&mut rng, 0.8, 1.1);
+                m.emit = uniform_f32(&mut rng, 0.6, 1.2);
+                let y0 = uniform_f32(&mut rng, 0.8, 1.1);
                 (
-                    rng_f(&mut rng, 0.6, 1.8),
-                    [y0, (y0 + rng_f(&mut rng, 0.9, 1.4)).min(sy - 0.2)],
+                    uniform_f32(&mut rng, 0.6, 1.8),
+                    [y0, (y0 + uniform_f32(&mut rng, 0.9, 1.4)).min(sy - 0.2)],
                     m,
                 )
             };
             if w + 0.2 >= len {
                 continue;
             }
-            let u0 = rng_f(&mut rng, 0.1, (len - w - 0.1) as f64);
+            let u0 = uniform_f32(&mut rng, 0.1, (len - w - 0.1) as f64);
             decals.push(Decal {
                 wall,
                 u: [u0, u0 + w],
@@ -692,9 +696,9 @@ impl Scene {
                 break;
             }
             let pos = [
-                rng_f(&mut rng, 0.4, (sx - 0.4) as f64),
+                uniform_f32(&mut rng, 0.4, (sx - 0.4) as f64),
                 sy - 0.12,
-                rng_f(&mut rng, 0.4, (sz - 0.4) as f64),
+                uniform_f32(&mut rng, 0.4, (sz - 0.4) as f64),
             ];
             let inside = objects.iter().any(|o| {
                 let (c, r) = o.shape.footprint();
@@ -703,14 +707,14 @@ impl Scene {
             if inside {
                 continue;
             }
-            let warmth = rng_f(&mut rng, -0.15, 0.15);
-            let power = rng_f(&mut rng, 2.0, 6.0) / n_lights as f32;
+            let warmth = uniform_f32(&mut rng, -0.15, 0.15);
+            let power = uniform_f32(&mut rng, 2.0, 6.0) / n_lights as f32;
             lights.push(Light {
                 pos,
                 power: [power * (1.0 + warmth), power, power * (1.0 - warmth)],
             });
         }
-        let ambient = rng_f(&mut rng, 0.08, 0.25);
+        let ambient = uniform_f32(&mut rng, 0.08, 0.25);
         let mut scene = Scene {
             size,
             camera,
@@ -723,7 +727,7 @@ impl Scene {
         };
         // Random exposure: scale a coarse render's mean linear brightness to a random target, so
         // overall brightness says nothing about the room.
-        let target = rng_f(&mut rng, 0.16, 0.32);
+        let target = uniform_f32(&mut rng, EXPOSURE_TARGETS.0, EXPOSURE_TARGETS.1);
         let (lin, _) = scene.render_linear(16, 32);
         let mean = lin.data.iter().sum::<f32>() / lin.data.len() as f32;
         scene.exposure = if mean > 1e-6 { target / mean } else { 1.0 };
@@ -928,18 +932,24 @@ impl Scene {
     }
 }
 
-/// Linear radiance (times exposure) → display value `x^(1/2.2)`, clipped to `[0, 1]` and
+/// The range a scene's mean linear brightness is exposed to (drawn uniformly per scene).
+pub const EXPOSURE_TARGETS: (f64, f64) = (0.16, 0.32);
+
+/// The display gamma of the rendered images: display value `x^(1/GAMMA)`.
+pub const GAMMA: f32 = 2.2;
+
+/// Linear radiance (times exposure) → display value `x^(1/GAMMA)`, clipped to `[0, 1]` and
 /// rounded to 8-bit levels.
 fn display(v: f32) -> f32 {
     let lut = gamma_lut();
     lut[(v.clamp(0.0, 1.0) * (lut.len() - 1) as f32 + 0.5) as usize]
 }
 
-/// Linear `[0, 1]` (in 4096 steps) → display value `x^(1/2.2)` rounded to 8-bit levels.
+/// Linear `[0, 1]` (in 4096 steps) → display value `x^(1/GAMMA)` rounded to 8-bit levels.
 fn gamma_lut() -> &'static [f32; 4096] {
     static LUT: std::sync::OnceLock<[f32; 4096]> = std::sync::OnceLock::new();
     LUT.get_or_init(|| {
-        std::array::from_fn(|i| ((i as f32 / 4095.0).powf(1.0 / 2.2) * 255.0).round() / 255.0)
+        std::array::from_fn(|i| ((i as f32 / 4095.0).powf(1.0 / GAMMA) * 255.0).round() / 255.0)
     })
 }
 
@@ -959,8 +969,8 @@ fn place(rng: &mut Rng, size: V3, radius: f32, against_wall: bool) -> Option<(f3
     if 2.0 * m >= sx.min(sz) {
         return None;
     }
-    let mut x = rng_f(rng, m as f64, (sx - m) as f64);
-    let mut z = rng_f(rng, m as f64, (sz - m) as f64);
+    let mut x = uniform_f32(rng, m as f64, (sx - m) as f64);
+    let mut z = uniform_f32(rng, m as f64, (sz - m) as f64);
     if against_wall {
         match rng.inclusive(0, 3) {
             0 => x = m,

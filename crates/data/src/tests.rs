@@ -51,7 +51,7 @@ fn open_list(kind: DatasetKind, root: &Path, list: &Path, split: Split, h: usize
     open(
         kind,
         Some(root),
-        SplitSel::list(split, list),
+        SplitSpec::list(split, list),
         h,
         2 * h,
         &OpenOptions::default(),
@@ -169,7 +169,7 @@ fn stanford2d3d_scale_missing_value_and_repeat() {
     let three = open(
         DatasetKind::Stanford2d3d,
         Some(&root),
-        SplitSel::list(Split::Train, &list),
+        SplitSpec::list(Split::Train, &list),
         8,
         16,
         &opts,
@@ -235,7 +235,7 @@ fn threed60_rotation_roll_exr_and_clamp() {
     let err = open(
         DatasetKind::ThreeD60,
         Some(&root),
-        SplitSel::list(Split::Test, &list),
+        SplitSpec::list(Split::Test, &list),
         h,
         w,
         &OpenOptions::default(),
@@ -369,7 +369,7 @@ fn bad_inputs_give_errors_naming_file_and_line() {
     let e = open(
         DatasetKind::Matterport3d,
         Some(&root),
-        SplitSel::list(Split::Test, &bad),
+        SplitSpec::list(Split::Test, &bad),
         8,
         16,
         &OpenOptions::default(),
@@ -415,7 +415,7 @@ fn bad_inputs_give_errors_naming_file_and_line() {
 
 #[test]
 fn open_rejects_bad_options() {
-    let synth = |split: SplitSel, h: usize, w: usize| {
+    let synth = |split: SplitSpec, h: usize, w: usize| {
         open(
             DatasetKind::Synthetic,
             None,
@@ -425,13 +425,13 @@ fn open_rejects_bad_options() {
             &OpenOptions::default(),
         )
     };
-    assert!(synth(SplitSel::synthetic(Split::Train), 16, 30).is_err());
-    assert!(synth(SplitSel::synthetic(Split::Train), 15, 30).is_err());
-    assert!(synth(SplitSel::list(Split::Train, "x.txt"), 16, 32).is_err());
+    assert!(synth(SplitSpec::synthetic(Split::Train), 16, 30).is_err());
+    assert!(synth(SplitSpec::synthetic(Split::Train), 15, 30).is_err());
+    assert!(synth(SplitSpec::list(Split::Train, "x.txt"), 16, 32).is_err());
     let e = open(
         DatasetKind::Matterport3d,
         None,
-        SplitSel::list(Split::Test, "x.txt"),
+        SplitSpec::list(Split::Test, "x.txt"),
         16,
         32,
         &OpenOptions::default(),
@@ -441,7 +441,7 @@ fn open_rejects_bad_options() {
     let e = open(
         DatasetKind::Matterport3d,
         Some(Path::new("/")),
-        SplitSel::synthetic(Split::Test),
+        SplitSpec::synthetic(Split::Test),
         16,
         32,
         &OpenOptions::default(),
@@ -483,7 +483,7 @@ fn synthetic(split: Split, h: usize, train: usize) -> Dataset {
     open(
         DatasetKind::Synthetic,
         None,
-        SplitSel::synthetic(split),
+        SplitSpec::synthetic(split),
         h,
         2 * h,
         &opts,
@@ -530,15 +530,15 @@ fn yaw_roll_moves_rgb_and_depth_together_and_flip_mirrors_both() {
     let ds = synthetic(Split::Train, 8, 4);
     let s = ds.load(2).unwrap();
     for draw in [
-        Draw {
+        AugmentDraw {
             roll: 5,
-            ..Draw::IDENTITY
+            ..AugmentDraw::IDENTITY
         },
-        Draw {
+        AugmentDraw {
             flip: true,
-            ..Draw::IDENTITY
+            ..AugmentDraw::IDENTITY
         },
-        Draw {
+        AugmentDraw {
             roll: 3,
             flip: true,
             jitter: None,
@@ -580,7 +580,7 @@ fn yaw_roll_moves_rgb_and_depth_together_and_flip_mirrors_both() {
 #[test]
 fn jitter_changes_the_input_only() {
     let ds = synthetic(Split::Train, 8, 4);
-    let plain = prepare_sample(&ds, 1, &Draw::IDENTITY, None).unwrap();
+    let plain = prepare_sample(&ds, 1, &AugmentDraw::IDENTITY, None).unwrap();
     let jitter = Jitter {
         brightness: 1.2,
         contrast: 0.8,
@@ -593,9 +593,9 @@ fn jitter_changes_the_input_only() {
             JitterOp::Brightness,
         ],
     };
-    let draw = Draw {
+    let draw = AugmentDraw {
         jitter: Some(jitter),
-        ..Draw::IDENTITY
+        ..AugmentDraw::IDENTITY
     };
     let map = SampleMap::e2c(8, 16, 4, Interp::Bilinear);
     let jittered = prepare_sample(&ds, 1, &draw, Some(&map)).unwrap();
@@ -668,21 +668,21 @@ fn batches_depend_on_seed_and_epoch_not_on_workers() {
 #[test]
 fn cube_strip_matches_cpu_e2c_and_shapes() {
     let device = Device::flex();
-    let make = |cube_on| {
+    let make = |cube_strip| {
         let config = LoaderConfig {
-            cube_on,
+            cube_strip,
             workers: 1,
             ..LoaderConfig::train(3, 4)
         };
         Loader::new(synthetic(Split::Train, 16, 3), config, &device)
     };
-    let b = make(CubeOn::Device).epoch(0).next().unwrap().unwrap();
+    let b = make(CubeStrip::Device).epoch(0).next().unwrap().unwrap();
     assert_eq!(b.rgb.dims(), [3, 3, 16, 32]);
     assert_eq!(b.equi.dims(), [3, 3, 16, 32]);
     assert_eq!(b.cube.dims(), [3, 3, 8, 48]);
     assert_eq!(b.depth.dims(), [3, 1, 16, 32]);
     assert_eq!(b.mask.dims(), [3, 1, 16, 32]);
-    let w = make(CubeOn::Workers).epoch(0).next().unwrap().unwrap();
+    let w = make(CubeStrip::Workers).epoch(0).next().unwrap().unwrap();
     assert_eq!(to_vec(w.equi.clone()), to_vec(b.equi.clone()));
     let (dc, wc) = (to_vec(b.cube), to_vec(w.cube));
     let worst = dc
@@ -708,6 +708,6 @@ fn cube_strip_matches_cpu_e2c_and_shapes() {
             .zip(&wc[..strip.len()])
             .all(|(a, b)| (a - b).abs() < 1e-5)
     );
-    assert_eq!(CubeOn::Auto.resolve(&device), CubeOn::Workers);
+    assert_eq!(CubeStrip::Auto.resolve(&device), CubeStrip::Workers);
     assert!(is_cpu(&device) && is_cpu(&device.clone().autodiff()));
 }

@@ -20,7 +20,7 @@
 //! let depth = net.forward_equi(equi); // [1, 1, 256, 512], metres in (0, 10)
 //! ```
 //! The training loop uses [`NetConfig::init`], [`DepthNet::forward`], Burn's `Module` methods,
-//! and [`weights::save_checkpoint`] / [`weights::load_checkpoint`].
+//! and [`weights::save_net`] / [`weights::load_net`].
 //!
 //! # Modules
 //! - [`resnet`], [`mobilenet`]: torchvision encoders cut into five stages; [`encoder`] picks one.

@@ -265,7 +265,7 @@ impl UniFuse {
 }
 
 /// A depth network: UniFuse or Equi. Built by [`NetConfig::init`], loaded by
-/// [`crate::weights::load_checkpoint`].
+/// [`crate::weights::load_net`].
 #[derive(Module, Debug)]
 pub enum DepthNet {
     /// See [`UniFuse`].

@@ -14,8 +14,8 @@
 //!   or their `.safetensors`) into one or both encoders ([`load_imagenet`]); `fc.*`,
 //!   `classifier.*` and `features.18.*` are ignored.
 //! - **Our checkpoints**: Burn's burnpack format with the [`NetConfig`] as JSON in its
-//!   metadata ([`save_checkpoint`]), so [`load_checkpoint`] rebuilds the network without
-//!   flags. [`load_checkpoint`] also takes reference checkpoints.
+//!   metadata ([`save_net`]), so [`load_net`] rebuilds the network without
+//!   flags. [`load_net`] also takes reference checkpoints.
 //!
 //! # Key mapping
 //! Burn module paths follow the PyTorch attribute names, so a Burn path becomes a PyTorch key
@@ -296,7 +296,11 @@ fn import<M: Module>(
 /// of this crate (a block, a fusion module, an encoder), by the same key table as the whole
 /// networks; keys outside `prefix` and `num_batches_tracked` are ignored. Used to test single
 /// modules against PyTorch.
-pub fn load_module<M: Module>(module: M, path: &Path, prefix: &str) -> Result<M, WeightsError> {
+pub fn load_torch_module<M: Module>(
+    module: M,
+    path: &Path,
+    prefix: &str,
+) -> Result<M, WeightsError> {
     let tensors = read_tensors(path, prefix)?;
     import(module, path, tensors, &key_table(None), |k| {
         k.ends_with("num_batches_tracked")
@@ -423,11 +427,7 @@ const CONFIG_KEY: &str = "pano.net_config";
 
 /// Save `net` (as given: pass `net.valid()` after training so BatchNorm statistics are
 /// current) and its configuration to `path` in Burn's burnpack format, replacing the file.
-pub fn save_checkpoint(
-    net: &DepthNet,
-    config: &NetConfig,
-    path: &Path,
-) -> Result<(), WeightsError> {
+pub fn save_net(net: &DepthNet, config: &NetConfig, path: &Path) -> Result<(), WeightsError> {
     let json = serde_json::to_string(config).expect("a NetConfig serialises");
     let mut store = BurnpackStore::from_file(path)
         .auto_extension(false)
@@ -450,12 +450,9 @@ fn is_burnpack(path: &Path) -> Result<bool, WeightsError> {
     Ok(file.read_exact(&mut magic).is_ok() && magic == MAGIC_NUMBER.to_le_bytes())
 }
 
-/// Load a checkpoint and the configuration it carries: one of ours ([`save_checkpoint`]) or a
+/// Load a checkpoint and the configuration it carries: one of ours ([`save_net`]) or a
 /// reference `model.pth` ([`read_reference_config`], then [`load_state_dict`]).
-pub fn load_checkpoint(
-    path: &Path,
-    device: &Device,
-) -> Result<(NetConfig, DepthNet), WeightsError> {
+pub fn load_net(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet), WeightsError> {
     let config_error = |cause| WeightsError::Config {
         path: path.to_path_buf(),
         cause,
@@ -505,9 +502,9 @@ mod tests {
             .with_size(64);
         let net = config.init(&device).unwrap();
         let path = temp_path("net.bpk");
-        save_checkpoint(&net, &config, &path).unwrap();
-        save_checkpoint(&net, &config, &path).expect("an existing checkpoint is replaced");
-        let (loaded_config, loaded) = load_checkpoint(&path, &device).unwrap();
+        save_net(&net, &config, &path).unwrap();
+        save_net(&net, &config, &path).expect("an existing checkpoint is replaced");
+        let (loaded_config, loaded) = load_net(&path, &device).unwrap();
         assert_eq!(loaded_config, config);
         let x = Tensor::<4>::random([1, 3, 64, 128], Distribution::Normal(0.0, 1.0), &device);
         let want = net.forward_equi(x.clone()).into_data();
@@ -517,7 +514,7 @@ mod tests {
         let other = temp_path("other.bpk");
         net.save_into(&mut BurnpackStore::from_file(&other).overwrite(true))
             .unwrap();
-        let err = load_checkpoint(&other, &device).unwrap_err();
+        let err = load_net(&other, &device).unwrap_err();
         assert!(
             matches!(err, WeightsError::Setting { key: "config", .. }),
             "{err:?}"
@@ -530,7 +527,7 @@ mod tests {
     #[test]
     fn a_missing_file_is_an_io_error_naming_it() {
         let path = temp_path("does-not-exist.pth");
-        let err = load_checkpoint(&path, &Device::flex()).unwrap_err();
+        let err = load_net(&path, &Device::flex()).unwrap_err();
         assert!(matches!(err, WeightsError::Io { .. }), "{err:?}");
         assert!(err.to_string().contains("does-not-exist.pth"), "{err}");
     }

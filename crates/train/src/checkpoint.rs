@@ -62,12 +62,9 @@ impl RunLock {
             Err(std::fs::TryLockError::WouldBlock) => {
                 let mut owner = String::new();
                 let _ = file.read_to_string(&mut owner);
-                return Err(TrainError::Checkpoint {
+                return Err(TrainError::RunLocked {
                     path: run.to_path_buf(),
-                    reason: format!(
-                        "another pano process (pid {}) is training in this run folder",
-                        owner.trim()
-                    ),
+                    pid: owner.trim().to_string(),
                 });
             }
             Err(std::fs::TryLockError::Error(cause)) => {
@@ -90,20 +87,20 @@ pub fn module_bytes<M: Module>(model: &M) -> Result<Vec<u8>> {
         .valid()
         .into_record()
         .into_bytes()
-        .map_err(|e| TrainError::Checkpoint {
+        .map_err(|source| TrainError::Record {
             path: PathBuf::from("<model>"),
-            reason: e.to_string(),
+            source,
         })?;
     Ok(bytes.to_vec())
 }
 
 /// Load a module's parameters from a Burn record file, refusing a damaged file or one of another
 /// architecture with an error naming the file.
-pub fn load_module<M: Module>(model: M, path: &Path) -> Result<M> {
+pub fn load_record<M: Module>(model: M, path: &Path) -> Result<M> {
     let bytes = std::fs::read(path).map_err(io_error(path))?;
-    let bad = |e: burn::store::RecordError| TrainError::Checkpoint {
+    let bad = |source| TrainError::Record {
         path: path.into(),
-        reason: e.to_string(),
+        source,
     };
     let record =
         ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(bad)?;
@@ -117,7 +114,7 @@ pub fn checkpoints_dir(run: &Path) -> PathBuf {
 
 /// Save a complete checkpoint after `state.epoch` epochs, point `latest` at it, then delete all
 /// but the newest `keep` checkpoints (a UniFuse R18 checkpoint with Adam's state is ~360 MB).
-pub fn save_checkpoint<M: Module>(
+pub fn save_run_checkpoint<M: Module>(
     run: &Path,
     model: &M,
     optim: &ModuleOptimizer,
@@ -133,9 +130,9 @@ pub fn save_checkpoint<M: Module>(
     }
     std::fs::create_dir(&tmp).map_err(io_error(&tmp))?;
     write_atomic(&tmp.join("model.bpk"), &module_bytes(model)?)?;
-    let optim_bytes = optim.into_bytes().map_err(|e| TrainError::Checkpoint {
+    let optim_bytes = optim.into_bytes().map_err(|source| TrainError::Record {
         path: tmp.join("optim.bpk"),
-        reason: e.to_string(),
+        source,
     })?;
     write_atomic(&tmp.join("optim.bpk"), &optim_bytes)?;
     let json = serde_json::to_vec_pretty(state).expect("TrainState serialises");
@@ -205,26 +202,26 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
         .map(|(_, path)| path))
 }
 
-/// Load a checkpoint folder written by [`save_checkpoint`] into `model` and `optim`.
-pub fn load_checkpoint<M: Module>(
+/// Load a checkpoint folder written by [`save_run_checkpoint`] into `model` and `optim`.
+pub fn load_run_checkpoint<M: Module>(
     dir: &Path,
     model: M,
     optim: ModuleOptimizer,
 ) -> Result<(M, ModuleOptimizer, TrainState)> {
-    let model = load_module(model, &dir.join("model.bpk"))?;
+    let model = load_record(model, &dir.join("model.bpk"))?;
     let optim_path = dir.join("optim.bpk");
     let bytes = std::fs::read(&optim_path).map_err(io_error(&optim_path))?;
     let optim = optim
         .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-        .map_err(|e| TrainError::Checkpoint {
+        .map_err(|source| TrainError::Record {
             path: optim_path.clone(),
-            reason: e.to_string(),
+            source,
         })?;
     let state_path = dir.join("state.json");
     let text = std::fs::read_to_string(&state_path).map_err(io_error(&state_path))?;
-    let state = serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+    let state = serde_json::from_str(&text).map_err(|source| TrainError::State {
         path: state_path.clone(),
-        reason: e.to_string(),
+        source,
     })?;
     Ok((model, optim, state))
 }
@@ -254,20 +251,20 @@ mod tests {
             step: 42,
             best: Some((0.5, 2)),
         };
-        let saved = save_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
+        let saved = save_run_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
         for epoch in 4..6 {
             let later = TrainState {
                 epoch,
                 ..state.clone()
             };
-            save_checkpoint(&dir, &model, &optim, &later, 2).unwrap();
+            save_run_checkpoint(&dir, &model, &optim, &later, 2).unwrap();
         }
         assert!(!saved.exists(), "only the newest two checkpoints are kept");
         let saved = latest_checkpoint(&dir).unwrap().unwrap();
         assert!(saved.ends_with("epoch-0005") && dir.join("checkpoints/epoch-0004").exists());
         let fresh: Linear = LinearConfig::new(3, 2).init(&device);
         let (loaded, _, back) =
-            load_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()).unwrap();
+            load_run_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()).unwrap();
         assert_eq!(back, TrainState { epoch: 5, ..state });
         let w = |m: &Linear| m.weight.val().into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(w(&loaded), w(&model));
@@ -276,10 +273,11 @@ mod tests {
         let bytes = std::fs::read(&file).unwrap();
         std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
         let fresh: Linear = LinearConfig::new(3, 2).init(&device);
-        let Err(err) = load_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()) else {
+        let Err(err) = load_run_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init())
+        else {
             panic!("a truncated checkpoint loaded");
         };
-        assert!(matches!(err, TrainError::Checkpoint { .. }), "{err}");
+        assert!(matches!(err, TrainError::Record { .. }), "{err}");
         assert!(err.to_string().contains("model.bpk"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -295,7 +293,7 @@ mod tests {
                 epoch,
                 ..TrainState::default()
             };
-            save_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
+            save_run_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
         }
         let ckpts = dir.join("checkpoints");
         // As text, "epoch-10000" < "epoch-9998": the newest would have been deleted.
@@ -317,7 +315,7 @@ mod tests {
         let device = Device::flex();
         let dir = temp_dir("shape");
         let model: Linear = LinearConfig::new(3, 2).init(&device);
-        let saved = save_checkpoint(
+        let saved = save_run_checkpoint(
             &dir,
             &model,
             &burn::optim::AdamConfig::new().init(),
@@ -326,7 +324,7 @@ mod tests {
         )
         .unwrap();
         let other: Linear = LinearConfig::new(4, 2).init(&device);
-        let err = load_module(other, &saved.join("model.bpk")).unwrap_err();
+        let err = load_record(other, &saved.join("model.bpk")).unwrap_err();
         assert!(err.to_string().contains("model.bpk"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -96,7 +96,8 @@ pub struct DataConfig {
     /// in the reference, else 1].
     #[serde(default)]
     pub train_repeat: Option<usize>,
-    /// Sizes of the synthetic splits `[train, val, test]`.
+    /// Scenes of the synthetic splits `[train, val, test]`, with the run's seed the
+    /// [`pano_data::SyntheticSplits`] of the run ([`pano_data::SyntheticSplits::from_counts`]).
     #[serde(default = "synthetic_sizes")]
     pub synthetic: [usize; 3],
 }

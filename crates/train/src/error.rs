@@ -13,13 +13,77 @@ pub enum TrainError {
         /// The OS error.
         cause: std::io::Error,
     },
-    /// A checkpoint, optimizer state or run file is damaged or of another model.
-    #[error("{path}: {reason}")]
-    Checkpoint {
+    /// A Burn record (a model or optimizer state of a checkpoint) cannot be written, or is
+    /// damaged or of another model.
+    #[error("{path}")]
+    Record {
         /// The file.
         path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
+        /// Burn's report.
+        #[source]
+        source: burn::store::RecordError,
+    },
+    /// A checkpoint's `state.json` is not a training state.
+    #[error("{path}")]
+    State {
+        /// The file.
+        path: PathBuf,
+        /// The JSON error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// Reading or writing network weights (a best model, pretrained weights) failed; the error
+    /// names the file.
+    #[error(transparent)]
+    Weights(#[from] pano_model::WeightsError),
+    /// The configured network cannot be built.
+    #[error("{source_name}: model")]
+    Model {
+        /// The config file (or "command line").
+        source_name: String,
+        /// Why.
+        #[source]
+        source: pano_model::ConfigError,
+    },
+    /// Another process trains in the run folder.
+    #[error("{path}: another pano process (pid {pid}) is training in this run folder")]
+    RunLocked {
+        /// The run folder.
+        path: PathBuf,
+        /// The process id written in its lock file.
+        pid: String,
+    },
+    /// A fresh start in a folder that holds a run.
+    #[error("{path}: already holds a run: pass --resume to continue it, or another --run-dir")]
+    RunExists {
+        /// The run folder.
+        path: PathBuf,
+    },
+    /// `--resume` of a folder without a run.
+    #[error("{path}: holds no run to resume (no config.json): start it without --resume")]
+    NoRun {
+        /// The run folder.
+        path: PathBuf,
+    },
+    /// `--resume` of a run whose first epoch never finished.
+    #[error(
+        "{path}: has no checkpoint to resume from (its first epoch never finished): start it \
+         again without --resume"
+    )]
+    NoCheckpoint {
+        /// The run folder.
+        path: PathBuf,
+    },
+    /// `--resume` of a run that trained all its epochs.
+    #[error(
+        "{source_name}: epochs: the run has already finished {epochs} epochs; pass --epochs \
+         with more to extend it"
+    )]
+    Finished {
+        /// The run's config file.
+        source_name: String,
+        /// The epochs it trained.
+        epochs: usize,
     },
     /// A file (e.g. a PLY point cloud) is not in the form expected.
     #[error("{path}: {reason}")]

@@ -12,6 +12,7 @@ pub mod plot;
 pub mod ply;
 pub mod progress;
 pub mod run;
+pub mod runlog;
 pub mod samples;
 
 pub use error::{Result, TrainError};

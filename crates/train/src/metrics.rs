@@ -43,6 +43,12 @@ impl DepthMetrics {
         "δ<1.25³",
     ];
 
+    /// The column names of the metrics in `epochs.csv`, in the order of [`DepthMetrics::values`]
+    /// (ASCII: `a1` for `δ<1.25`, ...). Part of the on-disk format: runs resume by them.
+    pub const COLUMNS: [&'static str; 9] = [
+        "MAE", "AbsRel", "SqRel", "RMSE", "RMSElog", "log10", "a1", "a2", "a3",
+    ];
+
     /// The values in the order of [`DepthMetrics::NAMES`].
     pub fn values(&self) -> [f64; 9] {
         [

@@ -13,23 +13,24 @@ use burn::optim::GradientsParams;
 use burn::prelude::*;
 use pano_data::io::write_through;
 use pano_data::{
-    Augment, Batch, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel,
+    Augment, Batch, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec,
     SyntheticSplits, open,
 };
 use pano_model::DepthNet;
-use pano_model::weights::{Encoders, load_imagenet, save_checkpoint as save_net};
+use pano_model::weights::{Encoders, load_imagenet, save_net};
 
 use crate::checkpoint::{
-    RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_checkpoint, save_checkpoint,
-    write_atomic,
+    RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint,
+    save_run_checkpoint, write_atomic,
 };
 use crate::config::ExperimentConfig;
-use crate::error::{Result, TrainError, io_error};
+use crate::error::{Result, TrainError};
 use crate::finite::{grads_are_finite, module_is_finite};
 use crate::loss::berhu;
 use crate::metrics::{DepthMetrics, MetricMean};
 use crate::plot::{TrainingCurves, training_figure};
 use crate::progress::Progress;
+use crate::runlog::RunLog;
 use crate::samples::save_batch_pictures;
 
 /// What a finished [`train`] reports.
@@ -50,32 +51,30 @@ pub struct TrainSummary {
 pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
     let data = &cfg.data;
     let sel = match data.dataset {
-        DatasetKind::Synthetic => SplitSel::synthetic(split),
+        DatasetKind::Synthetic => SplitSpec::synthetic(split),
         kind => {
             let splits = data
                 .splits
                 .as_ref()
                 .or(data.data_path.as_ref())
-                .expect("validated: real datasets have a data path");
-            SplitSel::list(
+                .ok_or_else(|| TrainError::Config {
+                    source_name: "configuration".into(),
+                    field: "data.data_path".into(),
+                    reason: format!("dataset {kind} needs a data path"),
+                })?;
+            SplitSpec::list(
                 split,
                 splits.join(format!("{}_{}.txt", kind.name(), split.name())),
             )
         }
     };
-    let [train, val, test] = data.synthetic;
     let options = OpenOptions {
         repeat: if split == Split::Train {
             data.train_repeat
         } else {
             None
         },
-        synthetic: SyntheticSplits {
-            seed: cfg.seed,
-            train,
-            val,
-            test,
-        },
+        synthetic: SyntheticSplits::from_counts(cfg.seed, data.synthetic),
     };
     let (h, w) = (cfg.model.height, cfg.model.width);
     Ok(open(
@@ -149,82 +148,6 @@ pub fn evaluate(
     Ok(mean)
 }
 
-/// The data rows of a CSV written here that are complete: ending in a newline and with as many
-/// columns as `header` (a file from before a crash may end in a torn row).
-fn csv_rows(path: &Path, header: &str) -> Result<Vec<String>> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    let columns = header.split(',').count();
-    Ok(text
-        .split_inclusive('\n')
-        .skip(1)
-        .filter(|l| l.ends_with('\n') && l.trim_end().split(',').count() == columns)
-        .map(|l| l.trim_end().to_string())
-        .collect())
-}
-
-/// Write `header` and `rows` as the CSV file `path`, atomically.
-fn write_csv(path: &Path, header: &str, rows: &[String]) -> Result<()> {
-    let mut text = String::from(header);
-    text.push('\n');
-    for row in rows {
-        text.push_str(row);
-        text.push('\n');
-    }
-    Ok(write_atomic(path, text.as_bytes())?)
-}
-
-/// Add `lines` to the CSV file `path` (created with `header` if new), rewriting it atomically.
-fn append_csv(path: &Path, header: &str, lines: &[String]) -> Result<()> {
-    let mut rows = csv_rows(path, header)?;
-    rows.extend_from_slice(lines);
-    write_csv(path, header, &rows)
-}
-
-/// Keep the complete rows of a CSV whose first column is at most `last` (drop what a crash left
-/// after the checkpoint we resume from, and a torn last row).
-fn truncate_csv(path: &Path, header: &str, last: u64) -> Result<()> {
-    if !path.exists() {
-        return Ok(());
-    }
-    let kept: Vec<String> = csv_rows(path, header)?
-        .into_iter()
-        .filter(|l| {
-            l.split(',')
-                .next()
-                .and_then(|v| v.parse::<u64>().ok())
-                .is_some_and(|v| v <= last)
-        })
-        .collect();
-    write_csv(path, header, &kept)
-}
-
-/// Read `(x, y)` pairs of two columns of a CSV written here.
-fn csv_points(path: &Path, x: usize, y: usize) -> Result<Vec<(f64, f64)>> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    Ok(text
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let cols: Vec<&str> = l.split(',').collect();
-            Some((cols.get(x)?.parse().ok()?, cols.get(y)?.parse().ok()?))
-        })
-        .collect())
-}
-
-/// The per-step log of a run, and its columns.
-const STEPS: &str = "steps.csv";
-const STEP_HEADER: &str = "step,epoch,loss,lr";
-/// The per-epoch log of a run, and its columns.
-const EPOCHS: &str = "epochs.csv";
-const EPOCH_HEADER: &str =
-    "epoch,step,train_loss,lr,MAE,AbsRel,SqRel,RMSE,RMSElog,log10,a1,a2,a3,skipped";
-
 fn validate(
     net: &DepthNet,
     val: &Loader,
@@ -263,19 +186,15 @@ fn save_best(run: &Path, cfg: &ExperimentConfig, net: &DepthNet, epoch: usize) -
     if !module_is_finite(&net) {
         return Err(TrainError::NonFiniteModel { path, epoch });
     }
-    write_through(&path, |tmp| {
-        save_net(&net, &cfg.model, tmp).map_err(|e| TrainError::Checkpoint {
-            path: tmp.to_path_buf(),
-            reason: e.to_string(),
-        })
-    })
+    write_through(&path, |tmp| Ok(save_net(&net, &cfg.model, tmp)?))
 }
 
 /// Refresh `training.png` from the run's CSV files (through a temporary file and a rename).
 fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
-    let step_loss = csv_points(&run.join(STEPS), 0, 2)?;
-    let epoch_loss = csv_points(&run.join(EPOCHS), 1, 2)?;
-    let abs_rel = csv_points(&run.join(EPOCHS), 1, 5)?;
+    let (steps, epochs) = (RunLog::steps(run), RunLog::epochs(run));
+    let step_loss = steps.points("step", "loss")?;
+    let epoch_loss = epochs.points("step", "train_loss")?;
+    let abs_rel = epochs.points("step", "AbsRel")?;
     let name = run.file_name().map_or_else(
         || run.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
@@ -431,54 +350,40 @@ pub fn train(
     let source_name = config_path.display().to_string();
     let cfg = if resume {
         if !config_path.exists() {
-            return Err(TrainError::Checkpoint {
+            return Err(TrainError::NoRun {
                 path: run.to_path_buf(),
-                reason: "holds no run to resume (no config.json): start it without --resume".into(),
             });
         }
         ExperimentConfig::load(&config_path)?.resumed_with(cfg, &source_name)?
     } else {
         if config_path.exists() && holds_progress(run)? {
-            return Err(TrainError::Checkpoint {
+            return Err(TrainError::RunExists {
                 path: run.to_path_buf(),
-                reason: "already holds a run: pass --resume to continue it, or another --run-dir"
-                    .into(),
             });
         }
         cfg.clone()
     };
     let ad = device.clone().autodiff();
     ad.seed(cfg.seed);
-    let mut net = cfg.model.init(&ad).map_err(|e| TrainError::Config {
+    let mut net = cfg.model.init(&ad).map_err(|source| TrainError::Model {
         source_name: source_name.clone(),
-        field: "model".into(),
-        reason: e.to_string(),
+        source,
     })?;
     let mut optim = cfg.optim.init();
     let mut state = TrainState::default();
     if resume {
-        let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::Checkpoint {
+        let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::NoCheckpoint {
             path: run.to_path_buf(),
-            reason: "has no checkpoint to resume from (its first epoch never finished): start \
-                     it again without --resume"
-                .into(),
         })?;
-        (net, optim, state) = load_checkpoint(&ckpt, net, optim)?;
+        (net, optim, state) = load_run_checkpoint(&ckpt, net, optim)?;
         if state.epoch >= cfg.epochs {
-            return Err(TrainError::Config {
+            return Err(TrainError::Finished {
                 source_name,
-                field: "epochs".into(),
-                reason: format!(
-                    "the run has already finished {} epochs; pass --epochs with more to extend it",
-                    state.epoch
-                ),
+                epochs: state.epoch,
             });
         }
     } else if let Some(path) = &cfg.pretrained {
-        net = load_imagenet(net, path, Encoders::All).map_err(|e| TrainError::Checkpoint {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
+        net = load_imagenet(net, path, Encoders::All)?;
     }
     let train_loader = loader(&cfg, Split::Train, &ad)?;
     let val_loader = loader(&cfg, Split::Val, device)?;
@@ -494,9 +399,10 @@ pub fn train(
     }
     // Nothing failed: now the folder's files change.
     let json = serde_json::to_vec_pretty(&cfg).expect("config serialises");
+    let (steps_log, epochs_log) = (RunLog::steps(run), RunLog::epochs(run));
     if resume {
-        truncate_csv(&run.join(STEPS), STEP_HEADER, state.step)?;
-        truncate_csv(&run.join(EPOCHS), EPOCH_HEADER, state.epoch as u64)?;
+        steps_log.truncate(state.step)?;
+        epochs_log.truncate(state.epoch as u64)?;
         eprintln!(
             "resuming {} after epoch {} (step {})",
             run.display(),
@@ -505,12 +411,8 @@ pub fn train(
         );
     } else {
         // The logs of a failed start are not this run's.
-        for stale in [STEPS, EPOCHS] {
-            let path = run.join(stale);
-            if path.exists() {
-                std::fs::remove_file(&path).map_err(io_error(&path))?;
-            }
-        }
+        steps_log.remove()?;
+        epochs_log.remove()?;
     }
     write_atomic(&config_path, &json)?;
     print_header(&cfg, run, &train_loader, &val_loader, device, state.epoch);
@@ -521,8 +423,7 @@ pub fn train(
         let start = std::time::Instant::now();
         let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
         estimate.validation = Some(start.elapsed().as_secs_f64());
-        let row = format!("0,0,,,{}", m.values().map(|v| format!("{v:.6}")).join(","));
-        append_csv(&run.join(EPOCHS), EPOCH_HEADER, &[row + ",0"])?;
+        epochs_log.append(&[RunLog::epoch_row(0, 0, None, &m, 0)])?;
         eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
         initial = Some(m);
         last = Some(m);
@@ -574,7 +475,7 @@ pub fn train(
             state.step += 1;
             sum += value;
             count += 1;
-            rows.push(format!("{},{epoch},{value:.6},{lr:e}", state.step));
+            rows.push(RunLog::step_row(state.step, epoch, value, lr));
             progress.inc(&format!("loss {value:.4}"));
             if let Some(line) = estimate.step_done() {
                 progress.println(&line);
@@ -595,14 +496,10 @@ pub fn train(
                  non-finite loss or gradient, and {bad} unreadable samples"
             );
         }
-        append_csv(&run.join(STEPS), STEP_HEADER, &rows)?;
+        steps_log.append(&rows)?;
         let m = validate(&net.valid(), &val_loader, run, epoch, cfg.pictures)?;
-        let values = m.values().map(|v| format!("{v:.6}")).join(",");
-        let row = format!(
-            "{epoch},{},{train_loss:.6},{lr:e},{values},{}",
-            state.step, passed
-        );
-        append_csv(&run.join(EPOCHS), EPOCH_HEADER, &[row])?;
+        let row = RunLog::epoch_row(epoch, state.step, Some((train_loss, lr)), &m, passed);
+        epochs_log.append(&[row])?;
         eprintln!(
             "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
             m.abs_rel, m.a1
@@ -621,7 +518,7 @@ pub fn train(
                     epoch,
                 });
             }
-            save_checkpoint(run, &net, &optim, &state, cfg.keep_checkpoints)?;
+            save_run_checkpoint(run, &net, &optim, &state, cfg.keep_checkpoints)?;
         }
         last = Some(m);
     }

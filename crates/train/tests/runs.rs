@@ -111,7 +111,7 @@ fn diverging_config() -> ExperimentConfig {
 /// Whether `best/model.bpk` of a run loads and is finite.
 fn best_is_finite(run: &Path) -> bool {
     let (_, best) =
-        pano_model::weights::load_checkpoint(&run.join("best/model.bpk"), &Device::flex()).unwrap();
+        pano_model::weights::load_net(&run.join("best/model.bpk"), &Device::flex()).unwrap();
     pano_train::finite::module_is_finite(&best)
 }
 

@@ -11,7 +11,7 @@ use pano_geometry::{face_type, face_uv};
 use pano_model::fusion::{FusionConfig, FusionKind};
 use pano_model::mobilenet::InvertedResidualConfig;
 use pano_model::resnet::{BlockConfig, BlockKind};
-use pano_model::weights::{load_module, load_state_dict};
+use pano_model::weights::{load_state_dict, load_torch_module};
 use pano_model::{Backbone, NetConfig, NetKind};
 
 use super::{Fixture, formula_state_dict, golden_path, max_abs_diff, temp_dir, write_safetensors};
@@ -31,7 +31,7 @@ fn check<const D: usize>(case: &str, got: Tensor<D>, fixture: &Fixture, name: &s
 /// Load the `weights.*` of a module fixture into `module` and return it with the fixture.
 fn module_case<M: Module>(case: &str, module: M) -> (M, Fixture) {
     let path = golden_path(case, "fixture.safetensors");
-    let module = load_module(module, &path, "weights.").unwrap_or_else(|e| panic!("{e}"));
+    let module = load_torch_module(module, &path, "weights.").unwrap_or_else(|e| panic!("{e}"));
     (module, Fixture::read(&path))
 }
 

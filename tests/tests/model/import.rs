@@ -9,8 +9,8 @@ use burn::nn::{BatchNorm, BatchNormConfig};
 use burn::prelude::*;
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, bridge};
 use pano_model::weights::{
-    Encoders, WeightsError, key_table, load_checkpoint, load_imagenet, load_module,
-    load_state_dict, read_reference_config,
+    Encoders, WeightsError, key_table, load_imagenet, load_net, load_state_dict, load_torch_module,
+    read_reference_config,
 };
 use pano_model::{Backbone, DepthNet, NetConfig, NetKind};
 
@@ -55,7 +55,8 @@ fn both_serializations_load_with_their_settings_and_values() {
                 .init(&device),
             bn1: BatchNormConfig::new(4).init(&device),
         };
-        let stem = load_module(stem, &path, "equi_encoder.").unwrap_or_else(|e| panic!("{e}"));
+        let stem =
+            load_torch_module(stem, &path, "equi_encoder.").unwrap_or_else(|e| panic!("{e}"));
         let bn = &stem.bn1;
         let got = [
             ("conv1.weight", values(stem.conv1.weight.val())),
@@ -69,7 +70,7 @@ fn both_serializations_load_with_their_settings_and_values() {
         }
         // The settings and skipped keys do not get in the way: the only complaint about this
         // miniature state dict in a full-size network is its first tensor's shape.
-        match load_checkpoint(&path, &device) {
+        match load_net(&path, &device) {
             Err(WeightsError::ShapeMismatch {
                 key,
                 expected,
@@ -92,7 +93,7 @@ fn a_truncated_file_is_a_read_error_naming_it() {
         let bytes = std::fs::read(golden_path("legacy_pth", file)).unwrap();
         let path = dir.join(format!("truncated_{file}"));
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-        let err = load_checkpoint(&path, &device).unwrap_err();
+        let err = load_net(&path, &device).unwrap_err();
         assert!(matches!(err, WeightsError::Read { .. }), "{file}: {err:?}");
         assert!(
             err.to_string().contains(&path.display().to_string()),

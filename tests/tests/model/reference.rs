@@ -6,7 +6,7 @@
 use burn::prelude::*;
 use pano_data::io::read_rgb;
 use pano_data::{IMAGENET_MEAN, IMAGENET_STD};
-use pano_model::weights::{load_checkpoint, read_reference_config};
+use pano_model::weights::{load_net, read_reference_config};
 use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
 
 use super::{max_abs_diff, read_npy, repo_root};
@@ -28,7 +28,7 @@ fn reference_checkpoint_reproduces_pred_npy() {
         .with_se(false)
         .with_size(256);
     assert_eq!(read_reference_config(&model_path).unwrap(), expected);
-    let (config, net) = load_checkpoint(&model_path, &device).unwrap();
+    let (config, net) = load_net(&model_path, &device).unwrap();
     assert_eq!(config, expected);
     assert_eq!(net.trainable_params(), 6_042_609, "info.json's count");
 
