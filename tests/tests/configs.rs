@@ -60,8 +60,11 @@ fn paper_recipes_have_the_papers_sizes() {
 
 #[test]
 fn bad_configs_name_the_field() {
-    let dir = std::env::temp_dir().join(format!("pano-cfg-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pano-cfg-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().to_path_buf();
     let good = std::fs::read_to_string(configs_dir().join("synthetic.json")).unwrap();
     let cases = [
         (good.replace("\"epochs\"", "\"epocs\""), "epocs"),
@@ -92,5 +95,4 @@ fn bad_configs_name_the_field() {
     std::fs::write(&path, real).unwrap();
     let err = ExperimentConfig::load(&path).unwrap_err().to_string();
     assert!(err.contains("data.data_path"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

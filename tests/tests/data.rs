@@ -19,7 +19,8 @@ fn is_hex(s: &str, len: usize) -> bool {
     s.len() == len && s.chars().all(|c| c.is_ascii_hexdigit())
 }
 
-/// The path pattern of one line of each dataset (spec §5 table).
+/// The path pattern of one line of each dataset (the reference's split lists
+/// `datasets/<name>_{train,val,test}.txt`).
 fn check_pattern(kind: &str, e: &SplitEntry) -> Result<(), String> {
     let bad = |why: &str| Err(format!("line {}: {why}: {} {}", e.line, e.rgb, e.depth));
     let (r, d): (Vec<&str>, Vec<&str>) = (e.rgb.split('/').collect(), e.depth.split('/').collect());
@@ -85,7 +86,7 @@ fn check_pattern(kind: &str, e: &SplitEntry) -> Result<(), String> {
 }
 
 /// Every line of every list parses into two paths of its dataset's pattern, and the counts are
-/// the spec's (§5: 7829/957/2014, 1000/40/373, –/800/1298, 19934/1091/3944).
+/// the reference's lists ( 7829/957/2014, 1000/40/373, –/800/1298, 19934/1091/3944).
 #[test]
 fn real_split_lists_parse_with_expected_patterns_and_counts() {
     let Some(dir) = splits_dir() else { return };
@@ -169,9 +170,11 @@ fn real_split_lists_parse_with_expected_patterns_and_counts() {
 /// corrupt one: both are reported with their split lines and the rest is counted as fine.
 #[test]
 fn data_check_reports_missing_and_corrupt_files_with_lines() {
-    let root = std::env::temp_dir().join(format!("pano-check-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
+    let root_tmp = tempfile::Builder::new()
+        .prefix("pano-check-")
+        .tempdir()
+        .unwrap();
+    let root = root_tmp.path().to_path_buf();
     let lines: Vec<String> = match splits_dir() {
         Some(dir) => std::fs::read_to_string(dir.join("matterport3d_test.txt"))
             .unwrap()
@@ -233,5 +236,4 @@ fn data_check_reports_missing_and_corrupt_files_with_lines() {
     );
     assert!(text.contains(depth2) && text.contains(rgb4), "{text}");
     assert!(text.contains("PROBLEMS FOUND"), "{text}");
-    std::fs::remove_dir_all(&root).unwrap();
 }

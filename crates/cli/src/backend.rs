@@ -3,6 +3,7 @@
 use anyhow::{Result, bail};
 use burn::prelude::Device;
 use clap::ValueEnum;
+use pano_data::CubeStrip;
 
 /// A compute backend.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
@@ -17,6 +18,15 @@ pub enum Backend {
 }
 
 impl Backend {
+    /// Where the loader computes the cube strip: on its CPU threads for a CPU backend (about
+    /// twice as fast there as the tensor gather), on the device for a GPU.
+    pub fn cube_strip(self) -> CubeStrip {
+        match self {
+            Backend::Flex | Backend::Ndarray => CubeStrip::Workers,
+            Backend::Wgpu => CubeStrip::Device,
+        }
+    }
+
     /// The device of this backend, or an error naming the Cargo feature that compiles it.
     pub fn device(self) -> Result<Device> {
         match self {

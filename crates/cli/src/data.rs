@@ -10,18 +10,19 @@ use std::sync::Mutex;
 use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
 use clap::{Args, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 use pano_data::MAX_IMAGE_HEIGHT;
 use pano_data::colormap::{colorize, measured_range};
 use pano_data::io::write_rgb;
 use pano_data::{
     Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, SyntheticSplits,
-    denormalised, open,
+    chw_image, denormalised, open,
 };
 use pano_geometry::Image;
 use pano_geometry::depth::mask_is_valid;
 use pano_train::progress::Progress;
 use pano_train::samples::{DEPTH_RANGE, masked};
+
+use crate::choice;
 
 /// Arguments of `pano data`.
 #[derive(Args, Debug)]
@@ -139,7 +140,7 @@ struct StanfordArgs {
 #[derive(Args, Debug)]
 struct SynthesizeArgs {
     /// Dataset whose formats and layout to write.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::dataset())]
     dataset: DatasetKind,
     /// Split list naming the files to write.
     #[arg(long)]
@@ -163,7 +164,7 @@ struct SynthesizeArgs {
 #[derive(Args, Debug)]
 struct CheckArgs {
     /// Dataset format.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::dataset())]
     dataset: DatasetKind,
     /// Dataset root; split-list paths are relative to it.
     #[arg(long)]
@@ -177,7 +178,7 @@ struct CheckArgs {
 #[derive(Args, Debug)]
 struct PreviewArgs {
     /// Dataset.
-    #[arg(long, value_enum, default_value = "synthetic")]
+    #[arg(long, value_parser = choice::dataset(), default_value = "synthetic")]
     dataset: DatasetKind,
     /// Dataset root (file datasets).
     #[arg(long)]
@@ -186,7 +187,7 @@ struct PreviewArgs {
     #[arg(long)]
     split: Option<PathBuf>,
     /// Which split (for synthetic: which index range; for files: train enables the repeat).
-    #[arg(long, value_enum, default_value = "val")]
+    #[arg(long, value_parser = choice::split(), default_value = "val")]
     split_name: Split,
     /// Samples to write.
     #[arg(short = 'n', long, default_value_t = 4)]
@@ -303,13 +304,16 @@ fn check(args: CheckArgs) -> Result<()> {
         .lines()
         .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
         .count();
-    let bar = ProgressBar::new(lines as u64).with_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} samples read ({eta} left)")
-            .expect("valid template"),
-    );
-    let report =
-        pano_data::check::check(args.dataset, &args.data_path, &args.split, &|| bar.inc(1))?;
-    bar.finish_and_clear();
+    let progress = Mutex::new(Progress::new("check", lines as u64));
+    let read = || progress.lock().expect("progress lock").inc("samples read");
+    let report = pano_data::check::check(args.dataset, &args.data_path, &args.split, &read)?;
+    progress
+        .into_inner()
+        .expect("progress lock")
+        .finish(&format!(
+            "{} of {lines} samples without a problem",
+            report.ok
+        ));
     writeln!(std::io::stdout().lock(), "{report}")?;
     if report.has_problems() {
         bail!(
@@ -322,22 +326,14 @@ fn check(args: CheckArgs) -> Result<()> {
     Ok(())
 }
 
-/// `[1, c, h, w]` tensor → HWC image, undoing the ImageNet normalisation if asked.
-fn to_image(t: Tensor<4>, denormalise: bool) -> Result<Image> {
+/// A `[1, 3, h, w]` network input read back as an HWC RGB image (ImageNet normalisation undone).
+fn network_input_image(t: Tensor<4>) -> Result<Image> {
     let [_, c, h, w] = t.dims();
     let chw: Vec<f32> = t
         .into_data()
         .try_into_vec::<f32>()
         .map_err(|e| anyhow::anyhow!("reading a tensor back: {e:?}"))?;
-    let chw = if denormalise { denormalised(&chw) } else { chw };
-    let n = h * w;
-    let mut data = vec![0f32; n * c];
-    for k in 0..c {
-        for p in 0..n {
-            data[p * c + k] = chw[k * n + p];
-        }
-    }
-    Ok(Image::new(h, w, c, data))
+    Ok(chw_image(&denormalised(&chw), c, [h, w], 0))
 }
 
 fn preview(args: PreviewArgs) -> Result<()> {
@@ -389,11 +385,10 @@ fn preview(args: PreviewArgs) -> Result<()> {
     for (k, batch) in loader.epoch(0).take(args.count).enumerate() {
         let batch = batch?;
         let stem = |name: &str| args.output.join(format!("{k:03}_{name}.png"));
-        write_rgb(&stem("rgb"), &to_image(batch.rgb, false)?)?;
-        write_rgb(&stem("input"), &to_image(batch.equi, true)?)?;
-        write_rgb(&stem("cube"), &to_image(batch.cube, true)?)?;
-        let depth = to_image(batch.depth, false)?;
-        let mask = to_image(batch.mask, false)?;
+        write_rgb(&stem("rgb"), &batch.host.rgb_image(0))?;
+        write_rgb(&stem("input"), &network_input_image(batch.equi)?)?;
+        write_rgb(&stem("cube"), &network_input_image(batch.cube)?)?;
+        let (depth, mask) = (batch.host.depth_image(0), batch.host.mask_image(0));
         let shown = masked(&depth, &mask);
         let (lo, hi) = measured_range(&shown).unwrap_or(DEPTH_RANGE);
         write_rgb(&stem("depth"), &colorize(&shown, lo, hi))?;

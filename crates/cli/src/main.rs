@@ -2,6 +2,7 @@
 //! training and evaluation. Errors are printed as one line and give a non-zero exit.
 
 mod backend;
+mod choice;
 mod cubemap;
 mod data;
 mod info;
@@ -28,7 +29,7 @@ enum Command {
     C2e(cubemap::C2eArgs),
     /// Dataset tools: check a copy of a dataset, preview what the loader produces.
     Data(data::DataArgs),
-    /// Describe a network: its architecture and trainable-parameter count (spec §1.6).
+    /// Describe a network: its architecture and trainable-parameter count (as the paper counts).
     Info(info::InfoArgs),
     /// Predict depth of panoramas with a checkpoint (ours or a reference `model.pth`).
     Predict(predict::PredictArgs),

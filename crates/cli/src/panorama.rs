@@ -31,7 +31,8 @@ fn is_exr(path: &Path) -> Result<bool> {
 }
 
 /// Linear RGB → display RGB in `[0, 1]`: scale the mean (of the non-negative values) to
-/// [`EXPOSURE_TARGET`], clip to `[0, 1]`, apply `x^(1/GAMMA)` ([`GAMMA`], the renderer's). An all-black image stays black.
+/// [`EXPOSURE_TARGET`], clip to `[0, 1]`, apply `x^(1/GAMMA)` ([`GAMMA`], the renderer's). An
+/// all-black image stays black.
 pub fn tone_map(linear: &mut Image) {
     let n = linear.data.len().max(1) as f64;
     let mean = linear.data.iter().map(|&v| v.max(0.0) as f64).sum::<f64>() / n;
@@ -96,15 +97,17 @@ mod tests {
     use super::*;
     use pano_data::io::write_rgb;
 
-    fn temp_dir(name: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("pano-pano-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn temp_dir(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("pano-pano-{name}-"))
+            .tempdir()
+            .expect("a temporary folder")
     }
 
     #[test]
     fn exr_is_exposed_clipped_and_gamma_encoded() {
-        let dir = temp_dir("exr");
+        let dir_tmp = temp_dir("exr");
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("a.exr");
         // The mean of the non-negative values is 2.88 / 6 = 0.48 → exposure 0.24 / 0.48 = 0.5.
         let linear = Image::new(1, 2, 3, vec![0.0, 0.12, 0.24, 0.12, 2.4, -1.0]);
@@ -116,12 +119,12 @@ mod tests {
         for (got, want) in rgb.data.iter().zip(expect) {
             assert!((got - want).abs() < 1e-3, "{:?}", rgb.data);
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn sixteen_bit_png_reads_as_its_8_bit_picture() {
-        let dir = temp_dir("png16");
+        let dir_tmp = temp_dir("png16");
+        let dir = dir_tmp.path().to_path_buf();
         let (w, h) = (8u32, 4u32);
         let values: Vec<u16> = (0..w * h * 3).map(|i| (i * 677 % 65536) as u16).collect();
         let img16 = image::ImageBuffer::<image::Rgb<u16>, Vec<u16>>::from_raw(w, h, values.clone())
@@ -146,12 +149,12 @@ mod tests {
         for (a, b) in rgb.data.iter().zip(&rgb8.data) {
             assert!((a - b).abs() <= 0.5 / 255.0 + 1e-6);
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn nan_and_bad_shapes_and_hdr_are_refused_with_the_file_named() {
-        let dir = temp_dir("bad");
+        let dir_tmp = temp_dir("bad");
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("nan.exr");
         let mut data = vec![0.5; 2 * 4 * 3];
         data[3 * 5 + 1] = f32::NAN; // pixel 5: row 1, column 1
@@ -172,6 +175,5 @@ mod tests {
         );
         let err = read_panorama(&dir.join("sky.HDR")).unwrap_err().to_string();
         assert!(err.contains("sky.HDR") && err.contains("oiiotool"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -491,15 +491,17 @@ mod tests {
     use pano_data::synthetic::Scene;
     use pano_train::ply::read_ply;
 
-    fn temp_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("pano-predict-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn temp_dir(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("pano-predict-{name}-"))
+            .tempdir()
+            .expect("a temporary folder")
     }
 
     #[test]
     fn inputs_with_one_stem_are_refused() {
-        let dir = temp_dir("stems");
+        let dir_tmp = temp_dir("stems");
+        let dir = dir_tmp.path().to_path_buf();
         for name in ["a/room.png", "b/room.jpg", "b/hall.png"] {
             let path = dir.join(name);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
@@ -524,17 +526,16 @@ mod tests {
         }
         let again = expand_inputs(&[dir.join("b")]).unwrap();
         assert_eq!(again, files);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn npy_header_is_aligned_and_data_follows() {
-        let dir = temp_dir("npy");
+        let dir_tmp = temp_dir("npy");
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("a.npy");
         let depth = Image::new(2, 3, 1, vec![0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
         write_npy(&path, &depth).unwrap();
         let bytes = std::fs::read(&path).unwrap();
-        std::fs::remove_dir_all(&dir).ok();
         let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
         assert_eq!((10 + len) % 64, 0);
         let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
@@ -571,7 +572,8 @@ mod tests {
 
     #[test]
     fn a_room_predicted_as_its_true_depth_gives_points_on_its_walls() {
-        let dir = temp_dir("room");
+        let dir_tmp = temp_dir("room");
+        let dir = dir_tmp.path().to_path_buf();
         let (file, scene, depth) = empty_room(&dir, 32);
         let plan = plan(&dir, [32, 64], OutputSize::Network, None);
         std::fs::create_dir_all(&plan.output).unwrap();
@@ -598,12 +600,12 @@ mod tests {
         for name in ["room_depth.npy", "room_depth_mm.png", "room_depth_0-4m.png"] {
             assert!(plan.output.join(name).exists(), "{name}");
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn a_fixed_sphere_at_input_size_with_masked_poles() {
-        let dir = temp_dir("sphere");
+        let dir_tmp = temp_dir("sphere");
+        let dir = dir_tmp.path().to_path_buf();
         let (file, _, _) = empty_room(&dir, 64);
         // Network at 32×64, outputs at the input's 64×128, 45° left out at each pole.
         let plan = plan(&dir, [32, 64], OutputSize::Input, Some(45.0));
@@ -634,12 +636,12 @@ mod tests {
             let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
             assert!((r - 2.5).abs() < 1e-5);
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn a_bad_input_is_reported_and_the_others_are_written() {
-        let dir = temp_dir("bad");
+        let dir_tmp = temp_dir("bad");
+        let dir = dir_tmp.path().to_path_buf();
         let (good, _, _) = empty_room(&dir, 32);
         let bad = dir.join("broken.png");
         std::fs::write(&bad, b"not a png").unwrap();
@@ -653,6 +655,5 @@ mod tests {
         assert_eq!(t.failed.len(), 2, "{:?}", t.failed);
         assert!(t.failed[0].contains("broken.png"), "{:?}", t.failed);
         assert!(t.failed[1].contains("never.png"), "{:?}", t.failed);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -12,10 +12,11 @@ use pano_model::{Backbone, FusionKind, NetKind};
 use pano_train::checkpoint::write_atomic;
 use pano_train::config::ExperimentConfig;
 use pano_train::metrics::DepthMetrics;
-use pano_train::run::{checkpoint_path, evaluate, loader, run_of, train};
+use pano_train::run::{checkpoint_path, evaluate, loader, run_of, train_with};
 use pano_train::samples::save_sample;
 
 use crate::backend::Backend;
+use crate::choice;
 
 /// The embedded recipes: `configs/<name>.json`.
 const RECIPES: [(&str, &str); 9] = [
@@ -63,12 +64,13 @@ fn default_run_dir(dataset: DatasetKind) -> PathBuf {
 #[derive(Args, Debug)]
 pub struct DataArgs {
     /// Dataset (the reference's `--dataset`) [default: synthetic, or the config's].
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::dataset())]
     dataset: Option<DatasetKind>,
     /// The dataset's root folder (`--data_path`).
     #[arg(long)]
     data_path: Option<PathBuf>,
-    /// Folder of the reference's split lists `<dataset>_{train,val,test}.txt` [default: --data-path].
+    /// Folder of the reference's split lists `<dataset>_{train,val,test}.txt` [default:
+    /// --data-path].
     #[arg(long)]
     splits: Option<PathBuf>,
     /// Loader threads (`--num_workers`).
@@ -111,7 +113,8 @@ impl DataArgs {
 pub struct TrainArgs {
     #[command(flatten)]
     data: DataArgs,
-    /// Experiment config (JSON, see configs/) [default: the embedded recipe of --dataset and --net].
+    /// Experiment config (JSON, see configs/) [default: the embedded recipe of --dataset and
+    /// --net].
     #[arg(long)]
     config: Option<PathBuf>,
     /// Run directory [default: runs/<dataset>].
@@ -129,7 +132,8 @@ pub struct TrainArgs {
     /// Fusion (`--fusion`: cee, cat, biproj).
     #[arg(long)]
     fusion: Option<FusionKind>,
-    /// Turn SE off in CEE fusion (the reference's CLI default; the paper and its checkpoints use SE).
+    /// Turn SE off in CEE fusion (the reference's CLI default; the paper and its checkpoints use
+    /// SE).
     #[arg(long)]
     no_se: bool,
     /// Input height; the width is twice that (`--height`, `--width`).
@@ -250,7 +254,8 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
     let cfg = train_config(&args)?;
     let run = run_dir(&args, cfg.data.dataset);
     let start = std::time::Instant::now();
-    let summary = train(&cfg, &run, args.resume, &device)?;
+    let cube_strip = args.data.backend.cube_strip();
+    let summary = train_with(&cfg, &run, args.resume, &device, cube_strip)?;
     if let Some(initial) = summary.initial {
         eprintln!(
             "validation AbsRel {:.4} before training, {:.4} after ({:.0}% of it)",
@@ -279,7 +284,7 @@ pub struct EvalArgs {
     #[arg(long)]
     checkpoint: Option<PathBuf>,
     /// Which split.
-    #[arg(long, value_enum, default_value = "test")]
+    #[arg(long, value_parser = choice::split(), default_value = "test")]
     split: Split,
     /// Scale each prediction by median(gt)/median(pred) first (`--median_align`).
     #[arg(long)]
@@ -332,11 +337,11 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         base.join(format!("eval-{}", args.split.name()))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let loader = loader(&cfg, args.split, &device)?;
+    let loader = loader(&cfg, args.split, &device, args.data.backend.cube_strip())?;
     let mut index = 0;
     let mean = evaluate(&net, &loader, args.median_align, |_, batch, pred| {
         if args.save_samples {
-            for i in 0..pred.dims()[0] {
+            for i in 0..batch.host.len() {
                 save_sample(&out.join(format!("{index:04}")), batch, pred, i)?;
                 index += 1;
             }

@@ -1,7 +1,8 @@
-//! Training augmentation, in the reference's order (spec §5): yaw roll (RGB and depth together)
-//! → left-right flip with p = 0.5 (both) → colour jitter with p = 0.5 (network input only).
+//! Training augmentation, in the reference's order (UniFuse
+//! `datasets/matterport3d.py::Matterport3D.__getitem__`): yaw roll (RGB and depth together) →
+//! left-right flip with p = 0.5 (both) → colour jitter with p = 0.5 (network input only).
 //!
-//! **Difference from the reference (spec §7 #1):** the reference draws the jitter factors and
+//! **Difference from the reference:** the reference draws the jitter factors and
 //! their order once, in the dataset constructor, so every jittered sample of a run gets the same
 //! ones. Here they are drawn **per sample**, as torchvision's `ColorJitter` intends; the draw
 //! depends only on (seed, epoch, position in the epoch), so runs are reproducible.

@@ -11,8 +11,8 @@ use pano_geometry::depth::{is_measured, is_valid_depth};
 use rayon::prelude::*;
 
 use crate::DataError;
-use crate::dataset::{DatasetKind, apply_clamp, read_native, resolve};
-use crate::split::parse_split;
+use crate::dataset::{DatasetKind, DatasetSpec, apply_clamp, read_native, resolve};
+use crate::split::{ResolvedEntry, parse_split};
 
 /// Depth histogram resolution for the median: 1 mm bins up to this many metres.
 const HIST_MAX_M: f32 = 200.0;
@@ -120,6 +120,101 @@ impl CheckTally {
         self.pixels += o.pixels;
         self
     }
+
+    /// Count one sample line's outcome: its problem, or its size and depth statistics (and a
+    /// problem if no pixel is valid after the dataset's clamp).
+    fn add(&mut self, spec: &DatasetSpec, entry: &ResolvedEntry) {
+        let (rgb, mut depth) = match read_native(spec, entry) {
+            Ok(sample) => sample,
+            Err(error) => {
+                self.problems.push(Problem {
+                    line: entry.line,
+                    error,
+                });
+                return;
+            }
+        };
+        if self.hist.is_empty() {
+            self.hist = vec![0; HIST_BINS + 1];
+        }
+        for &d in &depth.data {
+            if is_measured(d) {
+                self.min = self.min.min(d);
+                self.max = self.max.max(d);
+                let bin = ((d / HIST_MAX_M) * HIST_BINS as f32) as usize;
+                self.hist[bin.min(HIST_BINS)] += 1;
+            }
+        }
+        apply_clamp(&mut depth, spec.clamp);
+        let valid = depth.data.iter().filter(|&&d| is_valid_depth(d)).count();
+        self.valid += valid as u64;
+        self.pixels += depth.data.len() as u64;
+        *self.sizes.entry((rgb.height, rgb.width)).or_default() += 1;
+        if valid == 0 {
+            self.problems.push(Problem {
+                line: entry.line,
+                error: DataError::NoValidDepth {
+                    path: entry.depth.clone(),
+                },
+            });
+        } else {
+            self.ok += 1;
+        }
+    }
+
+    /// The depth statistics of the samples read (the median from the histogram), `None` if no
+    /// sample was read.
+    fn depth_stats(&self) -> Option<DepthStats> {
+        let positives: u64 = self.hist.iter().sum();
+        if positives == 0 {
+            return (self.pixels > 0).then_some(DepthStats {
+                min: 0.0,
+                median: 0.0,
+                max: 0.0,
+                valid_fraction: 0.0,
+            });
+        }
+        let half = positives.div_ceil(2);
+        let mut seen = 0;
+        let mut median_bin = 0;
+        for (i, &c) in self.hist.iter().enumerate() {
+            seen += c;
+            if seen >= half {
+                median_bin = i;
+                break;
+            }
+        }
+        Some(DepthStats {
+            min: self.min,
+            median: (median_bin as f32 + 0.5) * HIST_MAX_M / HIST_BINS as f32,
+            max: self.max,
+            valid_fraction: self.valid as f64 / self.pixels.max(1) as f64,
+        })
+    }
+}
+
+/// The lines of a split list resolved to files, and the lines that are not `<rgb> <depth>`.
+fn resolve_lines(
+    spec: &DatasetSpec,
+    data_path: &Path,
+    list: &Path,
+    text: &str,
+) -> (Vec<ResolvedEntry>, Vec<Problem>) {
+    let mut malformed = Vec::new();
+    let mut entries = Vec::new();
+    for l in parse_split(text, list) {
+        match l.and_then(|e| resolve(spec, data_path, list, e)) {
+            Ok(e) => entries.push(e),
+            Err(error) => {
+                let line = match &error {
+                    DataError::SplitLine { line, .. } => *line,
+                    _ => 0,
+                };
+                malformed.push(Problem { line, error });
+            }
+        }
+    }
+    (entries, malformed)
 }
 
 /// Check every line of the split list `list` of dataset `kind` under `data_path`. `progress` is
@@ -141,65 +236,18 @@ pub fn check(
         path: list.to_path_buf(),
         cause,
     })?;
-    let lines = parse_split(&text, list);
-    let n = lines.len();
-    let mut malformed = Vec::new();
-    let mut entries = Vec::new();
-    for l in lines {
-        match l.and_then(|e| resolve(&spec, data_path, list, e)) {
-            Ok(e) => entries.push(e),
-            Err(error) => {
-                let line = match &error {
-                    DataError::SplitLine { line, .. } => *line,
-                    _ => 0,
-                };
-                malformed.push(Problem { line, error });
-            }
-        }
-    }
+    let (entries, malformed) = resolve_lines(&spec, data_path, list, &text);
+    let n = entries.len() + malformed.len();
     let acc = entries
         .par_iter()
         .fold(CheckTally::new, |mut acc, entry| {
-            let result = read_native(&spec, entry);
+            acc.add(&spec, entry);
             progress();
-            match result {
-                Err(error) => acc.problems.push(Problem {
-                    line: entry.line,
-                    error,
-                }),
-                Ok((rgb, mut depth)) => {
-                    if acc.hist.is_empty() {
-                        acc.hist = vec![0; HIST_BINS + 1];
-                    }
-                    for &d in &depth.data {
-                        if is_measured(d) {
-                            acc.min = acc.min.min(d);
-                            acc.max = acc.max.max(d);
-                            let bin = ((d / HIST_MAX_M) * HIST_BINS as f32) as usize;
-                            acc.hist[bin.min(HIST_BINS)] += 1;
-                        }
-                    }
-                    apply_clamp(&mut depth, spec.clamp);
-                    let valid = depth.data.iter().filter(|&&d| is_valid_depth(d)).count();
-                    acc.valid += valid as u64;
-                    acc.pixels += depth.data.len() as u64;
-                    *acc.sizes.entry((rgb.height, rgb.width)).or_default() += 1;
-                    if valid == 0 {
-                        acc.problems.push(Problem {
-                            line: entry.line,
-                            error: DataError::NoValidDepth {
-                                path: entry.depth.clone(),
-                            },
-                        });
-                    } else {
-                        acc.ok += 1;
-                    }
-                }
-            }
             acc
         })
         .reduce(CheckTally::new, CheckTally::merge);
 
+    let depth = acc.depth_stats();
     let mut report = CheckReport {
         kind,
         list: list.to_path_buf(),
@@ -212,7 +260,7 @@ pub fn check(
         wrong_size: Vec::new(),
         no_valid_depth: Vec::new(),
         sizes: acc.sizes,
-        depth: None,
+        depth,
     };
     let mut problems = acc.problems;
     problems.sort_by_key(|p| p.line);
@@ -224,32 +272,6 @@ pub fn check(
             _ => &mut report.undecodable,
         };
         bucket.push(p);
-    }
-    let positives: u64 = acc.hist.iter().sum();
-    if positives > 0 {
-        let half = positives.div_ceil(2);
-        let mut seen = 0;
-        let mut median_bin = 0;
-        for (i, &c) in acc.hist.iter().enumerate() {
-            seen += c;
-            if seen >= half {
-                median_bin = i;
-                break;
-            }
-        }
-        report.depth = Some(DepthStats {
-            min: acc.min,
-            median: (median_bin as f32 + 0.5) * HIST_MAX_M / HIST_BINS as f32,
-            max: acc.max,
-            valid_fraction: acc.valid as f64 / acc.pixels.max(1) as f64,
-        });
-    } else if acc.pixels > 0 {
-        report.depth = Some(DepthStats {
-            min: 0.0,
-            median: 0.0,
-            max: 0.0,
-            valid_fraction: 0.0,
-        });
     }
     Ok(report)
 }

@@ -1,5 +1,6 @@
-//! Colour maps for depth pictures: [`colorize`] maps metres to Google's Turbo colours
-//! (Mikhailov 2019, with its published polynomial approximation), invalid pixels to black.
+//! Colour maps for depth pictures: [`colorize`] maps metres to Google's Turbo colours (colour
+//! map by Anton Mikhailov, Google 2019, through Ruofei Du's polynomial approximation), invalid
+//! pixels to black.
 //!
 //! Used by `pano data preview`, by prediction pictures and by training logs, so that every depth
 //! picture of the project reads the same way: near is blue, far is red.
@@ -8,7 +9,11 @@ use pano_geometry::Image;
 use pano_geometry::depth::is_measured;
 
 /// Turbo colour of `x` in `[0, 1]` (clamped): dark blue at 0, green-yellow at 0.5, dark red at 1.
-/// Anton Mikhailov's degree-5 polynomial fit of the Turbo table (max error about 0.02).
+/// The degree-5 polynomial fit of the Turbo table by Ruofei Du (Google 2019, "Turbo Colormap
+/// Polynomial Approximation in GLSL", gist `mikhailov-work/0d177465a8151eb6ede1768d51d476c7`;
+/// the colour map itself is Anton Mikhailov's). Against the published 256-entry table it is off
+/// by up to 0.125 at the blue end (x = 0), 0.086 at the red end and 0.08 in between: close
+/// enough for pictures, not a substitute for the table.
 pub fn turbo(x: f32) -> [f32; 3] {
     const R: [f32; 6] = [
         0.135_721_38,
@@ -84,22 +89,34 @@ pub fn measured_range(depth: &Image) -> Option<(f32, f32)> {
 mod tests {
     use super::*;
 
-    /// The ends are the polynomial's constant term and the sum of its coefficients (by hand:
-    /// red at 1 is 0.1357 + 4.6154 − 42.6603 + 132.1311 − 152.9424 + 59.2864 = 0.5659).
+    /// Entries `i` of Google's published Turbo table (`turbo_srgb_floats[i]`, Mikhailov 2019),
+    /// at `x = i / 255`: the polynomial stays within its documented error of them.
     #[test]
-    fn turbo_ends_and_middle() {
-        let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 2e-3);
-        assert!(
-            close(turbo(0.0), [0.1357, 0.0914, 0.1067]),
-            "{:?}",
-            turbo(0.0)
-        );
-        assert!(close(turbo(1.0), [0.5659, 0.0504, 0.0]), "{:?}", turbo(1.0));
-        assert!(
-            close(turbo(0.5), [0.5885, 0.9819, 0.3132]),
-            "{:?}",
-            turbo(0.5)
-        );
+    fn turbo_follows_the_published_table() {
+        let table: [(usize, [f32; 3]); 9] = [
+            (0, [0.18995, 0.07176, 0.23217]),
+            (32, [0.27628, 0.42118, 0.89123]),
+            (64, [0.15844, 0.73551, 0.92305]),
+            (96, [0.19659, 0.94901, 0.59466]),
+            (128, [0.64362, 0.98999, 0.23356]),
+            (160, [0.93301, 0.81236, 0.22667]),
+            (192, [0.98360, 0.49291, 0.12849]),
+            (224, [0.81608, 0.18462, 0.01809]),
+            (255, [0.47960, 0.01583, 0.01055]),
+        ];
+        for (i, want) in table {
+            let got = turbo(i as f32 / 255.0);
+            let err = got
+                .iter()
+                .zip(want)
+                .map(|(g, w)| (g - w).abs())
+                .fold(0.0, f32::max);
+            let bound = if i == 0 { 0.126 } else { 0.087 };
+            assert!(
+                err <= bound,
+                "entry {i}: {got:?} vs {want:?} (off by {err})"
+            );
+        }
         assert_eq!(turbo(-3.0), turbo(0.0));
         assert_eq!(turbo(7.0), turbo(1.0));
     }

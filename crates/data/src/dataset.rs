@@ -1,6 +1,7 @@
 //! The datasets: what each declares ([`DatasetSpec`]), and the one shared pipeline that reads a
 //! sample of any of them ([`Dataset::load`]): decode, check sizes, resize as the reference,
-//! clamp, check that some depth is valid, apply the listed rotation (spec §5).
+//! clamp, check that some depth is valid, apply the listed rotation (UniFuse `datasets/*.py`,
+//! `__getitem__`).
 
 use std::path::{Path, PathBuf};
 
@@ -16,27 +17,22 @@ use crate::split::{ResolvedEntry, SplitEntry, confined, read_split, recover_3d60
 use crate::synthetic::Scene;
 
 /// The datasets `pano` reads.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum DatasetKind {
     /// Matterport3D panoramas stitched by the reference's `stitch.m` (uint16 PNG depth / 4000).
     #[serde(rename = "matterport3d")]
-    #[value(name = "matterport3d")]
     Matterport3d,
     /// Stanford2D3D (uint16 PNG depth / 512, 65535 = missing).
     #[serde(rename = "stanford2d3d")]
-    #[value(name = "stanford2d3d")]
     Stanford2d3d,
     /// 3D60 renders (EXR depth in metres; only the `Left_Down` view).
     #[serde(rename = "3d60")]
-    #[value(name = "3d60")]
     ThreeD60,
     /// PanoSUNCG (8-bit 3-channel PNG depth, mean × 10/255).
     #[serde(rename = "panosuncg")]
-    #[value(name = "panosuncg")]
     PanoSuncg,
     /// Rooms rendered on the fly by the built-in ray caster: no files, no download.
     #[serde(rename = "synthetic")]
-    #[value(name = "synthetic")]
     Synthetic,
 }
 
@@ -61,7 +57,8 @@ impl DatasetKind {
         }
     }
 
-    /// What this dataset declares (spec §5 table).
+    /// What this dataset declares (UniFuse
+    /// `datasets/{matterport3d,stanford2d3d,threeD60,panosuncg}.py`).
     pub fn spec(self) -> DatasetSpec {
         let base = DatasetSpec {
             kind: self,
@@ -130,7 +127,8 @@ impl std::str::FromStr for DatasetKind {
     }
 }
 
-/// Depth above `above` metres is set to `to` (spec §5: kept in the depth, excluded by the mask).
+/// Depth above `above` metres is set to `to` (UniFuse `datasets/*.py`, `__getitem__`: kept in the
+/// depth, excluded by the mask).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Clamp {
     /// Threshold (exclusive).
@@ -180,9 +178,7 @@ pub struct DatasetSpec {
 }
 
 /// Which part of a dataset.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum, Default,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {
     /// Training (the only split with the train-list repeat).
@@ -195,6 +191,9 @@ pub enum Split {
 }
 
 impl Split {
+    /// Every split.
+    pub const ALL: [Split; 3] = [Split::Train, Split::Val, Split::Test];
+
     /// `train`, `val` or `test`.
     pub fn name(self) -> &'static str {
         match self {

@@ -1,5 +1,5 @@
 //! Reading and writing images as [`Image`]s: PNG, JPEG (8 or 16 bit) and EXR (float), and the
-//! three depth formats of the datasets ([`DepthFormat`], spec §5).
+//! three depth formats of the datasets ([`DepthFormat`], UniFuse `datasets/*.py`, `__getitem__`).
 
 use std::path::Path;
 
@@ -169,7 +169,8 @@ pub fn write_rgb(path: &Path, img: &Image) -> Result<(), DataError> {
     }
 }
 
-/// How a dataset stores depth on disk, and how the stored value becomes metres (spec §5).
+/// How a dataset stores depth on disk, and how the stored value becomes metres (UniFuse
+/// `datasets/*.py`, `__getitem__`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum DepthFormat {
     /// A 16-bit single-channel PNG: metres = value / `per_metre` (Matterport3D 4000,
@@ -251,8 +252,8 @@ pub fn read_depth(path: &Path, format: DepthFormat) -> Result<Image, DataError> 
 const EXR_MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
 
 /// Refuse an OpenEXR file whose header declares a layer larger than
-/// [`crate::MAX_IMAGE_HEIGHT`] × 2·[`crate::MAX_IMAGE_HEIGHT`], before any decoder allocates from it (the
-/// `exr` crate would allocate the declared size and abort the process).
+/// [`crate::MAX_IMAGE_HEIGHT`] × 2·[`crate::MAX_IMAGE_HEIGHT`], before any decoder allocates from
+/// it (the `exr` crate would allocate the declared size and abort the process).
 fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     let meta =
         exr::meta::MetaData::read_from_buffered(bytes, false).map_err(|cause| DataError::Exr {
@@ -380,8 +381,11 @@ mod tests {
 
     #[test]
     fn atomic_write_leaves_no_temporary_file() {
-        let dir = std::env::temp_dir().join(format!("pano-atomic-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pano-atomic-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("sub/out.bin");
         write_atomic(&path, b"abc").unwrap();
         write_atomic(&path, b"defg").unwrap();
@@ -391,13 +395,15 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("out.bin")]);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn png_round_trip_and_clear_errors() {
-        let dir = std::env::temp_dir().join(format!("pano-io-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pano-io-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().to_path_buf();
         let img = Image::new(2, 3, 3, (0..18).map(|k| k as f32 / 17.0).collect());
         let path = dir.join("a.png");
         write_rgb(&path, &img).unwrap();
@@ -412,7 +418,6 @@ mod tests {
         std::fs::write(dir.join("bad.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
         let bad = read_rgb(&dir.join("bad.png")).unwrap_err();
         assert!(matches!(bad, DataError::Decode { .. }), "{bad}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
 
@@ -420,16 +425,18 @@ mod tests {
 mod depth_tests {
     use super::*;
 
-    fn temp_dir(tag: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("pano-depth-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn temp_dir(tag: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("pano-depth-{tag}-"))
+            .tempdir()
+            .expect("a temporary folder")
     }
 
     /// Matterport3D: uint16 4000 → 1 m, 65535 → 16.38375 m; Stanford: 512 → 1 m.
     #[test]
     fn u16_png_values_become_metres() {
-        let dir = temp_dir("u16");
+        let dir_tmp = temp_dir("u16");
+        let dir = dir_tmp.path().to_path_buf();
         let raw: Vec<u16> = vec![0, 1, 4000, 10000, 40000, 65535];
         let buf: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(3, 2, raw).unwrap();
         let path = dir.join("d.png");
@@ -440,14 +447,14 @@ mod depth_tests {
         let s = read_depth(&path, DepthFormat::U16Png { per_metre: 512.0 }).unwrap();
         assert_eq!(s.data[2], 4000.0 / 512.0);
         assert_eq!(s.data[5], 65535.0 / 512.0); // Stanford's "missing": 127.998 m
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// An 8-bit PNG where 16 bit is declared is a format error naming the file, not a silent
     /// depth scale 257× off.
     #[test]
     fn eight_bit_png_for_u16_depth_is_a_format_error() {
-        let dir = temp_dir("u8");
+        let dir_tmp = temp_dir("u8");
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("d.png");
         RgbImage::from_raw(2, 1, vec![1, 2, 3, 4, 5, 6])
             .unwrap()
@@ -459,13 +466,13 @@ mod depth_tests {
             err.to_string().contains("d.png") && err.to_string().contains("16-bit"),
             "{err}"
         );
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// PanoSUNCG: mean over the three channels × 10/255.
     #[test]
     fn rgb8_png_is_channel_mean_times_ten_over_255() {
-        let dir = temp_dir("rgb8");
+        let dir_tmp = temp_dir("rgb8");
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("d.png");
         RgbImage::from_raw(2, 1, vec![255, 255, 255, 10, 20, 60])
             .unwrap()
@@ -478,13 +485,13 @@ mod depth_tests {
             "{}",
             d.data[1]
         );
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// EXR: a single float channel is metres as stored; an RGB EXR is OpenCV's grey.
     #[test]
     fn exr_depth_single_channel_and_rgb() {
-        let dir = temp_dir("exr");
+        let dir_tmp = temp_dir("exr");
+        let dir = dir_tmp.path().to_path_buf();
         let depth = Image::new(2, 2, 1, vec![0.0, 1.25, 9.5, f32::NAN]);
         let path = dir.join("d.exr");
         write_depth(&path, &depth, DepthFormat::Exr).unwrap();
@@ -496,13 +503,13 @@ mod depth_tests {
         write_rgb(&path, &rgb).unwrap();
         let back = read_depth(&path, DepthFormat::Exr).unwrap();
         assert!((back.data[0] - 2.0).abs() < 1e-6 && (back.data[1] - 0.299).abs() < 1e-6);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// Truncated or corrupt PNG / JPEG / EXR files: a decode error naming the file.
     #[test]
     fn corrupt_files_give_decode_errors_naming_the_file() {
-        let dir = temp_dir("corrupt");
+        let dir_tmp = temp_dir("corrupt");
+        let dir = dir_tmp.path().to_path_buf();
         let img = Image::new(8, 16, 3, (0..384).map(|k| (k % 7) as f32 / 7.0).collect());
         for ext in ["png", "jpg"] {
             let good = dir.join(format!("good.{ext}"));
@@ -532,6 +539,5 @@ mod depth_tests {
         ));
         let missing = read_depth(&dir.join("none.exr"), DepthFormat::Exr).unwrap_err();
         assert!(missing.is_missing_file(), "{missing}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,5 +1,6 @@
 //! Panorama data: image and depth IO, the four datasets of the reference plus an embedded
-//! synthetic one, augmentation, batching and a parallel loader (spec §5).
+//! synthetic one, augmentation, batching and a parallel loader (UniFuse `datasets/*.py`,
+//! `__getitem__`).
 //!
 //! This crate is one of the two places that do IO (the other is the `pano` binary): every
 //! failure is a [`DataError`] that names the file (and the split line, where there is one).
@@ -54,8 +55,8 @@ pub use dataset::{
 };
 pub use error::DataError;
 pub use loader::{
-    Batch, CubeStrip, Epoch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, PreparedSample,
-    apply_chw, denormalised, is_cpu, normalised_chw, prepare_sample,
+    Batch, CubeStrip, Epoch, HostBatch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig,
+    PreparedSample, apply_chw, chw_image, denormalised, normalised_chw, prepare_sample,
 };
 pub use rng::Rng;
 

@@ -5,13 +5,17 @@
 //! `(seed, epoch)` and never on the worker count or on timing. Each sample's randomness comes
 //! from `(seed, epoch, position in the epoch)`.
 //!
-//! The cube strip is the E2C (spec §2.1, in float) of the same augmented, normalised ERP image.
-//! E2C is a convex combination of pixels, so it commutes with the per-channel normalisation.
-//! [`CubeStrip::Device`] computes it on the batch's device with [`Resampler::e2c`], so a GPU run
-//! does no CPU resampling; [`CubeStrip::Workers`] computes it on the CPU worker threads instead.
-//! [`CubeStrip::Auto`] (the default) picks `Workers` on the CPU backends (flex, ndarray), where it
-//! measured about twice as fast as the tensor gather (which would also run on the training
-//! thread), and `Device` everywhere else.
+//! The cube strip is the E2C (UniFuse `datasets/util.py::Equirec2Cube`, in float) of the same
+//! augmented, normalised ERP image. E2C is a convex combination of pixels, so it commutes with
+//! the per-channel normalisation. [`CubeStrip::Workers`] (the default) computes it on the CPU
+//! worker threads; on the CPU backends this measured about twice as fast as the tensor gather
+//! (which would also run on the training thread). [`CubeStrip::Device`] computes it on the
+//! batch's device with [`Resampler::network_e2c`], so a GPU run does no CPU resampling. The
+//! caller (the binary, which knows its backend) chooses.
+//!
+//! Only what the network and the loss read goes to the device (`equi`, `cube`, `depth`,
+//! `mask`); the un-jittered RGB, and a host copy of depth and mask for the metrics and
+//! pictures, stay in [`HostBatch`].
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -32,57 +36,93 @@ use crate::rng::Rng;
 /// Keys the epoch's shuffle apart from the per-sample draws.
 const SHUFFLE_KEY: u64 = 0x5855_4646_4c45;
 
-/// ImageNet channel means (spec §5).
+/// ImageNet channel means (UniFuse `datasets/*.py`, `__getitem__`).
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
-/// ImageNet channel standard deviations (spec §5).
+/// ImageNet channel standard deviations (UniFuse `datasets/*.py`, `__getitem__`).
 pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 
-/// One batch, every tensor on the loader's device.
+/// One batch: the tensors the network and the loss read, on the loader's device, and the host
+/// values the metrics and pictures read.
 #[derive(Clone, Debug)]
 pub struct Batch {
-    /// `[b, 3, h, w]` un-jittered RGB in `[0, 1]` (after roll and flip), for pictures.
-    pub rgb: Tensor<4>,
     /// `[b, 3, h, w]` ImageNet-normalised network input (jittered when augmenting).
     pub equi: Tensor<4>,
     /// `[b, 3, h/2, 3h]` cube strip F R B L U D of `equi` (normalised, float).
     pub cube: Tensor<4>,
-    /// `[b, 1, h, w]` depth in metres (clamped values kept, spec §5).
+    /// `[b, 1, h, w]` depth in metres (clamped values kept, UniFuse `datasets/*.py`,
+    /// `__getitem__`).
     pub depth: Tensor<4>,
     /// `[b, 1, h, w]` 1.0 where the depth is valid ([`is_valid_depth`]), else 0.0; read it
     /// with [`pano_geometry::depth::mask_is_valid`].
     pub mask: Tensor<4>,
     /// The dataset index of each sample.
     pub indices: Vec<usize>,
+    /// The same samples on the host.
+    pub host: HostBatch,
 }
 
-/// Where the cube strip is computed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-pub enum CubeStrip {
-    /// `Workers` on a CPU device, `Device` on any other.
-    #[default]
-    Auto,
-    /// On the batch's device, from the `equi` tensor (no CPU work).
-    Device,
-    /// On the CPU worker threads, per sample.
-    Workers,
+/// A batch's host values, `b` samples one after the other, each channel-major like the tensors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HostBatch {
+    /// The `[height, width]` of every sample.
+    pub size: [usize; 2],
+    /// `b·3·h·w` un-jittered RGB in `[0, 1]` (after roll and flip), for pictures; never
+    /// uploaded.
+    pub rgb: Vec<f32>,
+    /// `b·h·w` depth in metres, as [`Batch::depth`].
+    pub depth: Vec<f32>,
+    /// `b·h·w` validity, as [`Batch::mask`].
+    pub mask: Vec<f32>,
 }
 
-impl CubeStrip {
-    /// Resolve `Auto` for `device`.
-    pub fn resolve(self, device: &Device) -> CubeStrip {
-        match self {
-            CubeStrip::Auto if is_cpu(device) => CubeStrip::Workers,
-            CubeStrip::Auto => CubeStrip::Device,
-            other => other,
-        }
+impl HostBatch {
+    /// Samples in the batch.
+    pub fn len(&self) -> usize {
+        self.depth.len() / (self.size[0] * self.size[1])
+    }
+
+    /// Whether the batch has no sample.
+    pub fn is_empty(&self) -> bool {
+        self.depth.is_empty()
+    }
+
+    /// Sample `i`'s RGB as an HWC image.
+    pub fn rgb_image(&self, i: usize) -> Image {
+        chw_image(&self.rgb, 3, self.size, i)
+    }
+
+    /// Sample `i`'s depth as a single-channel image.
+    pub fn depth_image(&self, i: usize) -> Image {
+        chw_image(&self.depth, 1, self.size, i)
+    }
+
+    /// Sample `i`'s mask as a single-channel image.
+    pub fn mask_image(&self, i: usize) -> Image {
+        chw_image(&self.mask, 1, self.size, i)
     }
 }
 
-/// Whether `device` (or the device an autodiff device wraps) is one of Burn's CPU backends.
-pub fn is_cpu(device: &Device) -> bool {
-    let inner = device.clone().without_autodiff();
-    let name = format!("{:?}", inner.as_dispatch());
-    name.starts_with("Flex") || name.starts_with("NdArray")
+/// Image `i` of `b` channel-major images of `channels × h × w` one after the other, as HWC.
+pub fn chw_image(data: &[f32], channels: usize, [h, w]: [usize; 2], i: usize) -> Image {
+    let n = h * w;
+    let chw = &data[i * channels * n..(i + 1) * channels * n];
+    let mut hwc = vec![0f32; channels * n];
+    for k in 0..channels {
+        for p in 0..n {
+            hwc[p * channels + k] = chw[k * n + p];
+        }
+    }
+    Image::new(h, w, channels, hwc)
+}
+
+/// Where the cube strip is computed (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum CubeStrip {
+    /// On the CPU worker threads, per sample: the faster choice on a CPU backend.
+    #[default]
+    Workers,
+    /// On the batch's device, from the `equi` tensor (no CPU work): for a GPU backend.
+    Device,
 }
 
 /// How the loader batches a dataset.
@@ -120,7 +160,7 @@ impl LoaderConfig {
             prefetch: 2,
             augment: Augment::ALL,
             skip_bad: false,
-            cube_strip: CubeStrip::Auto,
+            cube_strip: CubeStrip::Workers,
         }
     }
 
@@ -280,14 +320,8 @@ impl Loader {
     pub fn new(dataset: Dataset, config: LoaderConfig, device: &Device) -> Self {
         assert!(config.batch_size > 0, "batch size must be at least 1");
         let (h, w) = (dataset.height(), dataset.width());
-        let config = LoaderConfig {
-            cube_strip: config.cube_strip.resolve(device),
-            ..config
-        };
         let (e2c, cube_map) = match config.cube_strip {
-            CubeStrip::Auto | CubeStrip::Device => {
-                (Some(Resampler::network_e2c(h, w, device)), None)
-            }
+            CubeStrip::Device => (Some(Resampler::network_e2c(h, w, device)), None),
             CubeStrip::Workers => (None, Some(Arc::new(SampleMap::network_e2c(h, w)))),
         };
         Self {
@@ -319,7 +353,7 @@ impl Loader {
         &self.dataset
     }
 
-    /// The configuration (with [`CubeStrip::Auto`] resolved).
+    /// The configuration.
     pub fn config(&self) -> &LoaderConfig {
         &self.config
     }
@@ -499,13 +533,19 @@ impl Epoch {
                 [b, 3, h / 2, 3 * h],
             ),
         };
+        let host = HostBatch {
+            size: [h, w],
+            rgb: cat(&|p| &p.rgb),
+            depth: cat(&|p| &p.depth),
+            mask: cat(&|p| &p.mask),
+        };
         Batch {
-            rgb: tensor(cat(&|p| &p.rgb), [b, 3, h, w]),
             equi,
             cube,
-            depth: tensor(cat(&|p| &p.depth), [b, 1, h, w]),
-            mask: tensor(cat(&|p| &p.mask), [b, 1, h, w]),
+            depth: tensor(host.depth.clone(), [b, 1, h, w]),
+            mask: tensor(host.mask.clone(), [b, 1, h, w]),
             indices: items.iter().map(|p| p.index).collect(),
+            host,
         }
     }
 }

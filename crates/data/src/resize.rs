@@ -1,5 +1,6 @@
 //! Image resizing with the semantics of OpenCV's `cv2.resize`, which the reference uses on every
-//! sample (spec §5): RGB `INTER_CUBIC` or `INTER_LINEAR`, depth `INTER_NEAREST`.
+//! sample (UniFuse `datasets/*.py`, `__getitem__`): RGB `INTER_CUBIC` or `INTER_LINEAR`, depth
+//! `INTER_NEAREST`.
 //!
 //! * Nearest: source index `floor(dst · src/dst)` (every 2nd or 4th pixel, not block centres).
 //! * Linear and cubic: half-pixel centres, `x_src = (x_dst + 0.5) · src/dst − 0.5`, border

@@ -1,6 +1,7 @@
 //! Split lists: one sample per line, `<rgb_relpath> <depth_relpath>`, both relative to the data
-//! path (spec §5). Blank lines and `#` comments are skipped, as `numpy.loadtxt` (which the
-//! reference reads them with) does; any other line must have exactly two fields.
+//! path (UniFuse `datasets/*.py`, `__getitem__`). Blank lines and `#` comments are skipped, as
+//! `numpy.loadtxt` (which the reference reads them with) does; any other line must have exactly two
+//! fields.
 
 use std::path::{Path, PathBuf};
 
@@ -74,7 +75,8 @@ pub fn read_split(path: &Path) -> Result<Vec<SplitEntry>, DataError> {
     parse_split(&text, path).into_iter().collect()
 }
 
-/// 3D60's `recover_filename` (spec §5, §7 #12) on a relative path: the token after the last `_`
+/// 3D60's `recover_filename` (UniFuse `datasets/threeD60.py`, which splits on the first `.` of the
+/// path) on a relative path: the token after the last `_`
 /// before the first `.` is the rotation in degrees, and the file actually read is the
 /// un-rotated render, the same name with that token replaced by `0`:
 /// `…_Left_Down_90.0.png` → (`…_Left_Down_0.0.png`, 90).
@@ -135,15 +137,17 @@ mod tests {
 
     #[test]
     fn read_split_stops_at_the_first_bad_line() {
-        let dir = std::env::temp_dir().join(format!("pano-split-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pano-split-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("s.txt");
         std::fs::write(&path, "a b\nc\n").unwrap();
         let err = read_split(&path).unwrap_err();
         assert!(matches!(err, DataError::SplitLine { line: 2, .. }), "{err}");
         let missing = read_split(&dir.join("none.txt")).unwrap_err();
         assert!(missing.is_missing_file() && missing.to_string().contains("none.txt"));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// All four angles of the 3D60 lists, rebuilt to the un-rotated `0.0` render.

@@ -13,11 +13,11 @@ use crate::io::{DepthFormat, write_depth, write_rgb};
 use crate::*;
 
 /// A fresh folder per test.
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pano-data-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pano-data-{tag}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 /// A colourful RGB test image with 8-bit levels (PNG stores it exactly).
@@ -71,7 +71,8 @@ fn mask_of(depth: &Image) -> Vec<f32> {
 /// uint16 / 4000, d > 11 → 11, mask 0 < d ≤ 10; a 2× larger file is nearest-resized.
 #[test]
 fn matterport3d_decoding_clamp_and_mask() {
-    let root = temp_dir("mp3d");
+    let root_tmp = temp_dir("mp3d");
+    let root = root_tmp.path().to_path_buf();
     let id = "06addff1d8274747b7a1957b2f03b736";
     // 0 (missing), 1 m, 10 m, 10.5 m, 11 m, 12 m.
     let values = [0u16, 4000, 40000, 42000, 44000, 48000];
@@ -128,14 +129,14 @@ fn matterport3d_decoding_clamp_and_mask() {
             raw[(2 * i) * 32 + 2 * j] as f32 / 4000.0
         );
     }
-    std::fs::remove_dir_all(&root).unwrap();
 }
 
 /// Stanford2D3D: `area_N/rgb_/…_rgb.png` + `area_N/depth/…_depth.png`, uint16 / 512,
 /// 65535 (missing) → 128 m → clamped to 11 and masked; the train list repeats 10×.
 #[test]
 fn stanford2d3d_scale_missing_value_and_repeat() {
-    let root = temp_dir("s2d3d");
+    let root_tmp = temp_dir("s2d3d");
+    let root = root_tmp.path().to_path_buf();
     let name = "camera_029bb1440fca47e2886a88559bbf8d00_hallway_1_frame_equirectangular_domain";
     let mut lines = Vec::new();
     for area in ["area_5a", "area_6"] {
@@ -175,14 +176,14 @@ fn stanford2d3d_scale_missing_value_and_repeat() {
         &opts,
     );
     assert_eq!(three.unwrap().len(), 6);
-    std::fs::remove_dir_all(&root).unwrap();
 }
 
 /// 3D60: EXR metres, d > 10 → 11; the listed `…_Left_Down_<rot>.0` name is read as the
 /// `…_0.0` render rolled by `w·rot/360` columns, for all four angles; other views are refused.
 #[test]
 fn threed60_rotation_roll_exr_and_clamp() {
-    let root = temp_dir("3d60");
+    let root_tmp = temp_dir("3d60");
+    let root = root_tmp.path().to_path_buf();
     let (h, w) = (8, 16);
     let rgb = pattern(h, w, 3);
     let depth = Image::new(
@@ -245,14 +246,14 @@ fn threed60_rotation_roll_exr_and_clamp() {
         err.to_string().contains("right.txt line 1") && err.to_string().contains("Left_Down"),
         "{err}"
     );
-    std::fs::remove_dir_all(&root).unwrap();
 }
 
 /// PanoSUNCG: `rotated/<house>/<k>.txt/<n>_color.png` (`<k>.txt` is a folder) and an 8-bit
 /// 3-channel depth PNG: mean × 10/255, no clamp.
 #[test]
 fn panosuncg_three_channel_depth() {
-    let root = temp_dir("suncg");
+    let root_tmp = temp_dir("suncg");
+    let root = root_tmp.path().to_path_buf();
     let dir = root.join("rotated/1844210a82c56df9282040d12eb8908d/0.txt");
     write_image(&dir.join("0_color.png"), &pattern(8, 16, 4));
     let px = [[255u8, 255, 255], [51, 51, 51], [0, 0, 0], [10, 20, 60]];
@@ -275,13 +276,13 @@ fn panosuncg_three_channel_depth() {
         assert!((got - want).abs() < 1e-5, "{got} vs {want}");
     }
     assert_eq!(&mask_of(&s.depth)[..4], &[1.0, 1.0, 0.0, 1.0]);
-    std::fs::remove_dir_all(&root).unwrap();
 }
 
 /// Every bad input gives an error naming the split list, the line and the file.
 #[test]
 fn bad_inputs_give_errors_naming_file_and_line() {
-    let root = temp_dir("bad");
+    let root_tmp = temp_dir("bad");
+    let root = root_tmp.path().to_path_buf();
     let good = |n: &str| {
         write_image(
             &root.join(format!("s/pano_skybox_color/{n}.png")),
@@ -410,7 +411,6 @@ fn bad_inputs_give_errors_naming_file_and_line() {
     assert_eq!(batches[0].indices, vec![0]);
     assert_eq!(epoch.skipped(), 5);
     assert!(text(&epoch.skipped_errors()[0]).contains("line 2"));
-    std::fs::remove_dir_all(&root).unwrap();
 }
 
 #[test]
@@ -567,7 +567,7 @@ fn yaw_roll_moves_rgb_and_depth_together_and_flip_mirrors_both() {
     for b in loader.epoch(3) {
         let b = b.unwrap();
         let s = loader.dataset().load(b.indices[0]).unwrap();
-        let (rgb, depth) = (to_vec(b.rgb), to_vec(b.depth));
+        let (rgb, depth) = (b.host.rgb.clone(), to_vec(b.depth));
         let k = (0..16)
             .find(|&k| chw(&roll(&s.rgb, k)) == rgb)
             .expect("the RGB is a roll");
@@ -620,8 +620,9 @@ fn batches(loader: &Loader, epoch: usize) -> Vec<Values> {
         .epoch(epoch)
         .map(|b| {
             let b = b.unwrap();
-            let t = [b.rgb, b.equi, b.cube, b.depth, b.mask].map(to_vec);
-            (b.indices, t)
+            let [equi, cube, depth, mask] = [b.equi, b.cube, b.depth, b.mask].map(to_vec);
+            assert_eq!((&depth, &mask), (&b.host.depth, &b.host.mask));
+            (b.indices, [b.host.rgb, equi, cube, depth, mask])
         })
         .collect()
 }
@@ -677,20 +678,20 @@ fn cube_strip_matches_cpu_e2c_and_shapes() {
         Loader::new(synthetic(Split::Train, 16, 3), config, &device)
     };
     let b = make(CubeStrip::Device).epoch(0).next().unwrap().unwrap();
-    assert_eq!(b.rgb.dims(), [3, 3, 16, 32]);
+    assert_eq!(
+        (b.host.size, b.host.len(), b.host.rgb.len()),
+        ([16, 32], 3, 3 * 3 * 16 * 32)
+    );
     assert_eq!(b.equi.dims(), [3, 3, 16, 32]);
     assert_eq!(b.cube.dims(), [3, 3, 8, 48]);
     assert_eq!(b.depth.dims(), [3, 1, 16, 32]);
     assert_eq!(b.mask.dims(), [3, 1, 16, 32]);
     let w = make(CubeStrip::Workers).epoch(0).next().unwrap().unwrap();
     assert_eq!(to_vec(w.equi.clone()), to_vec(b.equi.clone()));
-    let (dc, wc) = (to_vec(b.cube), to_vec(w.cube));
-    let worst = dc
-        .iter()
-        .zip(&wc)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f32::max);
-    assert!(worst < 1e-5, "{worst}");
+    let wc = to_vec(w.cube.clone());
+    b.cube
+        .into_data()
+        .assert_approx_eq::<f32>(&w.cube.into_data(), burn::tensor::Tolerance::absolute(1e-5));
     // And it is the E2C of the (normalised) input image: check one sample against the map.
     let map = SampleMap::e2c(16, 32, 8, Interp::Bilinear);
     let equi = to_vec(w.equi);
@@ -708,6 +709,4 @@ fn cube_strip_matches_cpu_e2c_and_shapes() {
             .zip(&wc[..strip.len()])
             .all(|(a, b)| (a - b).abs() < 1e-5)
     );
-    assert_eq!(CubeStrip::Auto.resolve(&device), CubeStrip::Workers);
-    assert!(is_cpu(&device) && is_cpu(&device.clone().autodiff()));
 }

@@ -1,5 +1,5 @@
 //! Cube faces in the reference's order and orientation, the C2E face-id and uv maps, and cubemap
-//! layouts (spec §2, §2.1, §2.2).
+//! layouts (UniFuse `datasets/util.py::Equirec2Cube`, `networks/layers.py::Cube2Equirec`).
 
 use std::f64::consts::PI;
 
@@ -40,8 +40,8 @@ impl Face {
     }
 
     /// The direction through pixel (`row`, `col`) of a face of `size × size` pixels, as the
-    /// reference's `Equirec2Cube._xyzcube` builds it (spec §2.1): `rng[k] = −0.5 + k/(size−1)`,
-    /// so the face's edge pixels sit exactly on the cube's edges.
+    /// reference's `Equirec2Cube._xyzcube` builds it (UniFuse `datasets/util.py`): `rng[k] = −0.5 +
+    /// k/(size−1)`, so the face's edge pixels sit exactly on the cube's edges.
     pub fn direction(self, row: usize, col: usize, size: usize) -> Dir {
         assert!(
             row < size && col < size,
@@ -68,11 +68,12 @@ impl Face {
 }
 
 /// The reference's face id of every pixel of an `h × w` ERP grid (row-major), as
-/// py360convert's `equirect_facetype` computes it (spec §2.2, step 1): four column bands
-/// F R B L rolled right by `3w/8`, and a ceiling mask `j = h/2 − round(atan(cos t)·h/π)` per band
-/// column (`t = linspace(−π, π, w/4)/4`, NumPy's round-half-to-even) whose rows `< j` are U and
-/// whose vertical mirror is D. At small sizes the U/D boundary is a coarse stair-step; that is the
-/// reference's behaviour and the released checkpoints were trained with it.
+/// py360convert's `equirect_facetype` computes it (as UniFuse `networks/layers.py::Cube2Equirec`
+/// uses it, step 1): four column bands F R B L rolled right by `3w/8`, and a ceiling mask `j = h/2
+/// − round(atan(cos t)·h/π)` per band column (`t = linspace(−π, π, w/4)/4`, NumPy's
+/// round-half-to-even) whose rows `< j` are U and whose vertical mirror is D. At small sizes the
+/// U/D boundary is a coarse stair-step; that is the reference's behaviour and the released
+/// checkpoints were trained with it.
 pub fn face_type(h: usize, w: usize) -> Vec<Face> {
     assert!(
         h > 0 && w >= 4 && w.is_multiple_of(4),
@@ -113,7 +114,8 @@ pub fn face_type(h: usize, w: usize) -> Vec<Face> {
 
 /// The reference's normalised face coordinates `(u, v)` in `[−1, 1]` of every pixel of an
 /// `h × w` ERP grid for the faces of `tp` (from [`face_type`]), as `Cube2Equirec._equirect_faceuv`
-/// computes them (spec §2.2, step 2). `u` runs along the face's columns, `v` along its rows.
+/// computes them (`networks/layers.py::Cube2Equirec`, step 2). `u` runs along the face's columns,
+/// `v` along its rows.
 pub fn face_uv(tp: &[Face], h: usize, w: usize) -> Vec<(f64, f64)> {
     assert_eq!(
         tp.len(),
@@ -203,7 +205,8 @@ pub fn dice_to_strip(dice: &Image) -> Image {
 mod tests {
     use super::*;
 
-    /// Spec §8: the face-id map of `Cube2Equirec(face_w=4, equ_h=8, equ_w=16)`.
+    /// A vector printed by the reference's code: the face-id map of `Cube2Equirec(face_w=4,
+    /// equ_h=8, equ_w=16)`.
     #[test]
     fn face_type_matches_spec_vector() {
         let expected: [[u8; 16]; 8] = [
@@ -226,7 +229,8 @@ mod tests {
         }
     }
 
-    /// Spec §8: u and v, rows 0 and 3, of the same grid (printed to 4 decimals).
+    /// A vector printed by the reference's code: u and v, rows 0 and 3, of the same grid (printed
+    /// to 4 decimals).
     #[test]
     fn face_uv_matches_spec_vector() {
         let uv = face_uv(&face_type(8, 16), 8, 16);

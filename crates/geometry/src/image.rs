@@ -77,8 +77,8 @@ impl Image {
     }
 
     /// Round every value in `[0, 1]` to the nearest of the 256 levels of an 8-bit image (and clip),
-    /// as the reference does when its E2C returns `uint8` (spec §7 #15). Resampling never does
-    /// this by itself.
+    /// as the reference does when its E2C returns `uint8` (UniFuse
+    /// `datasets/util.py::Equirec2Cube`). Resampling never does this by itself.
     pub fn quantize_u8(&mut self) {
         for v in &mut self.data {
             *v = (*v * 255.0).round().clamp(0.0, 255.0) / 255.0;

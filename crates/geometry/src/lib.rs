@@ -1,11 +1,12 @@
 //! Panorama geometry: equirectangular (ERP) images, cubemaps, and the resampling maps between them,
-//! with exactly the conventions of the UniFuse reference (spec `unifuse.md` §2).
+//! with exactly the conventions of the UniFuse reference (Jiang et al., RA-L 2021; code:
+//! `datasets/util.py::Equirec2Cube`, `networks/layers.py::Cube2Equirec`).
 //!
 //! The core is pure Rust: no Burn, no IO, no `Result`. Invalid sizes are programmer errors and
 //! panic with a message naming the invariant. The optional `tensor` feature adds
 //! [`tensor::Resampler`], which applies the same maps to Burn tensors on any device.
 //!
-//! # Conventions (spec §2)
+//! # Conventions
 //!
 //! ```text
 //!            up = +y
@@ -34,10 +35,12 @@
 //! ```
 //!
 //! * E2C (ERP → cube, [`SampleMap::e2c`]) samples face pixel `(r, c)` of a face of `n` pixels at
-//!   `rng[k] = −0.5 + k/(n−1)`: face edges are sample centres (spec §2.1).
+//!   `rng[k] = −0.5 + k/(n−1)`: face edges are sample centres (UniFuse
+//!   `datasets/util.py::Equirec2Cube`).
 //! * C2E (cube → ERP, [`SampleMap::c2e`]) uses the reference's face-id map ([`face_type`], with
 //!   its coarse ceiling mask) and per-face uv ([`face_uv`]), then samples bilinearly inside the
-//!   chosen face with `align_corners = true` and border clamping; faces never blend (spec §2.2).
+//!   chosen face with `align_corners = true` and border clamping; faces never blend (UniFuse
+//!   `networks/layers.py::Cube2Equirec`).
 //! * Depth in a cubemap face can be ray length or z-depth; [`ray_to_z_factor`] converts.
 
 mod cube;

@@ -106,7 +106,8 @@ impl SampleMap {
     }
 
     /// The reference's E2C sample coordinates `(coor_x, coor_y)` in an `erp_h × erp_w` image for
-    /// every pixel of the `face_size × 6·face_size` strip F R B L U D (row-major; spec §2.1).
+    /// every pixel of the `face_size × 6·face_size` strip F R B L U D (row-major; UniFuse
+    /// `datasets/util.py::Equirec2Cube`).
     pub fn e2c_coords(erp_h: usize, erp_w: usize, face_size: usize) -> Vec<(f64, f64)> {
         assert!(face_size > 0, "the face size must be at least 1");
         let erp = Erp::new(erp_h, erp_w);
@@ -120,7 +121,8 @@ impl SampleMap {
             .collect()
     }
 
-    /// ERP (`erp_h × erp_w`) → strip F R B L U D (`face_size × 6·face_size`), spec §2.1.
+    /// ERP (`erp_h × erp_w`) → strip F R B L U D (`face_size × 6·face_size`), UniFuse
+    /// `datasets/util.py::Equirec2Cube`.
     ///
     /// Longitude wraps around the seam and latitude clamps at the poles. For the reference's sizes
     /// (`erp_w = 2·erp_h`, `face_size = erp_h/2`) every sample lies inside the image, so this is
@@ -144,9 +146,10 @@ impl SampleMap {
         Self::e2c(erp_h, erp_w, erp_h / 2, Interp::Bilinear)
     }
 
-    /// Strip F R B L U D (`face_size × 6·face_size`) → ERP (`erp_h × erp_w`), spec §2.2: each ERP
-    /// pixel samples the face [`face_type`] assigns it at [`face_uv`], with `align_corners = true`
-    /// (u = −1 is the centre of the face's first column) and border clamping; faces never blend.
+    /// Strip F R B L U D (`face_size × 6·face_size`) → ERP (`erp_h × erp_w`), UniFuse
+    /// `networks/layers.py::Cube2Equirec`: each ERP pixel samples the face [`face_type`] assigns it
+    /// at [`face_uv`], with `align_corners = true` (u = −1 is the centre of the face's first
+    /// column) and border clamping; faces never blend.
     pub fn c2e(face_size: usize, erp_h: usize, erp_w: usize, interp: Interp) -> Self {
         assert!(face_size > 0, "the face size must be at least 1");
         let mut map = Self::with_capacity((face_size, 6 * face_size), (erp_h, erp_w), interp);
@@ -201,7 +204,8 @@ mod tests {
         (a - b).abs() <= tol
     }
 
-    /// Spec §8: `Equirec2Cube(8, 16, 4)` sample coordinates of the F and U faces.
+    /// A vector printed by the reference's code: `Equirec2Cube(8, 16, 4)` sample coordinates of the
+    /// F and U faces.
     #[test]
     fn e2c_coords_match_spec_vector() {
         let coords = SampleMap::e2c_coords(8, 16, 4);
@@ -241,7 +245,8 @@ mod tests {
         }
     }
 
-    /// The spec §8 test image `img[i, j, c] = (16i + 3j + 50c) mod 256`, scaled to `[0, 1]`.
+    /// The test image of the reference's vectors, `img[i, j, c] = (16i + 3j + 50c) mod 256`, scaled
+    /// to `[0, 1]`.
     fn integer_image() -> Image {
         let mut img = Image::zeros(8, 16, 3);
         for i in 0..8 {
@@ -274,7 +279,8 @@ mod tests {
         ],
     ];
 
-    /// Spec §8: E2C of the integer image, rounded to `uint8` as the reference does, channel 0.
+    /// A vector printed by the reference's code: E2C of the integer image, rounded to `uint8` as
+    /// the reference does, channel 0.
     #[test]
     fn e2c_of_integer_image_matches_spec_vector() {
         let mut strip = SampleMap::e2c(8, 16, 4, Interp::Bilinear).apply(&integer_image());
@@ -287,7 +293,8 @@ mod tests {
         }
     }
 
-    /// Spec §8: C2E of that (rounded) strip back to 8 × 16, channel 0, rows 0 and 3, to 1e-4.
+    /// A vector printed by the reference's code: C2E of that (rounded) strip back to 8 × 16,
+    /// channel 0, rows 0 and 3, to 1e-4.
     #[test]
     fn c2e_of_strip_matches_spec_vector() {
         let mut strip = Image::zeros(4, 24, 1);

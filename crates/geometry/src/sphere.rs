@@ -1,4 +1,5 @@
-//! Unit directions, longitude/latitude, and equirectangular pixel coordinates (spec §2).
+//! Unit directions, longitude/latitude, and equirectangular pixel coordinates (UniFuse
+//! `datasets/util.py::Equirec2Cube`).
 
 use std::f64::consts::PI;
 

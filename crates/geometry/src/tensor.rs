@@ -42,7 +42,8 @@ impl Resampler {
     }
 
     /// Cube strip `[b, c, n, 6n]` (faces F R B L U D) → ERP `[b, c, erp_h, erp_w]`, the
-    /// reference's `Cube2Equirec` (spec §2.2): bilinear inside the face chosen per pixel.
+    /// reference's `Cube2Equirec` (UniFuse `networks/layers.py`): bilinear inside the face chosen
+    /// per pixel.
     pub fn c2e(face_size: usize, erp_h: usize, erp_w: usize, device: &Device) -> Self {
         Self::new(
             &SampleMap::c2e(face_size, erp_h, erp_w, Interp::Bilinear),
@@ -51,7 +52,7 @@ impl Resampler {
     }
 
     /// ERP `[b, c, erp_h, erp_w]` → cube strip `[b, c, n, 6n]`, the reference's `Equirec2Cube`
-    /// (spec §2.1) in float.
+    /// (UniFuse `datasets/util.py::Equirec2Cube`) in float.
     pub fn e2c(
         erp_h: usize,
         erp_w: usize,
@@ -121,14 +122,10 @@ mod tests {
         let cpu = SampleMap::c2e(n, h, w, Interp::Bilinear).apply(&strip);
         let gpu = Resampler::c2e(n, h, w, &device).forward(to_tensor(&strip, &device));
         assert_eq!(gpu.dims(), [1, 2, h, w]);
-        let got = gpu
-            .permute([0, 2, 3, 1])
+        let want = TensorData::new(cpu.data, [1, h, w, 2]);
+        gpu.permute([0, 2, 3, 1])
             .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        for (a, b) in got.iter().zip(&cpu.data) {
-            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
-        }
+            .assert_approx_eq::<f32>(&want, burn::tensor::Tolerance::absolute(1e-5));
     }
 
     #[test]

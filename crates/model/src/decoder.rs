@@ -1,4 +1,5 @@
-//! The U-Net decoder shared by `Equi` and `UniFuse` (spec §1.3, §1.4) and the depth head.
+//! The U-Net decoder shared by `Equi` and `UniFuse` (UniFuse `networks/equi.py::Equi`,
+//! `networks/unifuse.py::UniFuse`) and the depth head.
 
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
@@ -7,7 +8,8 @@ use pano_geometry::depth::MAX_DEPTH;
 
 use crate::layers::{Conv3x3, Conv3x3Config, ConvBlock, ConvBlockConfig, upsample};
 
-/// Decoder channels `num_ch_dec` (spec §1.2), index `k` for level `k + 1`.
+/// Decoder channels `num_ch_dec` (UniFuse `networks/unifuse.py::UniFuse.__init__`), index `k` for
+/// level `k + 1`.
 pub const DECODER_CHANNELS: [usize; 5] = [16, 32, 64, 128, 256];
 
 /// The decoder. Index `k` of `upconv`/`deconv` is the reference's `upconv_{k+1}` /

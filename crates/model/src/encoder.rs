@@ -1,5 +1,5 @@
 //! The encoders: a [`Backbone`] choice and the [`Encoder`] module that returns the five skip
-//! features of spec §1.2.
+//! features of UniFuse `networks/resnet.py`, `networks/mobilenet.py`.
 
 use std::fmt;
 use std::str::FromStr;
@@ -55,7 +55,8 @@ impl Backbone {
         Backbone::ALL.into_iter().find(|b| b.layers() == layers)
     }
 
-    /// Channels of the five skip features (`num_ch_enc`, spec §1.2).
+    /// Channels of the five skip features (`num_ch_enc`, UniFuse `networks/resnet.py`,
+    /// `networks/mobilenet.py`).
     pub fn channels(self) -> [usize; 5] {
         match self {
             Backbone::ResNet18 | Backbone::ResNet34 => [64, 64, 128, 256, 512],

@@ -1,6 +1,7 @@
 //! The fusion modules that merge a cube feature (after C2E) into the equirectangular feature of
 //! the same level. Port of UniFuse `networks/layers.py::{CEELayer, SELayer, Concat, BiProj}`
-//! (spec §1.5). Each keeps the channel count `C` of its level.
+//! (UniFuse `networks/layers.py::{CEELayer, SELayer, Concat, BiProj}`). Each keeps the channel
+//! count `C` of its level.
 
 use std::fmt;
 use std::str::FromStr;
@@ -260,7 +261,8 @@ mod tests {
 
     #[test]
     fn se_hidden_size_rounds_down() {
-        // MobileNetV2's level-1 CEE works on 2·16 = 32 channels: hidden 2 (spec §1.5).
+        // MobileNetV2's level-1 CEE works on 2·16 = 32 channels: hidden 2 (UniFuse
+        // `networks/layers.py::SELayer`).
         let se = SeLayerConfig::new(32).init(&Device::flex());
         assert_eq!(se.fc1.weight.dims(), [32, 2]);
         let se = SeLayerConfig::new(48).init(&Device::flex());

@@ -1,5 +1,5 @@
 //! The decoder's building blocks. Port of UniFuse `networks/layers.py::{Conv3x3, ConvBlock,
-//! upsample}` (spec §1.1): no BatchNorm anywhere in the decoder.
+//! upsample}` (UniFuse `networks/layers.py`): no BatchNorm anywhere in the decoder.
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
@@ -8,8 +8,8 @@ use burn::tensor::module::interpolate;
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 use pano_kernels::{Conv2dExt, elu};
 
-/// `Conv3x3`: `ZeroPad2d(1)` then a 3×3 convolution with stride 1 (spec §1.1), i.e. a 3×3
-/// convolution with zero padding 1. PyTorch keys: `conv.weight`, `conv.bias`.
+/// `Conv3x3`: `ZeroPad2d(1)` then a 3×3 convolution with stride 1 (UniFuse `networks/layers.py`),
+/// i.e. a 3×3 convolution with zero padding 1. PyTorch keys: `conv.weight`, `conv.bias`.
 #[derive(Module, Debug)]
 pub struct Conv3x3 {
     conv: Conv2d,
@@ -105,7 +105,8 @@ pub fn upsample(x: Tensor<4>) -> Tensor<4> {
 }
 
 /// torchvision's initialisation of encoder convolutions: Kaiming normal, fan-out, ReLU gain
-/// (spec §1.2).
+/// (torchvision `models/resnet.py::ResNet.__init__`, as the reference's
+/// encoders use it).
 pub(crate) const KAIMING_FAN_OUT: Initializer = Initializer::KaimingNormal {
     gain: std::f64::consts::SQRT_2,
     fan_out_only: true,
@@ -141,7 +142,8 @@ pub(crate) fn conv_flops(conv: &Conv2d, hw: [usize; 2]) -> (f64, [usize; 2]) {
     (2.0 * macs_per_pixel as f64 * (out[0] * out[1]) as f64, out)
 }
 
-/// BatchNorm with PyTorch's settings (eps 1e-5, momentum 0.1, weight 1, bias 0; spec §1.2).
+/// BatchNorm with PyTorch's settings (eps 1e-5, momentum 0.1, weight 1, bias 0; torchvision
+/// `models/resnet.py`).
 pub(crate) fn batch_norm(channels: usize, device: &Device) -> BatchNorm {
     BatchNormConfig::new(channels)
         .with_epsilon(1e-5)

@@ -1,6 +1,6 @@
 //! UniFuse ("UniFuse: Unidirectional Fusion for 360° Panorama Depth Estimation", Jiang et al.,
-//! RA-L 2021) and its Equi baseline in Burn: a port of the reference's `networks/` (spec
-//! `unifuse.md` §1), with weight import from its PyTorch checkpoints.
+//! RA-L 2021) and its Equi baseline in Burn: a port of the reference's `networks/`, with
+//! weight import from its PyTorch checkpoints.
 //!
 //! ```text
 //!  equi [b,3,h,w] ──► equi encoder ──► feat0..4 ─────────────┐

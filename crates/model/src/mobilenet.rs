@@ -1,6 +1,6 @@
 //! torchvision MobileNetV2 (width 1.0) `features[0..18]`, without the final 1×1 convolution to
 //! 1280 channels and the classifier, cut into five feature stages as in UniFuse
-//! `networks/mobilenet.py` (spec §1.2).
+//! `networks/mobilenet.py`.
 //!
 //! The modules mirror torchvision's `nn.Sequential`s so that state-dict keys are the Burn paths
 //! up to the `.0`/`.1` of a conv-BN-ReLU6 triple (see `weights.rs`).
@@ -164,8 +164,8 @@ const INVERTED_RESIDUAL_SETTING: [[usize; 4]; 7] = [
 /// Channels of `features.0`.
 const STEM_CHANNELS: usize = 32;
 
-/// The last `features` index of each of the five stages (spec §1.2: 0–1, 2–3, 4–6, 7–13,
-/// 14–17).
+/// The last `features` index of each of the five stages (UniFuse `networks/resnet.py`,
+/// `networks/mobilenet.py`: 0–1, 2–3, 4–6, 7–13, 14–17).
 const STAGE_ENDS: [usize; 5] = [1, 3, 6, 13, 17];
 
 /// Configuration of [`MobileNetV2`] (the standard width-1.0 network; nothing to choose).
@@ -220,7 +220,7 @@ impl MobileNetV2 {
         }
     }
 
-    /// The five skip features (spec §1.2).
+    /// The five skip features (UniFuse `networks/resnet.py`, `networks/mobilenet.py`).
     ///
     /// # Shapes
     /// - input: `[batch, 3, h, w]`

@@ -1,5 +1,6 @@
-//! The whole networks: [`UniFuse`] (spec §1.4), the [`Equi`] baseline (spec §1.3), the
-//! [`DepthNet`] enum over both, and their one configuration [`NetConfig`].
+//! The whole networks: [`UniFuse`] (UniFuse `networks/unifuse.py::UniFuse`), the [`Equi`] baseline
+//! (`networks/equi.py::Equi`), the [`DepthNet`] enum over both, and their one configuration
+//! [`NetConfig`].
 
 use std::fmt;
 use std::str::FromStr;
@@ -49,7 +50,8 @@ impl FromStr for NetKind {
     }
 }
 
-/// The height must be a multiple of this (five stride-2 stages; spec §2).
+/// The height must be a multiple of this (five stride-2 stages; the reference's `trainer.py`
+/// asserts it).
 pub const SIZE_MULTIPLE: usize = 32;
 
 /// The largest input height a network is built for (4096×8192 needs tens of GiB to train); a
@@ -91,7 +93,9 @@ pub struct NetConfig {
     #[config(default = "FusionKind::Cee")]
     pub fusion: FusionKind,
     /// Squeeze-and-excitation inside CEE fusion (ignored otherwise). The paper's models use it;
-    /// the reference's command line defaults to off (spec §7 #2).
+    /// the reference's command line defaults to off (a quirk of the reference: `train.py`'s
+    /// `--se_in_fusion` is off by default while `networks/unifuse.py::UniFuse` defaults to
+    /// `se_in_fusion=True`).
     #[config(default = true)]
     pub se: bool,
     /// Input height `h`, a multiple of 32.
@@ -164,7 +168,7 @@ impl NetConfig {
                     .collect(),
                 decoder,
                 // Level k: faces of h / 2^(k+2) pixels onto an h / 2^(k+1) × w / 2^(k+1)
-                // grid (spec §1.4, `projectors`).
+                // grid (UniFuse `networks/unifuse.py::UniFuse`, `projectors`).
                 c2e: (0..5)
                     .map(|k| Resampler::c2e(h >> (k + 2), h >> (k + 1), w >> (k + 1), device))
                     .collect(),
@@ -176,7 +180,7 @@ impl NetConfig {
     }
 }
 
-/// The Equi baseline (spec §1.3): `Decoder(Encoder(equi))`.
+/// The Equi baseline (UniFuse `networks/equi.py::Equi`): `Decoder(Encoder(equi))`.
 #[derive(Module, Debug)]
 pub struct Equi {
     pub(crate) equi_encoder: Encoder,
@@ -185,8 +189,8 @@ pub struct Equi {
     width: usize,
 }
 
-/// UniFuse (spec §1.4): equirectangular and cube encoders, the cube features projected to
-/// the equirectangular grid (C2E) and fused into the skip features at all five levels.
+/// UniFuse (`networks/unifuse.py::UniFuse`): equirectangular and cube encoders, the cube features
+/// projected to the equirectangular grid (C2E) and fused into the skip features at all five levels.
 #[derive(Module, Debug)]
 pub struct UniFuse {
     pub(crate) equi_encoder: Encoder,
@@ -203,8 +207,8 @@ pub struct UniFuse {
 }
 
 /// Cube strip `[b, c, n, 6n]` (faces F R B L U D) → faces stacked face-major on the batch axis,
-/// `[6b, c, n, n]` with row `face·b + i` (spec §1.4, §7 #8): the reference's
-/// `torch.cat(torch.split(x, n, dim=-1), dim=0)`.
+/// `[6b, c, n, n]` with row `face·b + i` (UniFuse `networks/unifuse.py::UniFuse.forward`,
+/// face-major): the reference's `torch.cat(torch.split(x, n, dim=-1), dim=0)`.
 pub fn strip_to_faces(strip: Tensor<4>) -> Tensor<4> {
     Tensor::cat(strip.chunk(6, 3), 0)
 }
@@ -343,8 +347,8 @@ impl DepthNet {
         }
     }
 
-    /// Trainable parameters as the paper counts them (spec §1.6): convolution and linear
-    /// weights and biases and BatchNorm weights and biases, without BatchNorm running
+    /// Trainable parameters as the paper (Jiang et al., RA-L 2021) counts them: convolution and
+    /// linear weights and biases and BatchNorm weights and biases, without BatchNorm running
     /// statistics, `max_depth` and the C2E maps. Does not initialise lazy parameters.
     pub fn trainable_params(&self) -> usize {
         let mut counter = TrainableCounter::default();
@@ -482,9 +486,9 @@ mod tests {
         );
     }
 
-    /// Spec §1.6, every row (counts do not depend on the input size, so the networks are built
-    /// at 64×128), plus the reference fixture's UniFuse MobileNetV2 Concat
-    /// (`fixtures/unifuse_mv2_cat_256/info.json`).
+    /// The counts of the reference's modules, every model (counts do not depend on the input size,
+    /// so the networks are built at 64×128), plus the reference fixture's UniFuse MobileNetV2
+    /// Concat (`fixtures/unifuse_mv2_cat_256/info.json`).
     #[test]
     fn trainable_parameters_match_the_reference() {
         use Backbone::*;

@@ -1,5 +1,5 @@
 //! torchvision ResNet (v1.5: the stride of a bottleneck is on its 3×3) without `avgpool`/`fc`,
-//! cut into the five feature stages of UniFuse `networks/resnet.py` (spec §1.2).
+//! cut into the five feature stages of UniFuse `networks/resnet.py`.
 //!
 //! Field names are torchvision's attribute names, so the state-dict keys are the Burn paths
 //! (`conv1`, `bn1`, `layer1.0.conv2`, ...) except `downsample.{0,1}` (see `weights.rs`).
@@ -246,7 +246,7 @@ impl ResNet {
         total
     }
 
-    /// The five skip features (spec §1.2).
+    /// The five skip features (UniFuse `networks/resnet.py`, `networks/mobilenet.py`).
     ///
     /// # Shapes
     /// - input: `[batch, 3, h, w]`

@@ -2,11 +2,11 @@
 //! this project's own checkpoints.
 //!
 //! # Formats
-//! - **Reference checkpoints** (`model.pth`, spec §1.7): a state dict plus the plain values
-//!   `layers, height, width, dataset, net, fusion, se_in_fusion`. Both PyTorch serialisations
-//!   load (the zip one of PyTorch ≥ 1.6 and the legacy one the released models were saved
-//!   with by PyTorch 1.4). The architecture is read from the plain values
-//!   ([`read_reference_config`]); `projectors.*` (the C2E grids), `max_depth` and
+//! - **Reference checkpoints** (`model.pth`, as UniFuse `trainer.py::Trainer.save_model` writes
+//!   it): a state dict plus the plain values `layers, height, width, dataset, net, fusion,
+//!   se_in_fusion`. Both PyTorch serialisations load (the zip one of PyTorch ≥ 1.6 and the legacy
+//!   one the released models were saved with by PyTorch 1.4). The architecture is read from the
+//!   plain values ([`read_reference_config`]); `projectors.*` (the C2E grids), `max_depth` and
 //!   `*.num_batches_tracked` are skipped, since here they are constants.
 //! - **State dicts** in the reference layout as `.pth` or `.safetensors`, for a network whose
 //!   configuration is known ([`load_state_dict`]).
@@ -129,8 +129,9 @@ pub enum WeightsError {
     },
 }
 
-/// The reference's `equi_decoder` ModuleList (spec §1.7): Burn module path, index for Equi,
-/// index for UniFuse. Level `k + 1` of the reference is index `k` here.
+/// The reference's `equi_decoder` ModuleList (the layout `trainer.py::Trainer.save_model` writes):
+/// Burn module path, index for Equi, index for UniFuse. Level `k + 1` of the reference is index `k`
+/// here.
 const DECODER_TABLE: [(&str, Option<usize>, usize); 16] = [
     ("fusion.4", None, 0),                 // fusion_5
     ("decoder.upconv.4", Some(0), 1),      // upconv_5
@@ -191,7 +192,7 @@ pub fn key_table(net: Option<NetKind>) -> KeyRemapper {
 }
 
 /// Whether a reference state-dict key is a constant of the reference that this port rebuilds
-/// (spec §1.7).
+/// (the layout `trainer.py::Trainer.save_model` writes).
 fn reference_constant(key: &str) -> bool {
     key.starts_with("projectors.") || key == "max_depth" || key.ends_with("num_batches_tracked")
 }
@@ -307,8 +308,8 @@ pub fn load_torch_module<M: Module>(
     })
 }
 
-/// Load a full state dict in the reference layout (spec §1.7; `.pth` or `.safetensors`) into
-/// `net`, whose architecture must match the file's.
+/// Load a full state dict in the reference layout (UniFuse `trainer.py::Trainer.save_model`; `.pth`
+/// or `.safetensors`) into `net`, whose architecture must match the file's.
 pub fn load_state_dict(net: DepthNet, path: &Path) -> Result<DepthNet, WeightsError> {
     let kind = match net {
         DepthNet::UniFuse(_) => NetKind::UniFuse,
@@ -324,7 +325,8 @@ pub fn load_state_dict(net: DepthNet, path: &Path) -> Result<DepthNet, WeightsEr
     )
 }
 
-/// The plain values a reference `model.pth` carries next to its state dict (spec §1.7).
+/// The plain values a reference `model.pth` carries next to its state dict (the layout
+/// `trainer.py::Trainer.save_model` writes).
 #[derive(serde::Deserialize)]
 struct ReferenceSettings {
     layers: i64,
@@ -336,7 +338,8 @@ struct ReferenceSettings {
 }
 
 /// The architecture of a reference checkpoint, from its plain values `layers, height, width,
-/// net, fusion, se_in_fusion` (spec §1.7), read with Burn's PyTorch reader.
+/// net, fusion, se_in_fusion` (the layout `trainer.py::Trainer.save_model` writes), read with
+/// Burn's PyTorch reader.
 pub fn read_reference_config(path: &Path) -> Result<NetConfig, WeightsError> {
     let settings: ReferenceSettings =
         PytorchReader::load_config(path, None).map_err(|e| match e {

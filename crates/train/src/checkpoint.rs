@@ -81,7 +81,7 @@ impl RunLock {
 
 /// Serialise a module's parameters (and BatchNorm statistics) to bytes. Takes the `valid()` copy:
 /// right after a training step the live module's running statistics are one step stale
-/// (burn-notes §2).
+/// (as measured with Burn 0.22.1).
 pub fn module_bytes<M: Module>(model: &M) -> Result<Vec<u8>> {
     let bytes = model
         .valid()
@@ -233,17 +233,18 @@ mod tests {
 
     use super::*;
 
-    fn temp_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("pano-ckpt-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn temp_dir(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("pano-ckpt-{name}-"))
+            .tempdir()
+            .expect("a temporary folder")
     }
 
     #[test]
     fn checkpoint_round_trip_and_truncated_file_is_refused() {
         let device = Device::flex();
-        let dir = temp_dir("rt");
+        let dir_tmp = temp_dir("rt");
+        let dir = dir_tmp.path().to_path_buf();
         let model: Linear = LinearConfig::new(3, 2).init(&device);
         let optim = burn::optim::AdamConfig::new().init();
         let state = TrainState {
@@ -279,13 +280,13 @@ mod tests {
         };
         assert!(matches!(err, TrainError::Record { .. }), "{err}");
         assert!(err.to_string().contains("model.bpk"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn pruning_orders_epochs_as_numbers_and_a_dangling_latest_falls_back() {
         let device = Device::flex();
-        let dir = temp_dir("prune");
+        let dir_tmp = temp_dir("prune");
+        let dir = dir_tmp.path().to_path_buf();
         let model: Linear = LinearConfig::new(3, 2).init(&device);
         let optim = burn::optim::AdamConfig::new().init();
         for epoch in [9998, 9999, 10000] {
@@ -307,13 +308,13 @@ mod tests {
         std::fs::remove_file(ckpts.join("epoch-10000/state.json")).unwrap();
         let found = latest_checkpoint(&dir).unwrap().unwrap();
         assert!(found.ends_with("epoch-9999"), "{}", found.display());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn checkpoint_of_another_shape_is_refused() {
         let device = Device::flex();
-        let dir = temp_dir("shape");
+        let dir_tmp = temp_dir("shape");
+        let dir = dir_tmp.path().to_path_buf();
         let model: Linear = LinearConfig::new(3, 2).init(&device);
         let saved = save_run_checkpoint(
             &dir,
@@ -326,6 +327,5 @@ mod tests {
         let other: Linear = LinearConfig::new(4, 2).init(&device);
         let err = load_record(other, &saved.join("model.bpk")).unwrap_err();
         assert!(err.to_string().contains("model.bpk"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,4 +1,5 @@
-//! The reverse Huber (BerHu) loss, exactly as the reference's `losses.py: BerhuLoss(0.2)` (spec §3).
+//! The reverse Huber (BerHu) loss, exactly as the reference's UniFuse
+//! `losses.py::BerhuLoss(threshold=0.2)`.
 
 use burn::prelude::*;
 
@@ -48,8 +49,8 @@ mod tests {
         )
     }
 
-    /// Spec §8: gt = [1, 2, 3, 0, 5], pred = [1.1, 2, 4, 9, 4.8] → 0.725, gradient
-    /// [0.25, 0, 1.25, 0, −0.25].
+    /// A vector printed by the reference's code: gt = [1, 2, 3, 0, 5], pred = [1.1, 2, 4, 9, 4.8] →
+    /// 0.725, gradient [0.25, 0, 1.25, 0, −0.25].
     #[test]
     fn matches_spec_vector_value_and_gradient() {
         let device = Device::flex().autodiff();
@@ -60,15 +61,11 @@ mod tests {
         let value = loss.clone().into_scalar::<f32>();
         assert!((value - 0.725).abs() < 1e-6, "loss {value}");
         let grads = loss.backward();
-        let grad = pred
-            .grad(&grads)
+        let want = TensorData::new(vec![0.25f32, 0.0, 1.25, 0.0, -0.25], pred.dims());
+        pred.grad(&grads)
             .unwrap()
             .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        for (g, e) in grad.iter().zip([0.25, 0.0, 1.25, 0.0, -0.25]) {
-            assert!((g - e).abs() < 1e-6, "gradient {grad:?}");
-        }
+            .assert_approx_eq::<f32>(&want, burn::tensor::Tolerance::absolute(1e-6));
     }
 
     #[test]

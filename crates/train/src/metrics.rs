@@ -1,4 +1,5 @@
-//! The reference's nine depth metrics (`metrics.py`, spec §4), per image, and their average.
+//! The reference's nine depth metrics (UniFuse `metrics.py::compute_depth_metrics`), per image, and
+//! their average.
 
 use pano_geometry::depth::{MAX_DEPTH, mask_is_valid};
 use serde::{Deserialize, Serialize};
@@ -79,10 +80,10 @@ impl DepthMetrics {
         }
     }
 
-    /// The metrics of one image over the pixels where the mask is valid ([`mask_is_valid`]), with the reference's clamps
-    /// (`gt, pred < 0.1 → 0.1`, `gt > 10 → 10`) and, if asked, median alignment
-    /// (`pred · median(gt)/median(pred)`, lower medians as `torch.median`). `None` if no pixel is
-    /// valid.
+    /// The metrics of one image over the pixels where the mask is valid ([`mask_is_valid`]), with
+    /// the reference's clamps (`gt, pred < 0.1 → 0.1`, `gt > 10 → 10`) and, if asked, median
+    /// alignment (`pred · median(gt)/median(pred)`, lower medians as `torch.median`). `None` if no
+    /// pixel is valid.
     pub fn of_image(gt: &[f32], pred: &[f32], mask: &[f32], median_align: bool) -> Option<Self> {
         assert!(
             gt.len() == pred.len() && gt.len() == mask.len(),

@@ -1,5 +1,6 @@
 //! The optimiser: Adam as the reference uses it (lr 1e-4, betas 0.9/0.999, eps 1e-8 — not Burn's
-//! default 1e-5 — no weight decay, no schedule; spec §6), with options for the rest.
+//! default 1e-5 — no weight decay, no schedule; UniFuse `trainer.py::Trainer.__init__`), with
+//! options for the rest.
 
 use burn::optim::{AdamConfig, ModuleOptimizer, decay::WeightDecayConfig};
 use serde::{Deserialize, Serialize};

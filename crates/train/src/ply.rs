@@ -202,10 +202,15 @@ pub fn read_ply(path: &Path) -> Result<PointCloud> {
 mod tests {
     use super::*;
 
-    fn temp(name: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("pano-ply-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir.join("cloud.ply")
+    /// A fresh temporary folder (removed when dropped, even if the test panics) and the path
+    /// of `cloud.ply` in it.
+    fn temp(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::Builder::new()
+            .prefix(&format!("pano-ply-{name}-"))
+            .tempdir()
+            .unwrap();
+        let path = dir.path().join("cloud.ply");
+        (dir, path)
     }
 
     #[test]
@@ -233,7 +238,7 @@ mod tests {
 
     #[test]
     fn write_then_read_gives_the_same_cloud_and_a_standard_header() {
-        let path = temp("round-trip");
+        let (_dir, path) = temp("round-trip");
         let cloud = PointCloud {
             points: vec![[1.5, -2.25, 3.0], [0.0, 1e-3, -7.75]],
             colours: vec![[0, 128, 255], [7, 8, 9]],
@@ -249,12 +254,11 @@ mod tests {
         ));
         assert_eq!(bytes.len(), header.len() + 2 * 15);
         assert_eq!(read_ply(&path).unwrap(), cloud);
-        std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
 
     #[test]
     fn reader_skips_extra_properties_and_refuses_other_files() {
-        let path = temp("others");
+        let (_dir, path) = temp("others");
         // x y z as floats with an extra float `intensity` between z and the colours.
         let mut bytes =
             b"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\n\
@@ -299,6 +303,5 @@ mod tests {
                 .to_string()
                 .contains("not a PLY file")
         );
-        std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
 }

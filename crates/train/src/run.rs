@@ -9,12 +9,12 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::optim::GradientsParams;
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use pano_data::io::write_through;
 use pano_data::{
-    Augment, Batch, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec,
-    SyntheticSplits, open,
+    Augment, Batch, CubeStrip, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split,
+    SplitSpec, SyntheticSplits, open,
 };
 use pano_model::DepthNet;
 use pano_model::weights::{Encoders, load_imagenet, save_net};
@@ -88,8 +88,14 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
 }
 
 /// The loader of one split: training shuffles, drops the last partial batch and augments as
-/// configured; validation and test read every sample in order.
-pub fn loader(cfg: &ExperimentConfig, split: Split, device: &Device) -> Result<Loader> {
+/// configured; validation and test read every sample in order. `cube_strip`: where the cube
+/// strip is computed (the caller knows its backend).
+pub fn loader(
+    cfg: &ExperimentConfig,
+    split: Split,
+    device: &Device,
+    cube_strip: CubeStrip,
+) -> Result<Loader> {
     let d = &cfg.data;
     let mut lc = match split {
         Split::Train => LoaderConfig::train(cfg.batch_size, cfg.seed),
@@ -104,17 +110,19 @@ pub fn loader(cfg: &ExperimentConfig, split: Split, device: &Device) -> Result<L
     }
     lc.workers = d.workers;
     lc.skip_bad = d.skip_bad;
+    lc.cube_strip = cube_strip;
     Ok(Loader::new(open_split(cfg, split)?, lc, device))
 }
 
-/// The mean per-image metrics of `net` on every batch of `loader`, calling `each` on the first
-/// `pictures` batches with the prediction (for pictures). `net` and `loader` share a device
-/// without autodiff.
+/// The mean per-image metrics of `net` on every batch of `loader`, calling `each` with every
+/// batch and its prediction read back to the host (`b·h·w` metres, for pictures). `net` and
+/// `loader` share a device without autodiff. Only the prediction comes back from the device:
+/// ground truth and mask are the batch's host copies.
 pub fn evaluate(
     net: &DepthNet,
     loader: &Loader,
     median_align: bool,
-    mut each: impl FnMut(usize, &Batch, &Tensor<4>) -> Result<()>,
+    mut each: impl FnMut(usize, &Batch, &[f32]) -> Result<()>,
 ) -> Result<MetricMean> {
     let mut mean = MetricMean::default();
     let mut progress = Progress::new("eval", loader.len() as u64);
@@ -122,14 +130,12 @@ pub fn evaluate(
         let batch = batch?;
         let pred = net.forward(batch.equi.clone(), batch.cube.clone());
         let [b, _, h, w] = pred.dims();
-        let host = |t: &Tensor<4>| {
-            t.clone()
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .expect("f32 data")
-        };
-        let (p, g, m) = (host(&pred), host(&batch.depth), host(&batch.mask));
+        let p = pred
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .expect("f32 data");
+        let (g, m) = (&batch.host.depth, &batch.host.mask);
         for i in 0..b {
             let px = i * h * w..(i + 1) * h * w;
             if let Some(metrics) =
@@ -138,7 +144,7 @@ pub fn evaluate(
                 mean.add(&metrics);
             }
         }
-        each(k, &batch, &pred)?;
+        each(k, &batch, &p)?;
         progress.inc(&format!(
             "AbsRel {:.4}",
             mean.mean().map_or(f64::NAN, |m| m.abs_rel)
@@ -161,17 +167,9 @@ fn validate(
         if left == 0 {
             return Ok(());
         }
-        let n = left.min(batch.rgb.dims()[0]);
+        let n = left.min(batch.host.len());
         left -= n;
-        let take = |t: &Tensor<4>| t.clone().narrow(0, 0, n);
-        save_batch_pictures(
-            &samples,
-            &format!("epoch-{epoch:04}-{k}-"),
-            &take(&batch.rgb),
-            &take(&batch.depth),
-            &take(&batch.mask),
-            &take(pred),
-        )
+        save_batch_pictures(&samples, &format!("epoch-{epoch:04}-{k}-"), batch, pred, n)
     })?;
     mean.mean().ok_or_else(|| TrainError::Config {
         source_name: "validation split".into(),
@@ -345,48 +343,27 @@ pub fn train(
     resume: bool,
     device: &Device,
 ) -> Result<TrainSummary> {
+    train_with(cfg, run, resume, device, CubeStrip::default())
+}
+
+/// [`train`], with the cube strip computed where `cube_strip` says (the binary chooses
+/// [`CubeStrip::Device`] on a GPU backend).
+pub fn train_with(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    device: &Device,
+    cube_strip: CubeStrip,
+) -> Result<TrainSummary> {
     let _lock = RunLock::claim(run)?;
     let config_path = run.join("config.json");
     let source_name = config_path.display().to_string();
-    let cfg = if resume {
-        if !config_path.exists() {
-            return Err(TrainError::NoRun {
-                path: run.to_path_buf(),
-            });
-        }
-        ExperimentConfig::load(&config_path)?.resumed_with(cfg, &source_name)?
-    } else {
-        if config_path.exists() && holds_progress(run)? {
-            return Err(TrainError::RunExists {
-                path: run.to_path_buf(),
-            });
-        }
-        cfg.clone()
-    };
+    let cfg = run_config(cfg, run, resume, &config_path, &source_name)?;
     let ad = device.clone().autodiff();
     ad.seed(cfg.seed);
-    let mut net = cfg.model.init(&ad).map_err(|source| TrainError::Model {
-        source_name: source_name.clone(),
-        source,
-    })?;
-    let mut optim = cfg.optim.init();
-    let mut state = TrainState::default();
-    if resume {
-        let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::NoCheckpoint {
-            path: run.to_path_buf(),
-        })?;
-        (net, optim, state) = load_run_checkpoint(&ckpt, net, optim)?;
-        if state.epoch >= cfg.epochs {
-            return Err(TrainError::Finished {
-                source_name,
-                epochs: state.epoch,
-            });
-        }
-    } else if let Some(path) = &cfg.pretrained {
-        net = load_imagenet(net, path, Encoders::All)?;
-    }
-    let train_loader = loader(&cfg, Split::Train, &ad)?;
-    let val_loader = loader(&cfg, Split::Val, device)?;
+    let (mut net, mut optim, mut state) = starting_point(&cfg, run, resume, &ad, &source_name)?;
+    let train_loader = loader(&cfg, Split::Train, &ad, cube_strip)?;
+    let val_loader = loader(&cfg, Split::Val, device, cube_strip)?;
     if train_loader.is_empty() {
         return Err(TrainError::Config {
             source_name,
@@ -398,24 +375,9 @@ pub fn train(
         });
     }
     // Nothing failed: now the folder's files change.
-    let json = serde_json::to_vec_pretty(&cfg).expect("config serialises");
-    let (steps_log, epochs_log) = (RunLog::steps(run), RunLog::epochs(run));
-    if resume {
-        steps_log.truncate(state.step)?;
-        epochs_log.truncate(state.epoch as u64)?;
-        eprintln!(
-            "resuming {} after epoch {} (step {})",
-            run.display(),
-            state.epoch,
-            state.step
-        );
-    } else {
-        // The logs of a failed start are not this run's.
-        steps_log.remove()?;
-        epochs_log.remove()?;
-    }
-    write_atomic(&config_path, &json)?;
+    prepare_folder(&cfg, run, resume, &state, &config_path)?;
     print_header(&cfg, run, &train_loader, &val_loader, device, state.epoch);
+    let epochs_log = RunLog::epochs(run);
     let mut initial = None;
     let mut last = None;
     let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
@@ -431,95 +393,27 @@ pub fn train(
     let mut skipped = 0;
     for epoch in state.epoch + 1..=cfg.epochs {
         let lr = cfg.optim.lr_at(epoch, cfg.epochs);
-        let mut progress = Progress::new(
-            &format!("epoch {epoch}/{}", cfg.epochs),
-            train_loader.len() as u64,
-        );
-        let mut rows = Vec::new();
-        let (mut sum, mut count, mut empty, mut nonfinite) = (0.0, 0usize, 0usize, 0usize);
-        let mut batches = train_loader.epoch(epoch);
-        for (k, batch) in (&mut batches).enumerate() {
-            let batch = batch?;
-            let pred = net.forward(batch.equi.clone(), batch.cube.clone());
-            let Some(loss) = berhu(pred, batch.depth.clone(), batch.mask.clone()) else {
-                empty += 1; // no valid pixel: no step (spec §3 would crash here)
-                progress.inc("batch without valid depth skipped");
-                continue;
-            };
-            let value = loss.clone().into_scalar::<f32>() as f64;
-            let diverged = |what| TrainError::Diverged {
-                epoch,
-                batch: k + 1,
-                step: state.step + 1,
-                what,
-            };
-            let grads = if value.is_finite() {
-                let grads = GradientsParams::from_grads(loss.backward(), &net);
-                grads_are_finite(&net, &grads)
-                    .then_some(grads)
-                    .ok_or_else(|| diverged("gradient"))
-            } else {
-                Err(diverged("loss"))
-            };
-            let grads = match grads {
-                Ok(grads) => grads,
-                Err(e) if cfg.skip_nonfinite => {
-                    nonfinite += 1;
-                    progress.println(&format!("skipped: {e}"));
-                    progress.inc("non-finite step skipped");
-                    continue;
-                }
-                Err(e) => return Err(e),
-            };
-            net = optim.step(lr, net, grads);
-            state.step += 1;
-            sum += value;
-            count += 1;
-            rows.push(RunLog::step_row(state.step, epoch, value, lr));
-            progress.inc(&format!("loss {value:.4}"));
-            if let Some(line) = estimate.step_done() {
-                progress.println(&line);
-            }
-        }
-        let bad = batches.skipped();
-        let passed = empty + bad + nonfinite;
-        skipped += passed;
-        let train_loss = if count > 0 {
-            sum / count as f64
-        } else {
-            f64::NAN
-        };
-        progress.finish(&format!("mean loss {train_loss:.4}"));
-        if passed > 0 {
-            eprintln!(
-                "epoch {epoch}: skipped {empty} batches without valid depth, {nonfinite} with a \
-                 non-finite loss or gradient, and {bad} unreadable samples"
-            );
-        }
-        steps_log.append(&rows)?;
-        let m = validate(&net.valid(), &val_loader, run, epoch, cfg.pictures)?;
-        let row = RunLog::epoch_row(epoch, state.step, Some((train_loss, lr)), &m, passed);
-        epochs_log.append(&[row])?;
-        eprintln!(
-            "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
-            m.abs_rel, m.a1
-        );
-        state.epoch = epoch;
-        // A NaN AbsRel is never best (and `x < NaN` never replaces it).
-        if m.abs_rel.is_finite() && state.best.is_none_or(|(b, _)| m.abs_rel < b) {
-            state.best = Some((m.abs_rel, epoch));
-            save_best(run, &cfg, &net, epoch)?;
-        }
-        write_figure(run, &cfg)?;
-        if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
-            if !module_is_finite(&net.valid()) {
-                return Err(TrainError::NonFiniteModel {
-                    path: checkpoints_dir(run),
-                    epoch,
-                });
-            }
-            save_run_checkpoint(run, &net, &optim, &state, cfg.keep_checkpoints)?;
-        }
+        let stats;
+        (net, stats) = train_epoch(
+            net,
+            &mut optim,
+            &mut state,
+            &train_loader,
+            (epoch, lr),
+            &cfg,
+            &mut estimate,
+        )?;
+        skipped += stats.skipped();
+        let m = end_epoch(
+            &cfg,
+            run,
+            &net,
+            &optim,
+            &mut state,
+            &val_loader,
+            (epoch, lr),
+            &stats,
+        )?;
         last = Some(m);
     }
     let last = last.expect("a fresh run validates first, a resumed one trains an epoch");
@@ -529,6 +423,247 @@ pub fn train(
         best: state.best.unwrap_or((last.abs_rel, 0)),
         skipped,
     })
+}
+
+/// The configuration to train: `cfg` for a fresh start (refusing a folder that holds a run), or
+/// on resume the run's `config.json` with the safe changes of `cfg`.
+fn run_config(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    config_path: &Path,
+    source_name: &str,
+) -> Result<ExperimentConfig> {
+    if resume {
+        if !config_path.exists() {
+            return Err(TrainError::NoRun {
+                path: run.to_path_buf(),
+            });
+        }
+        ExperimentConfig::load(config_path)?.resumed_with(cfg, source_name)
+    } else {
+        if config_path.exists() && holds_progress(run)? {
+            return Err(TrainError::RunExists {
+                path: run.to_path_buf(),
+            });
+        }
+        Ok(cfg.clone())
+    }
+}
+
+/// The network, optimiser and state a run starts from: built (with the pretrained weights if
+/// configured), or on resume the run's newest checkpoint, refused if the run already trained
+/// all its epochs.
+fn starting_point(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    device: &Device,
+    source_name: &str,
+) -> Result<(DepthNet, ModuleOptimizer, TrainState)> {
+    let mut net = cfg.model.init(device).map_err(|source| TrainError::Model {
+        source_name: source_name.into(),
+        source,
+    })?;
+    let optim = cfg.optim.init();
+    if !resume {
+        if let Some(path) = &cfg.pretrained {
+            net = load_imagenet(net, path, Encoders::All)?;
+        }
+        return Ok((net, optim, TrainState::default()));
+    }
+    let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::NoCheckpoint {
+        path: run.to_path_buf(),
+    })?;
+    let (net, optim, state) = load_run_checkpoint(&ckpt, net, optim)?;
+    if state.epoch >= cfg.epochs {
+        return Err(TrainError::Finished {
+            source_name: source_name.into(),
+            epochs: state.epoch,
+        });
+    }
+    Ok((net, optim, state))
+}
+
+/// The first change to the run folder: on resume the logs cut back to the checkpoint, on a
+/// fresh start the logs of a failed start removed; then `config.json` written.
+fn prepare_folder(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    state: &TrainState,
+    config_path: &Path,
+) -> Result<()> {
+    let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
+    let (steps_log, epochs_log) = (RunLog::steps(run), RunLog::epochs(run));
+    if resume {
+        steps_log.truncate(state.step)?;
+        epochs_log.truncate(state.epoch as u64)?;
+        eprintln!(
+            "resuming {} after epoch {} (step {})",
+            run.display(),
+            state.epoch,
+            state.step
+        );
+    } else {
+        steps_log.remove()?;
+        epochs_log.remove()?;
+    }
+    Ok(write_atomic(config_path, &json)?)
+}
+
+/// What one epoch of training did.
+#[derive(Default)]
+struct EpochStats {
+    /// Sum of the losses of the steps taken.
+    loss_sum: f64,
+    /// Steps taken.
+    steps: usize,
+    /// Batches without a valid pixel (no step).
+    empty: usize,
+    /// Steps skipped for a non-finite loss or gradient (with `skip_nonfinite`).
+    nonfinite: usize,
+    /// Samples that could not be read (with `skip_bad`).
+    unreadable: usize,
+    /// The `steps.csv` rows of the steps taken.
+    rows: Vec<String>,
+}
+
+impl EpochStats {
+    /// The mean loss of the steps taken (NaN without any).
+    fn mean_loss(&self) -> f64 {
+        if self.steps > 0 {
+            self.loss_sum / self.steps as f64
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// Batches and samples passed over.
+    fn skipped(&self) -> usize {
+        self.empty + self.unreadable + self.nonfinite
+    }
+}
+
+/// One epoch of optimiser steps at learning rate `lr`; a non-finite loss or gradient stops the
+/// run (or, with `skip_nonfinite`, skips the step).
+fn train_epoch(
+    mut net: DepthNet,
+    optim: &mut ModuleOptimizer,
+    state: &mut TrainState,
+    loader: &Loader,
+    (epoch, lr): (usize, f64),
+    cfg: &ExperimentConfig,
+    estimate: &mut Estimate,
+) -> Result<(DepthNet, EpochStats)> {
+    let mut progress = Progress::new(
+        &format!("epoch {epoch}/{}", cfg.epochs),
+        loader.len() as u64,
+    );
+    let mut stats = EpochStats::default();
+    let mut batches = loader.epoch(epoch);
+    for (k, batch) in (&mut batches).enumerate() {
+        let batch = batch?;
+        let pred = net.forward(batch.equi.clone(), batch.cube.clone());
+        let Some(loss) = berhu(pred, batch.depth.clone(), batch.mask.clone()) else {
+            stats.empty += 1; // no valid pixel: no step (the reference's `losses.py::BerhuLoss` would crash here)
+            progress.inc("batch without valid depth skipped");
+            continue;
+        };
+        let value = loss.clone().into_scalar::<f32>() as f64;
+        let diverged = |what| TrainError::Diverged {
+            epoch,
+            batch: k + 1,
+            step: state.step + 1,
+            what,
+        };
+        let grads = if value.is_finite() {
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            grads_are_finite(&net, &grads)
+                .then_some(grads)
+                .ok_or_else(|| diverged("gradient"))
+        } else {
+            Err(diverged("loss"))
+        };
+        let grads = match grads {
+            Ok(grads) => grads,
+            Err(e) if cfg.skip_nonfinite => {
+                stats.nonfinite += 1;
+                progress.println(&format!("skipped: {e}"));
+                progress.inc("non-finite step skipped");
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        net = optim.step(lr, net, grads);
+        state.step += 1;
+        stats.loss_sum += value;
+        stats.steps += 1;
+        stats
+            .rows
+            .push(RunLog::step_row(state.step, epoch, value, lr));
+        progress.inc(&format!("loss {value:.4}"));
+        if let Some(line) = estimate.step_done() {
+            progress.println(&line);
+        }
+    }
+    stats.unreadable = batches.skipped();
+    progress.finish(&format!("mean loss {:.4}", stats.mean_loss()));
+    Ok((net, stats))
+}
+
+/// After an epoch's steps: the logs, validation, the best model, the figure and (every
+/// `save_every` epochs and after the last) a checkpoint. Returns the validation metrics.
+#[allow(clippy::too_many_arguments)]
+fn end_epoch(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    net: &DepthNet,
+    optim: &ModuleOptimizer,
+    state: &mut TrainState,
+    val_loader: &Loader,
+    (epoch, lr): (usize, f64),
+    stats: &EpochStats,
+) -> Result<DepthMetrics> {
+    let train_loss = stats.mean_loss();
+    if stats.skipped() > 0 {
+        eprintln!(
+            "epoch {epoch}: skipped {} batches without valid depth, {} with a non-finite loss or \
+             gradient, and {} unreadable samples",
+            stats.empty, stats.nonfinite, stats.unreadable
+        );
+    }
+    RunLog::steps(run).append(&stats.rows)?;
+    let m = validate(&net.valid(), val_loader, run, epoch, cfg.pictures)?;
+    let row = RunLog::epoch_row(
+        epoch,
+        state.step,
+        Some((train_loss, lr)),
+        &m,
+        stats.skipped(),
+    );
+    RunLog::epochs(run).append(&[row])?;
+    eprintln!(
+        "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
+        m.abs_rel, m.a1
+    );
+    state.epoch = epoch;
+    // A NaN AbsRel is never best (and `x < NaN` never replaces it).
+    if m.abs_rel.is_finite() && state.best.is_none_or(|(b, _)| m.abs_rel < b) {
+        state.best = Some((m.abs_rel, epoch));
+        save_best(run, cfg, net, epoch)?;
+    }
+    write_figure(run, cfg)?;
+    if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
+        if !module_is_finite(&net.valid()) {
+            return Err(TrainError::NonFiniteModel {
+                path: checkpoints_dir(run),
+                epoch,
+            });
+        }
+        save_run_checkpoint(run, net, optim, state, cfg.keep_checkpoints)?;
+    }
+    Ok(m)
 }
 
 /// The best model of a run directory, or the file itself.

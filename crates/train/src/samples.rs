@@ -4,10 +4,9 @@
 
 use std::path::Path;
 
-use burn::prelude::*;
-use pano_data::Batch;
 use pano_data::colormap::colorize;
 use pano_data::io::write_rgb;
+use pano_data::{Batch, chw_image};
 use pano_geometry::Image;
 use pano_geometry::depth::{MAX_DEPTH, mask_is_valid};
 
@@ -16,18 +15,6 @@ use crate::ply::{PointCloud, write_ply};
 
 /// The colour range of depth pictures, metres.
 pub const DEPTH_RANGE: (f32, f32) = (0.0, MAX_DEPTH);
-
-/// Image `i` of a `[b, c, h, w]` batch as an HWC [`Image`].
-pub fn batch_image(t: &Tensor<4>, i: usize) -> Image {
-    let [_, c, h, w] = t.dims();
-    let chw = t.clone().narrow(0, i, 1).permute([0, 2, 3, 1]);
-    let data = chw
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("f32 tensor data");
-    Image::new(h, w, c, data)
-}
 
 /// Depth pictures with the invalid pixels of `mask` shown black.
 pub fn masked(depth: &Image, mask: &Image) -> Image {
@@ -58,15 +45,12 @@ pub fn triptych(rgb: &Image, gt: &Image, mask: &Image, pred: &Image) -> Image {
 
 /// Everything `eval --save-samples` writes for image `i` of a batch, into the folder `dir`:
 /// `rgb.png`, `depth.png` ([`triptych`]), and point clouds `gt.ply` (valid pixels only) and
-/// `pred.ply`.
-pub fn save_sample(dir: &Path, batch: &Batch, pred: &Tensor<4>, i: usize) -> Result<()> {
+/// `pred.ply`. `pred` is the batch's prediction on the host (`b·h·w` metres).
+pub fn save_sample(dir: &Path, batch: &Batch, pred: &[f32], i: usize) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
-    let (rgb, gt, mask, p) = (
-        batch_image(&batch.rgb, i),
-        batch_image(&batch.depth, i),
-        batch_image(&batch.mask, i),
-        batch_image(pred, i),
-    );
+    let host = &batch.host;
+    let (rgb, gt, mask) = (host.rgb_image(i), host.depth_image(i), host.mask_image(i));
+    let p = chw_image(pred, 1, host.size, i);
     write_rgb(&dir.join("rgb.png"), &rgb)?;
     write_rgb(&dir.join("depth.png"), &triptych(&rgb, &gt, &mask, &p))?;
     write_ply(
@@ -76,22 +60,23 @@ pub fn save_sample(dir: &Path, batch: &Batch, pred: &Tensor<4>, i: usize) -> Res
     write_ply(&dir.join("pred.ply"), &PointCloud::from_depth(&p, &rgb))
 }
 
-/// Save the triptych of every image of a batch as `dir/{prefix}{k}.png`.
+/// Save the triptych of the first `n` images of a batch as `dir/{prefix}{k}.png`; `pred` is
+/// the prediction on the host (`b·h·w` metres).
 pub fn save_batch_pictures(
     dir: &Path,
     prefix: &str,
-    rgb: &Tensor<4>,
-    gt: &Tensor<4>,
-    mask: &Tensor<4>,
-    pred: &Tensor<4>,
+    batch: &Batch,
+    pred: &[f32],
+    n: usize,
 ) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
-    for i in 0..rgb.dims()[0] {
+    let host = &batch.host;
+    for i in 0..n {
         let pic = triptych(
-            &batch_image(rgb, i),
-            &batch_image(gt, i),
-            &batch_image(mask, i),
-            &batch_image(pred, i),
+            &host.rgb_image(i),
+            &host.depth_image(i),
+            &host.mask_image(i),
+            &chw_image(pred, 1, host.size, i),
         );
         write_rgb(&dir.join(format!("{prefix}{i}.png")), &pic)?;
     }

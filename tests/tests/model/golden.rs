@@ -135,7 +135,8 @@ fn cube_to_equirect() {
 /// state dict, against the PyTorch depth.
 fn network_case(case: &str, config: NetConfig) {
     let device = Device::flex();
-    let dir = temp_dir(case);
+    let dir_tmp = temp_dir(case);
+    let dir = dir_tmp.path().to_path_buf();
     let path = dir.join("state_dict.safetensors");
     write_safetensors(&path, &formula_state_dict(case));
     let net = config.with_size(64).init(&device).unwrap();
@@ -146,7 +147,6 @@ fn network_case(case: &str, config: NetConfig) {
         fx.tensor("input.cube", &device),
     );
     check(case, depth, &fx, "output.depth", NETWORK_TOLERANCE_M);
-    std::fs::remove_dir_all(dir).ok();
 }
 
 #[test]

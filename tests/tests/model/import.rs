@@ -87,7 +87,8 @@ fn both_serializations_load_with_their_settings_and_values() {
 
 #[test]
 fn a_truncated_file_is_a_read_error_naming_it() {
-    let dir = temp_dir("truncated");
+    let dir_tmp = temp_dir("truncated");
+    let dir = dir_tmp.path().to_path_buf();
     let device = Device::flex();
     for file in ["legacy.pth", "zip.pth"] {
         let bytes = std::fs::read(golden_path("legacy_pth", file)).unwrap();
@@ -100,12 +101,12 @@ fn a_truncated_file_is_a_read_error_naming_it() {
             "{err}"
         );
     }
-    std::fs::remove_dir_all(dir).ok();
 }
 
 /// Load `entries` as a safetensors state dict into a fresh tiny Equi R18.
 fn load_equi_r18(name: &str, entries: &[Entry]) -> Result<DepthNet, WeightsError> {
-    let dir = temp_dir(name);
+    let dir_tmp = temp_dir(name);
+    let dir = dir_tmp.path().to_path_buf();
     let path = dir.join("state_dict.safetensors");
     write_safetensors(&path, entries);
     let net = NetConfig::equi(Backbone::ResNet18)
@@ -113,7 +114,6 @@ fn load_equi_r18(name: &str, entries: &[Entry]) -> Result<DepthNet, WeightsError
         .init(&Device::flex())
         .unwrap();
     let result = load_state_dict(net, &path);
-    std::fs::remove_dir_all(dir).ok();
     result
 }
 
@@ -194,7 +194,8 @@ fn imagenet_weights_go_into_the_chosen_encoders() {
         .collect();
     torchvision.push(("fc.weight".into(), vec![10, 512], vec![0.5; 5120]));
     torchvision.push(("fc.bias".into(), vec![10], vec![0.5; 10]));
-    let dir = temp_dir("imagenet");
+    let dir_tmp = temp_dir("imagenet");
+    let dir = dir_tmp.path().to_path_buf();
     let path = dir.join("resnet18.safetensors");
     write_safetensors(&path, &torchvision);
     let want: BTreeMap<&str, &Vec<f32>> = torchvision
@@ -235,5 +236,4 @@ fn imagenet_weights_go_into_the_chosen_encoders() {
         matches!(&err, WeightsError::MissingKey { key, .. } if key == "features.0.0.weight"),
         "{err:?}"
     );
-    std::fs::remove_dir_all(dir).ok();
 }

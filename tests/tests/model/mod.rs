@@ -27,10 +27,11 @@ pub fn golden_path(case: &str, file: &str) -> PathBuf {
 }
 
 /// A fresh temporary folder for one test.
-pub fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pano-model-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temporary folder");
-    dir
+pub fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pano-model-{name}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 /// The float32 tensors of a safetensors file, by name.

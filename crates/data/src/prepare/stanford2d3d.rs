@@ -487,8 +487,11 @@ mod tests {
     /// with `skip_bad` the others are still made.
     #[test]
     fn official_layout_to_the_lists_layout() {
-        let root = std::env::temp_dir().join(format!("pano-s2d3d-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&root);
+        let root_tmp = tempfile::Builder::new()
+            .prefix("pano-s2d3d-")
+            .tempdir()
+            .unwrap();
+        let root = root_tmp.path().to_path_buf();
         let (raw, out) = (root.join("raw"), root.join("out"));
         let pano = raw.join("area_3/pano");
         std::fs::create_dir_all(pano.join("rgb")).unwrap();
@@ -539,6 +542,5 @@ mod tests {
             std::fs::read(pano.join(format!("depth/{}_depth.png", names[0]))).unwrap()
         );
         assert!(!done.join(format!("rgb_/{}_rgb.png", names[1])).exists());
-        std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -313,8 +313,8 @@ mod tests {
     use super::*;
     use std::f64::consts::PI;
 
-    /// Spec example of §2.3 by hand: a view looking at (vx, vy) = (0, 0) has n = (0, 1, 0),
-    /// e_x = (1, 0, 0), e_y = n × e_x = (0, 0, −1). With imW = 100, fov = 90°: f = 50. The ray
+    /// PanoBasic `im2Sphere` example by hand: a view looking at (vx, vy) = (0, 0) has n = (0, 1,
+    /// 0), e_x = (1, 0, 0), e_y = n × e_x = (0, 0, −1). With imW = 100, fov = 90°: f = 50. The ray
     /// (0.1, 1, −0.2)/|·| lands at Px = 50·0.1 + 50.5 = 55.5, Py = 50·0.2 + (80+1)/2 = 50.5.
     #[test]
     fn pixel_of_a_ray_by_hand() {

@@ -19,11 +19,11 @@ const SCAN: &str = "synthScan01";
 const REDUCE: usize = 4;
 const WIDTH: usize = 512;
 
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pano-mp3d-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pano-mp3d-{tag}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 /// A large room (10 m cube; walls, floor and ceiling textured as a generated room's) with the
@@ -69,16 +69,18 @@ fn rigs() -> Vec<(String, Rig)> {
 fn raw_root() -> &'static Path {
     static ROOT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     ROOT.get_or_init(|| {
-        let root = temp_dir("raw");
+        // Shared by the tests of this process: kept (the operating system clears temporary
+        // files), as a static outlives every test.
+        let root = temp_dir("raw").keep();
         write_scan(&root, SCAN, &scene(), &rigs(), Sizes::reduced(REDUCE)).unwrap();
         root
     })
 }
 
 /// A private copy of the raw scan that a test may damage.
-fn copy_of_raw(tag: &str) -> PathBuf {
+fn copy_of_raw(tag: &str) -> tempfile::TempDir {
     let dst = temp_dir(tag);
-    copy_tree(raw_root(), &dst);
+    copy_tree(raw_root(), dst.path());
     dst
 }
 
@@ -129,7 +131,8 @@ fn read_pair(out: &Path, uuid: &str) -> (Image, Image) {
 /// coverage between, and the skybox RGB within JPEG noise.
 #[test]
 fn stitching_reproduces_the_panorama_rendered_in_the_pano_frame() {
-    let out = temp_dir("exact");
+    let out_tmp = temp_dir("exact");
+    let out = out_tmp.path().to_path_buf();
     let summary = prepare(raw_root(), &out, options(true), run_opts(false)).unwrap();
     assert_eq!(
         (summary.written, summary.skipped, summary.failed.len()),
@@ -215,11 +218,14 @@ fn stitching_reproduces_the_panorama_rendered_in_the_pano_frame() {
 /// The reference's approximate conversion is exactly `uint16(value/4000 · √(X² + Y² + 1) ·
 /// 4000)` of the nearest view pixel, and the exact one `|K⁻¹(x, y, 1)|` instead: checked
 /// against the formulas at every pixel that one view alone reaches, finding that pixel with
-/// the spec's §2.3 mapping written out here.
+/// the pano ↔ view pixel mapping of PanoBasic's `im2Sphere` (which the reference's `stitch.m`
+/// uses; 1-based pixels) written out here.
 #[test]
 fn both_depth_conversions_match_their_formulas() {
-    let ref_out = temp_dir("ref");
-    let exact_out = temp_dir("ref-exact");
+    let ref_out_tmp = temp_dir("ref");
+    let ref_out = ref_out_tmp.path().to_path_buf();
+    let exact_out_tmp = temp_dir("ref-exact");
+    let exact_out = exact_out_tmp.path().to_path_buf();
     prepare(raw_root(), &ref_out, options(false), run_opts(false)).unwrap();
     prepare(raw_root(), &exact_out, options(true), run_opts(false)).unwrap();
     let sizes = Sizes::reduced(REDUCE);
@@ -262,7 +268,7 @@ fn both_depth_conversions_match_their_formulas() {
     let mut checked = 0;
     for row in 0..h {
         for col in 0..w {
-            // 1-based TX, TY of §2.3.
+            // 1-based TX, TY of `im2Sphere`.
             let lam = ((col + 1) as f64 - w as f64 / 2.0 - 0.5) / w as f64 * 2.0 * PI;
             let phi = -((row + 1) as f64 - h as f64 / 2.0 - 0.5) / h as f64 * PI;
             let r = [phi.cos() * lam.sin(), phi.cos() * lam.cos(), phi.sin()];
@@ -324,12 +330,15 @@ fn both_depth_conversions_match_their_formulas() {
 /// `<scan>/<scan>/`, and the zips `download_mp.py` saves, under `v1/scans`.
 #[test]
 fn zips_and_nested_folders_give_the_same_output() {
-    let flat_out = temp_dir("flat-out");
+    let flat_out_tmp = temp_dir("flat-out");
+    let flat_out = flat_out_tmp.path().to_path_buf();
     prepare(raw_root(), &flat_out, options(false), run_opts(false)).unwrap();
 
-    let nested = temp_dir("nested");
+    let nested_tmp = temp_dir("nested");
+    let nested = nested_tmp.path().to_path_buf();
     copy_tree(&raw_root().join(SCAN), &nested.join(SCAN).join(SCAN));
-    let zipped = temp_dir("zipped");
+    let zipped_tmp = temp_dir("zipped");
+    let zipped = zipped_tmp.path().to_path_buf();
     let scan_dir = zipped.join("v1/scans").join(SCAN);
     std::fs::create_dir_all(&scan_dir).unwrap();
     for folder in [raw::SKYBOX, raw::DEPTH, raw::CAMERA] {
@@ -351,7 +360,8 @@ fn zips_and_nested_folders_give_the_same_output() {
         zip.finish().unwrap();
     }
     for (tag, raw) in [("nested", &nested), ("zipped", &zipped)] {
-        let out = temp_dir(&format!("{tag}-out"));
+        let out_tmp = temp_dir(&format!("{tag}-out"));
+        let out = out_tmp.path().to_path_buf();
         let s = prepare(raw, &out, options(false), run_opts(false)).unwrap();
         assert_eq!(s.written, 2, "{tag}");
         for (uuid, _) in rigs() {
@@ -375,7 +385,8 @@ fn zips_and_nested_folders_give_the_same_output() {
 /// progress is reported once per panorama.
 #[test]
 fn skip_existing_continues_an_interrupted_run() {
-    let out = temp_dir("skip");
+    let out_tmp = temp_dir("skip");
+    let out = out_tmp.path().to_path_buf();
     prepare(raw_root(), &out, options(false), run_opts(false)).unwrap();
     let (uuid0, uuid1) = (rigs()[0].0.clone(), rigs()[1].0.clone());
     let (rgb1, _) = output_paths(&out, SCAN, &uuid1);
@@ -416,10 +427,12 @@ fn skip_existing_continues_an_interrupted_run() {
 /// Damage one panorama's input and check the message names scan, panorama and file; with
 /// `skip_bad` the other panorama is still written and the bad one has no output at all.
 fn bad_input_case(tag: &str, damage: impl Fn(&Path), expect: &[&str]) {
-    let raw = copy_of_raw(tag);
+    let raw_tmp = copy_of_raw(tag);
+    let raw = raw_tmp.path().to_path_buf();
     damage(&raw.join(SCAN));
     let bad = &rigs()[1].0;
-    let out = temp_dir(&format!("{tag}-out"));
+    let out_tmp = temp_dir(&format!("{tag}-out"));
+    let out = out_tmp.path().to_path_buf();
     let err = prepare(&raw, &out, options(false), run_opts(false)).unwrap_err();
     let msg = describe(&err);
     for e in expect {
@@ -530,7 +543,8 @@ fn write_doc_picture() {
     let c = scene.camera.map(f64::from);
     let rig = Rig::at([c[0], c[2], c[1]], 0.7, 0.02);
     let uuid = "0123456789abcdef0123456789abcdef";
-    let raw = temp_dir("doc-raw");
+    let raw_tmp = temp_dir("doc-raw");
+    let raw = raw_tmp.path().to_path_buf();
     // Skybox faces at their real size: below it, the reference's field of view π/2 + 0.001
     // no longer reaches a face's edge pixels and the seams show dots of no colour.
     let sizes = Sizes {
@@ -538,7 +552,8 @@ fn write_doc_picture() {
         ..Sizes::reduced(2)
     };
     write_scan(&raw, SCAN, &scene, &[(uuid.into(), rig)], sizes).unwrap();
-    let out = temp_dir("doc-out");
+    let out_tmp = temp_dir("doc-out");
+    let out = out_tmp.path().to_path_buf();
     prepare(&raw, &out, options(false), run_opts(false)).unwrap();
     let (rgb, depth) = read_pair(&out, uuid);
     let depth = crate::colormap::colorize(&depth, 0.0, 8.0);
