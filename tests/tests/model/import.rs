@@ -113,8 +113,7 @@ fn load_equi_r18(name: &str, entries: &[Entry]) -> Result<DepthNet, WeightsError
         .with_size(64)
         .init(&Device::flex())
         .unwrap();
-    let result = load_state_dict(net, &path);
-    result
+    load_state_dict(net, &path)
 }
 
 #[test]
