@@ -36,27 +36,15 @@ pub enum DatasetKind {
     Synthetic,
 }
 
+pano_geometry::named_enum!(DatasetKind, "dataset" {
+    Matterport3d => "matterport3d",
+    Stanford2d3d => "stanford2d3d",
+    ThreeD60 => "3d60",
+    PanoSuncg => "panosuncg",
+    Synthetic => "synthetic",
+});
+
 impl DatasetKind {
-    /// Every kind.
-    pub const ALL: [DatasetKind; 5] = [
-        DatasetKind::Matterport3d,
-        DatasetKind::Stanford2d3d,
-        DatasetKind::ThreeD60,
-        DatasetKind::PanoSuncg,
-        DatasetKind::Synthetic,
-    ];
-
-    /// The name used on the command line, in configs and in split-list file names.
-    pub fn name(self) -> &'static str {
-        match self {
-            DatasetKind::Matterport3d => "matterport3d",
-            DatasetKind::Stanford2d3d => "stanford2d3d",
-            DatasetKind::ThreeD60 => "3d60",
-            DatasetKind::PanoSuncg => "panosuncg",
-            DatasetKind::Synthetic => "synthetic",
-        }
-    }
-
     /// What this dataset declares (UniFuse
     /// `datasets/{matterport3d,stanford2d3d,threeD60,panosuncg}.py`).
     pub fn spec(self) -> DatasetSpec {
@@ -105,25 +93,6 @@ impl DatasetKind {
             },
             DatasetKind::Synthetic => base,
         }
-    }
-}
-
-impl std::fmt::Display for DatasetKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for DatasetKind {
-    type Err = DataError;
-    fn from_str(s: &str) -> Result<Self, DataError> {
-        DatasetKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = DatasetKind::ALL.iter().map(|k| k.name()).collect();
-                DataError::Config(format!("unknown dataset {s:?}; one of {names:?}"))
-            })
     }
 }
 
@@ -190,19 +159,7 @@ pub enum Split {
     Test,
 }
 
-impl Split {
-    /// Every split.
-    pub const ALL: [Split; 3] = [Split::Train, Split::Val, Split::Test];
-
-    /// `train`, `val` or `test`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Split::Train => "train",
-            Split::Val => "val",
-            Split::Test => "test",
-        }
-    }
-}
+pano_geometry::named_enum!(Split, "split" { Train => "train", Val => "val", Test => "test" });
 
 /// Which samples to open: a split, and for file datasets the split list to read.
 #[derive(Clone, Debug, PartialEq)]

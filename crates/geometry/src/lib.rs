@@ -47,6 +47,7 @@ mod cube;
 pub mod depth;
 mod image;
 mod map;
+mod names;
 mod sphere;
 #[cfg(feature = "tensor")]
 pub mod tensor;

@@ -1,9 +1,6 @@
 //! The encoders: a [`Backbone`] choice and the [`Encoder`] module that returns the five skip
 //! features of UniFuse `networks/resnet.py`, `networks/mobilenet.py`.
 
-use std::fmt;
-use std::str::FromStr;
-
 use burn::prelude::*;
 
 use crate::mobilenet::{MobileNetV2, MobileNetV2Config};
@@ -27,17 +24,17 @@ pub enum Backbone {
     MobileNetV2,
 }
 
-impl Backbone {
-    /// Every backbone, in the order of the reference's `num_layers`.
-    pub const ALL: [Backbone; 6] = [
-        Backbone::MobileNetV2,
-        Backbone::ResNet18,
-        Backbone::ResNet34,
-        Backbone::ResNet50,
-        Backbone::ResNet101,
-        Backbone::ResNet152,
-    ];
+// `ALL` in the order of the reference's `num_layers`.
+pano_geometry::named_enum!(Backbone, "backbone" {
+    MobileNetV2 => "mobilenetv2",
+    ResNet18 => "resnet18",
+    ResNet34 => "resnet34",
+    ResNet50 => "resnet50",
+    ResNet101 => "resnet101",
+    ResNet152 => "resnet152",
+});
 
+impl Backbone {
     /// The reference's `num_layers` value (2 for MobileNetV2).
     pub fn layers(self) -> i64 {
         match self {
@@ -65,42 +62,6 @@ impl Backbone {
             }
             Backbone::MobileNetV2 => [16, 24, 32, 96, 320],
         }
-    }
-
-    /// The name used in configs and on the command line (`resnet18`, ..., `mobilenetv2`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Backbone::ResNet18 => "resnet18",
-            Backbone::ResNet34 => "resnet34",
-            Backbone::ResNet50 => "resnet50",
-            Backbone::ResNet101 => "resnet101",
-            Backbone::ResNet152 => "resnet152",
-            Backbone::MobileNetV2 => "mobilenetv2",
-        }
-    }
-}
-
-impl fmt::Display for Backbone {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Backbone {
-    type Err = String;
-
-    /// Parse a [`Backbone::name`].
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Backbone::ALL
-            .into_iter()
-            .find(|b| b.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = Backbone::ALL.iter().map(|b| b.name()).collect();
-                format!(
-                    "unknown backbone `{s}`; expected one of {}",
-                    names.join(", ")
-                )
-            })
     }
 }
 

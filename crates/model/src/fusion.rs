@@ -3,9 +3,6 @@
 //! (UniFuse `networks/layers.py::{CEELayer, SELayer, Concat, BiProj}`). Each keeps the channel
 //! count `C` of its level.
 
-use std::fmt;
-use std::str::FromStr;
-
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
@@ -26,37 +23,7 @@ pub enum FusionKind {
     BiProj,
 }
 
-impl FusionKind {
-    /// Every fusion kind.
-    pub const ALL: [FusionKind; 3] = [FusionKind::Cee, FusionKind::Cat, FusionKind::BiProj];
-
-    /// The reference's name (`cee`, `cat`, `biproj`).
-    pub fn name(self) -> &'static str {
-        match self {
-            FusionKind::Cee => "cee",
-            FusionKind::Cat => "cat",
-            FusionKind::BiProj => "biproj",
-        }
-    }
-}
-
-impl fmt::Display for FusionKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for FusionKind {
-    type Err = String;
-
-    /// Parse a [`FusionKind::name`].
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        FusionKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown fusion `{s}`; expected one of cee, cat, biproj"))
-    }
-}
+pano_geometry::named_enum!(FusionKind, "fusion" { Cee => "cee", Cat => "cat", BiProj => "biproj" });
 
 /// Channel reduction of the squeeze-and-excitation block.
 pub const SE_REDUCTION: usize = 16;

@@ -2,9 +2,6 @@
 //! (`networks/equi.py::Equi`), the [`DepthNet`] enum over both, and their one configuration
 //! [`NetConfig`].
 
-use std::fmt;
-use std::str::FromStr;
-
 use burn::module::{ModuleVisitor, Param};
 use burn::prelude::*;
 use pano_geometry::tensor::Resampler;
@@ -22,33 +19,8 @@ pub enum NetKind {
     Equi,
 }
 
-impl NetKind {
-    /// The reference's name (`UniFuse`, `Equi`).
-    pub fn name(self) -> &'static str {
-        match self {
-            NetKind::UniFuse => "UniFuse",
-            NetKind::Equi => "Equi",
-        }
-    }
-}
-
-impl fmt::Display for NetKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for NetKind {
-    type Err = String;
-
-    /// Parse a [`NetKind::name`], ignoring case (`unifuse`, `equi`).
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        [NetKind::UniFuse, NetKind::Equi]
-            .into_iter()
-            .find(|k| k.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| format!("unknown network `{s}`; expected unifuse or equi"))
-    }
-}
+// The reference's names; parsed ignoring case (`unifuse`, `equi`).
+pano_geometry::named_enum!(NetKind, "network", ignore_case { UniFuse => "UniFuse", Equi => "Equi" });
 
 /// The height must be a multiple of this (five stride-2 stages; the reference's `trainer.py`
 /// asserts it).
