@@ -10,9 +10,10 @@ use std::path::Path;
 use burn::prelude::*;
 use image::{ImageBuffer, Luma, Rgb, Rgba};
 use pano_data::io::{DepthFormat, write_depth, write_rgb};
-use pano_data::{DatasetKind, OpenOptions, Sample, Split, SplitSel, is_valid_depth, open};
+use pano_data::{DatasetKind, OpenOptions, Sample, Split, SplitSpec, open};
 use pano_geometry::Image;
-use pano_model::weights::{load_checkpoint, save_checkpoint};
+use pano_geometry::depth::is_valid_depth;
+use pano_model::weights::{load_net, save_net};
 use pano_model::{Backbone, NetConfig};
 use pano_tests::{declare_exr_size, declare_jpeg_size, declare_png_size};
 use pano_train::config::ExperimentConfig;
@@ -475,7 +476,7 @@ fn every_image_and_depth_reader_against_bad_files() {
         let list = root.join("list.txt");
         std::fs::write(&list, format!("{rgb_name} {depth_name}\n")).unwrap();
         let options = OpenOptions::default();
-        let sel = SplitSel::list(Split::Test, &list);
+        let sel = SplitSpec::list(Split::Test, &list);
         let ds = open(row.kind, Some(root), sel, H, W, &options).unwrap();
         let file = if row.about_depth {
             depth_name
@@ -520,7 +521,7 @@ type Reader = fn(&Path) -> Result<String, String>;
 
 /// A split list of Matterport3D, opened against the folder it is in (no sample is read).
 fn split_list(path: &Path) -> Result<String, String> {
-    let sel = SplitSel::list(Split::Test, path);
+    let sel = SplitSpec::list(Split::Test, path);
     let options = OpenOptions::default();
     let ds = open(
         DatasetKind::Matterport3d,
@@ -542,7 +543,7 @@ fn config(path: &Path) -> Result<String, String> {
 
 /// One of our checkpoints or a reference `.pth`, as `eval` and `predict` read them.
 fn checkpoint(path: &Path) -> Result<String, String> {
-    load_checkpoint(path, &Device::flex())
+    load_net(path, &Device::flex())
         .map(|(c, _)| format!("{}×{}", c.height, c.width))
         .map_err(|e| e.to_string())
 }
@@ -562,7 +563,7 @@ fn bpk(config: NetConfig) -> Vec<u8> {
         .with_size(64)
         .init(&device)
         .unwrap();
-    written("m.bpk", |p| save_checkpoint(&net, &config, p).unwrap())
+    written("m.bpk", |p| save_net(&net, &config, p).unwrap())
 }
 
 /// The golden miniature reference checkpoint `legacy_pth/zip.pth` with the opcode of its

@@ -18,10 +18,11 @@ use burn::prelude::*;
 use clap::{Args, ValueEnum};
 use pano_data::io::{DepthFormat, write_depth, write_rgb, write_through};
 use pano_data::resize::{Filter, resize};
-use pano_data::{IMAGENET_MEAN, IMAGENET_STD, colorize};
-use pano_geometry::{Erp, Image, Interp, SampleMap};
-use pano_model::weights::load_checkpoint;
-use pano_model::{DepthNet, MAX_DEPTH};
+use pano_data::{apply_chw, colorize, normalised_chw};
+use pano_geometry::depth::MAX_DEPTH;
+use pano_geometry::{Erp, Image, SampleMap};
+use pano_model::DepthNet;
+use pano_model::weights::load_net;
 use pano_train::checkpoint::write_atomic;
 use pano_train::config::net_summary;
 use pano_train::ply::{PointCloud, write_ply};
@@ -185,18 +186,6 @@ fn write_npy(path: &Path, depth: &Image) -> Result<()> {
     Ok(write_atomic(path, &bytes)?)
 }
 
-/// HWC RGB in `[0, 1]` → ImageNet-normalised CHW values.
-fn normalised_chw(rgb: &Image) -> Vec<f32> {
-    let n = rgb.height * rgb.width;
-    let mut chw = vec![0f32; 3 * n];
-    for (p, px) in rgb.data.chunks_exact(3).enumerate() {
-        for k in 0..3 {
-            chw[k * n + p] = (px[k] - IMAGENET_MEAN[k]) / IMAGENET_STD[k];
-        }
-    }
-    chw
-}
-
 /// What the stages share: sizes, the cube map and the output options.
 pub struct Plan {
     /// The network's `[height, width]`.
@@ -242,13 +231,10 @@ fn load(file: &Path, plan: &Plan) -> Result<(Job, NetInput)> {
     } else {
         resize(&rgb, nh, nw, Filter::Linear)
     };
-    let input = NetInput {
-        equi: normalised_chw(&resized),
-        cube: plan
-            .cube_map
-            .as_ref()
-            .map(|m| normalised_chw(&m.apply(&resized))),
-    };
+    // The loader's arithmetic: normalise, then E2C of the normalised image.
+    let equi = normalised_chw(&resized);
+    let cube = plan.cube_map.as_ref().map(|m| apply_chw(m, &equi));
+    let input = NetInput { equi, cube };
     let rgb = match plan.size {
         OutputSize::Network => resized,
         OutputSize::Input => rgb,
@@ -454,7 +440,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
         );
     }
     let device = args.backend.device()?;
-    let (config, net) = load_checkpoint(&ckpt, &device)?;
+    let (config, net) = load_net(&ckpt, &device)?;
     eprintln!("{}: {}", ckpt.display(), net_summary(&config));
     let net_size = net.input_size();
     let mut formats = args.format.clone();
@@ -464,7 +450,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
     let plan = Plan {
         net_size,
         cube_map: matches!(net, DepthNet::UniFuse(_))
-            .then(|| SampleMap::e2c(net_size[0], net_size[1], net_size[0] / 2, Interp::Bilinear)),
+            .then(|| SampleMap::network_e2c(net_size[0], net_size[1])),
         size: args.size,
         formats,
         max_depth: args.max_depth,
@@ -505,15 +491,17 @@ mod tests {
     use pano_data::synthetic::Scene;
     use pano_train::ply::read_ply;
 
-    fn temp_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("pano-predict-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn temp_dir(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("pano-predict-{name}-"))
+            .tempdir()
+            .expect("a temporary folder")
     }
 
     #[test]
     fn inputs_with_one_stem_are_refused() {
-        let dir = temp_dir("stems");
+        let dir_tmp = temp_dir("stems");
+        let dir = dir_tmp.path().to_path_buf();
         for name in ["a/room.png", "b/room.jpg", "b/hall.png"] {
             let path = dir.join(name);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
@@ -538,17 +526,16 @@ mod tests {
         }
         let again = expand_inputs(&[dir.join("b")]).unwrap();
         assert_eq!(again, files);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn npy_header_is_aligned_and_data_follows() {
-        let dir = temp_dir("npy");
+        let dir_tmp = temp_dir("npy");
+        let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("a.npy");
         let depth = Image::new(2, 3, 1, vec![0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
         write_npy(&path, &depth).unwrap();
         let bytes = std::fs::read(&path).unwrap();
-        std::fs::remove_dir_all(&dir).ok();
         let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
         assert_eq!((10 + len) % 64, 0);
         let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
@@ -564,12 +551,7 @@ mod tests {
     fn plan(dir: &Path, net_size: [usize; 2], size: OutputSize, poles: Option<f64>) -> Plan {
         Plan {
             net_size,
-            cube_map: Some(SampleMap::e2c(
-                net_size[0],
-                net_size[1],
-                net_size[0] / 2,
-                Interp::Bilinear,
-            )),
+            cube_map: Some(SampleMap::network_e2c(net_size[0], net_size[1])),
             size,
             formats: vec![Format::Npy, Format::Png16, Format::Colour, Format::Ply],
             max_depth: 4.0,
@@ -590,7 +572,8 @@ mod tests {
 
     #[test]
     fn a_room_predicted_as_its_true_depth_gives_points_on_its_walls() {
-        let dir = temp_dir("room");
+        let dir_tmp = temp_dir("room");
+        let dir = dir_tmp.path().to_path_buf();
         let (file, scene, depth) = empty_room(&dir, 32);
         let plan = plan(&dir, [32, 64], OutputSize::Network, None);
         std::fs::create_dir_all(&plan.output).unwrap();
@@ -617,12 +600,12 @@ mod tests {
         for name in ["room_depth.npy", "room_depth_mm.png", "room_depth_0-4m.png"] {
             assert!(plan.output.join(name).exists(), "{name}");
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn a_fixed_sphere_at_input_size_with_masked_poles() {
-        let dir = temp_dir("sphere");
+        let dir_tmp = temp_dir("sphere");
+        let dir = dir_tmp.path().to_path_buf();
         let (file, _, _) = empty_room(&dir, 64);
         // Network at 32×64, outputs at the input's 64×128, 45° left out at each pole.
         let plan = plan(&dir, [32, 64], OutputSize::Input, Some(45.0));
@@ -653,12 +636,12 @@ mod tests {
             let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
             assert!((r - 2.5).abs() < 1e-5);
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn a_bad_input_is_reported_and_the_others_are_written() {
-        let dir = temp_dir("bad");
+        let dir_tmp = temp_dir("bad");
+        let dir = dir_tmp.path().to_path_buf();
         let (good, _, _) = empty_room(&dir, 32);
         let bad = dir.join("broken.png");
         std::fs::write(&bad, b"not a png").unwrap();
@@ -672,6 +655,5 @@ mod tests {
         assert_eq!(t.failed.len(), 2, "{:?}", t.failed);
         assert!(t.failed[0].contains("broken.png"), "{:?}", t.failed);
         assert!(t.failed[1].contains("never.png"), "{:?}", t.failed);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

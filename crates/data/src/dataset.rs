@@ -1,10 +1,12 @@
 //! The datasets: what each declares ([`DatasetSpec`]), and the one shared pipeline that reads a
 //! sample of any of them ([`Dataset::load`]): decode, check sizes, resize as the reference,
-//! clamp, check that some depth is valid, apply the listed rotation (spec §5).
+//! clamp, check that some depth is valid, apply the listed rotation (UniFuse `datasets/*.py`,
+//! `__getitem__`).
 
 use std::path::{Path, PathBuf};
 
 use pano_geometry::Image;
+use pano_geometry::depth::is_valid_depth;
 use serde::{Deserialize, Serialize};
 
 use crate::DataError;
@@ -14,61 +16,37 @@ use crate::resize::{Filter, resize};
 use crate::split::{ResolvedEntry, SplitEntry, confined, read_split, recover_3d60};
 use crate::synthetic::Scene;
 
-/// Predictions and valid ground truth lie in `(0, MAX_DEPTH]` metres (spec §1.1, §5).
-pub const MAX_DEPTH: f32 = 10.0;
-
-/// The validity mask of the reference (`gt > 0 & gt <= 10 & !isnan`).
-pub fn is_valid_depth(d: f32) -> bool {
-    d > 0.0 && d <= MAX_DEPTH // false for NaN
-}
-
 /// The datasets `pano` reads.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum DatasetKind {
     /// Matterport3D panoramas stitched by the reference's `stitch.m` (uint16 PNG depth / 4000).
     #[serde(rename = "matterport3d")]
-    #[value(name = "matterport3d")]
     Matterport3d,
     /// Stanford2D3D (uint16 PNG depth / 512, 65535 = missing).
     #[serde(rename = "stanford2d3d")]
-    #[value(name = "stanford2d3d")]
     Stanford2d3d,
     /// 3D60 renders (EXR depth in metres; only the `Left_Down` view).
     #[serde(rename = "3d60")]
-    #[value(name = "3d60")]
     ThreeD60,
     /// PanoSUNCG (8-bit 3-channel PNG depth, mean × 10/255).
     #[serde(rename = "panosuncg")]
-    #[value(name = "panosuncg")]
     PanoSuncg,
     /// Rooms rendered on the fly by the built-in ray caster: no files, no download.
     #[serde(rename = "synthetic")]
-    #[value(name = "synthetic")]
     Synthetic,
 }
 
+pano_geometry::named_enum!(DatasetKind, "dataset" {
+    Matterport3d => "matterport3d",
+    Stanford2d3d => "stanford2d3d",
+    ThreeD60 => "3d60",
+    PanoSuncg => "panosuncg",
+    Synthetic => "synthetic",
+});
+
 impl DatasetKind {
-    /// Every kind.
-    pub const ALL: [DatasetKind; 5] = [
-        DatasetKind::Matterport3d,
-        DatasetKind::Stanford2d3d,
-        DatasetKind::ThreeD60,
-        DatasetKind::PanoSuncg,
-        DatasetKind::Synthetic,
-    ];
-
-    /// The name used on the command line, in configs and in split-list file names.
-    pub fn name(self) -> &'static str {
-        match self {
-            DatasetKind::Matterport3d => "matterport3d",
-            DatasetKind::Stanford2d3d => "stanford2d3d",
-            DatasetKind::ThreeD60 => "3d60",
-            DatasetKind::PanoSuncg => "panosuncg",
-            DatasetKind::Synthetic => "synthetic",
-        }
-    }
-
-    /// What this dataset declares (spec §5 table).
+    /// What this dataset declares (UniFuse
+    /// `datasets/{matterport3d,stanford2d3d,threeD60,panosuncg}.py`).
     pub fn spec(self) -> DatasetSpec {
         let base = DatasetSpec {
             kind: self,
@@ -118,26 +96,8 @@ impl DatasetKind {
     }
 }
 
-impl std::fmt::Display for DatasetKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for DatasetKind {
-    type Err = DataError;
-    fn from_str(s: &str) -> Result<Self, DataError> {
-        DatasetKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = DatasetKind::ALL.iter().map(|k| k.name()).collect();
-                DataError::Config(format!("unknown dataset {s:?}; one of {names:?}"))
-            })
-    }
-}
-
-/// Depth above `above` metres is set to `to` (spec §5: kept in the depth, excluded by the mask).
+/// Depth above `above` metres is set to `to` (UniFuse `datasets/*.py`, `__getitem__`: kept in the
+/// depth, excluded by the mask).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Clamp {
     /// Threshold (exclusive).
@@ -187,9 +147,7 @@ pub struct DatasetSpec {
 }
 
 /// Which part of a dataset.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum, Default,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {
     /// Training (the only split with the train-list repeat).
@@ -201,20 +159,11 @@ pub enum Split {
     Test,
 }
 
-impl Split {
-    /// `train`, `val` or `test`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Split::Train => "train",
-            Split::Val => "val",
-            Split::Test => "test",
-        }
-    }
-}
+pano_geometry::named_enum!(Split, "split" { Train => "train", Val => "val", Test => "test" });
 
 /// Which samples to open: a split, and for file datasets the split list to read.
 #[derive(Clone, Debug, PartialEq)]
-pub struct SplitSel {
+pub struct SplitSpec {
     /// Train, val or test.
     pub split: Split,
     /// The split list (`<rgb> <depth>` per line); required for file datasets, must be `None`
@@ -222,7 +171,7 @@ pub struct SplitSel {
     pub list: Option<PathBuf>,
 }
 
-impl SplitSel {
+impl SplitSpec {
     /// A split read from a split list.
     pub fn list(split: Split, path: impl Into<PathBuf>) -> Self {
         Self {
@@ -249,6 +198,18 @@ pub struct SyntheticSplits {
     pub val: usize,
     /// Test scenes.
     pub test: usize,
+}
+
+impl SyntheticSplits {
+    /// The splits of `seed` with `[train, val, test]` scenes (the form configs store).
+    pub fn from_counts(seed: u64, [train, val, test]: [usize; 3]) -> Self {
+        Self {
+            seed,
+            train,
+            val,
+            test,
+        }
+    }
 }
 
 impl Default for SyntheticSplits {
@@ -309,13 +270,13 @@ pub struct Sample {
 /// Open a dataset split at `height × width` (`width = 2·height`, `height` even, so the cube
 /// faces are `height/2`).
 ///
-/// File datasets need `data_path` and a split list ([`SplitSel::list`]); each line is checked
+/// File datasets need `data_path` and a split list ([`SplitSpec::list`]); each line is checked
 /// for shape (and for 3D60, rotation and view) here, and files are read only by
 /// [`Dataset::load`]; a list without a sample line is an error. `synthetic` needs neither.
 pub fn open(
     kind: DatasetKind,
     data_path: Option<&Path>,
-    split: SplitSel,
+    split: SplitSpec,
     height: usize,
     width: usize,
     opts: &OpenOptions,

@@ -1,5 +1,6 @@
 //! Panorama data: image and depth IO, the four datasets of the reference plus an embedded
-//! synthetic one, augmentation, batching and a parallel loader (spec §5).
+//! synthetic one, augmentation, batching and a parallel loader (UniFuse `datasets/*.py`,
+//! `__getitem__`).
 //!
 //! This crate is one of the two places that do IO (the other is the `pano` binary): every
 //! failure is a [`DataError`] that names the file (and the split line, where there is one).
@@ -19,9 +20,9 @@
 //!
 //! ```no_run
 //! use burn::prelude::Device;
-//! use pano_data::{DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel, open};
+//! use pano_data::{DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, open};
 //!
-//! let ds = open(DatasetKind::Synthetic, None, SplitSel::synthetic(Split::Train), 64, 128,
+//! let ds = open(DatasetKind::Synthetic, None, SplitSpec::synthetic(Split::Train), 64, 128,
 //!               &OpenOptions::default())?;
 //! let loader = Loader::new(ds, LoaderConfig::train(4, 42), &Device::flex());
 //! for batch in loader.epoch(0) {
@@ -46,23 +47,24 @@ mod rng;
 pub mod split;
 pub mod synthetic;
 
-pub use augment::{Augment, Draw, JITTER_FACTOR, JITTER_HUE, Jitter, JitterOp, flip, roll};
+pub use augment::{Augment, AugmentDraw, JITTER_FACTOR, JITTER_HUE, Jitter, JitterOp, flip, roll};
 pub use colormap::colorize;
 pub use dataset::{
-    Clamp, Dataset, DatasetKind, DatasetSpec, MAX_DEPTH, OpenOptions, Sample, Split, SplitSel,
-    SyntheticSplits, YawRange, is_valid_depth, open,
+    Clamp, Dataset, DatasetKind, DatasetSpec, OpenOptions, Sample, Split, SplitSpec,
+    SyntheticSplits, YawRange, open,
 };
 pub use error::DataError;
 pub use loader::{
-    Batch, CubeOn, Epoch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig, Prepared, is_cpu,
-    prepare_sample,
+    Batch, CubeStrip, Epoch, HostBatch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig,
+    PreparedSample, apply_chw, chw_image, denormalised, normalised_chw, prepare_sample,
 };
 pub use rng::Rng;
 
 /// The largest panorama height (its width twice that) any command makes, and the largest image
 /// side it reads: 8192×16384 RGB in float is 1.5 GiB. Larger sizes are refused with an error
-/// instead of aborting on allocation.
-pub const MAX_HEIGHT: usize = 8192;
+/// instead of aborting on allocation. Networks are built for smaller sizes
+/// (`pano_model::MAX_NET_HEIGHT`); larger images are resized to the network's size.
+pub const MAX_IMAGE_HEIGHT: usize = 8192;
 
 #[cfg(test)]
 mod tests;

@@ -5,13 +5,17 @@
 //! `(seed, epoch)` and never on the worker count or on timing. Each sample's randomness comes
 //! from `(seed, epoch, position in the epoch)`.
 //!
-//! The cube strip is the E2C (spec §2.1, in float) of the same augmented, normalised ERP image.
-//! E2C is a convex combination of pixels, so it commutes with the per-channel normalisation.
-//! [`CubeOn::Device`] computes it on the batch's device with [`Resampler::e2c`], so a GPU run
-//! does no CPU resampling; [`CubeOn::Workers`] computes it on the CPU worker threads instead.
-//! [`CubeOn::Auto`] (the default) picks `Workers` on the CPU backends (flex, ndarray), where it
-//! measured about twice as fast as the tensor gather (which would also run on the training
-//! thread), and `Device` everywhere else.
+//! The cube strip is the E2C (UniFuse `datasets/util.py::Equirec2Cube`, in float) of the same
+//! augmented, normalised ERP image. E2C is a convex combination of pixels, so it commutes with
+//! the per-channel normalisation. [`CubeStrip::Workers`] (the default) computes it on the CPU
+//! worker threads; on the CPU backends this measured about twice as fast as the tensor gather
+//! (which would also run on the training thread). [`CubeStrip::Device`] computes it on the
+//! batch's device with [`Resampler::network_e2c`], so a GPU run does no CPU resampling. The
+//! caller (the binary, which knows its backend) chooses.
+//!
+//! Only what the network and the loss read goes to the device (`equi`, `cube`, `depth`,
+//! `mask`); the un-jittered RGB, and a host copy of depth and mask for the metrics and
+//! pictures, stay in [`HostBatch`].
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -20,67 +24,105 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 
 use burn::prelude::*;
+use pano_geometry::depth::is_valid_depth;
 use pano_geometry::tensor::Resampler;
-use pano_geometry::{Image, Interp, SampleMap};
+use pano_geometry::{Image, SampleMap};
 
 use crate::DataError;
-use crate::augment::{Augment, Draw};
-use crate::dataset::{Dataset, is_valid_depth};
+use crate::augment::{Augment, AugmentDraw};
+use crate::dataset::Dataset;
 use crate::rng::Rng;
 
 /// Keys the epoch's shuffle apart from the per-sample draws.
 const SHUFFLE_KEY: u64 = 0x5855_4646_4c45;
 
-/// ImageNet channel means (spec §5).
+/// ImageNet channel means (UniFuse `datasets/*.py`, `__getitem__`).
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
-/// ImageNet channel standard deviations (spec §5).
+/// ImageNet channel standard deviations (UniFuse `datasets/*.py`, `__getitem__`).
 pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 
-/// One batch, every tensor on the loader's device.
+/// One batch: the tensors the network and the loss read, on the loader's device, and the host
+/// values the metrics and pictures read.
 #[derive(Clone, Debug)]
 pub struct Batch {
-    /// `[b, 3, h, w]` un-jittered RGB in `[0, 1]` (after roll and flip), for pictures.
-    pub rgb: Tensor<4>,
     /// `[b, 3, h, w]` ImageNet-normalised network input (jittered when augmenting).
     pub equi: Tensor<4>,
     /// `[b, 3, h/2, 3h]` cube strip F R B L U D of `equi` (normalised, float).
     pub cube: Tensor<4>,
-    /// `[b, 1, h, w]` depth in metres (clamped values kept, spec §5).
+    /// `[b, 1, h, w]` depth in metres (clamped values kept, UniFuse `datasets/*.py`,
+    /// `__getitem__`).
     pub depth: Tensor<4>,
-    /// `[b, 1, h, w]` 1.0 where `0 < d <= 10` (and not NaN), else 0.0.
+    /// `[b, 1, h, w]` 1.0 where the depth is valid ([`is_valid_depth`]), else 0.0; read it
+    /// with [`pano_geometry::depth::mask_is_valid`].
     pub mask: Tensor<4>,
     /// The dataset index of each sample.
     pub indices: Vec<usize>,
+    /// The same samples on the host.
+    pub host: HostBatch,
 }
 
-/// Where the cube strip is computed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-pub enum CubeOn {
-    /// `Workers` on a CPU device, `Device` on any other.
-    #[default]
-    Auto,
-    /// On the batch's device, from the `equi` tensor (no CPU work).
-    Device,
-    /// On the CPU worker threads, per sample.
-    Workers,
+/// A batch's host values, `b` samples one after the other, each channel-major like the tensors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HostBatch {
+    /// The `[height, width]` of every sample.
+    pub size: [usize; 2],
+    /// `b·3·h·w` un-jittered RGB in `[0, 1]` (after roll and flip), for pictures; never
+    /// uploaded.
+    pub rgb: Vec<f32>,
+    /// `b·h·w` depth in metres, as [`Batch::depth`].
+    pub depth: Vec<f32>,
+    /// `b·h·w` validity, as [`Batch::mask`].
+    pub mask: Vec<f32>,
 }
 
-impl CubeOn {
-    /// Resolve `Auto` for `device`.
-    pub fn resolve(self, device: &Device) -> CubeOn {
-        match self {
-            CubeOn::Auto if is_cpu(device) => CubeOn::Workers,
-            CubeOn::Auto => CubeOn::Device,
-            other => other,
-        }
+impl HostBatch {
+    /// Samples in the batch.
+    pub fn len(&self) -> usize {
+        self.depth.len() / (self.size[0] * self.size[1])
+    }
+
+    /// Whether the batch has no sample.
+    pub fn is_empty(&self) -> bool {
+        self.depth.is_empty()
+    }
+
+    /// Sample `i`'s RGB as an HWC image.
+    pub fn rgb_image(&self, i: usize) -> Image {
+        chw_image(&self.rgb, 3, self.size, i)
+    }
+
+    /// Sample `i`'s depth as a single-channel image.
+    pub fn depth_image(&self, i: usize) -> Image {
+        chw_image(&self.depth, 1, self.size, i)
+    }
+
+    /// Sample `i`'s mask as a single-channel image.
+    pub fn mask_image(&self, i: usize) -> Image {
+        chw_image(&self.mask, 1, self.size, i)
     }
 }
 
-/// Whether `device` (or the device an autodiff device wraps) is one of Burn's CPU backends.
-pub fn is_cpu(device: &Device) -> bool {
-    let inner = device.clone().without_autodiff();
-    let name = format!("{:?}", inner.as_dispatch());
-    name.starts_with("Flex") || name.starts_with("NdArray")
+/// Image `i` of `b` channel-major images of `channels × h × w` one after the other, as HWC.
+pub fn chw_image(data: &[f32], channels: usize, [h, w]: [usize; 2], i: usize) -> Image {
+    let n = h * w;
+    let chw = &data[i * channels * n..(i + 1) * channels * n];
+    let mut hwc = vec![0f32; channels * n];
+    for k in 0..channels {
+        for p in 0..n {
+            hwc[p * channels + k] = chw[k * n + p];
+        }
+    }
+    Image::new(h, w, channels, hwc)
+}
+
+/// Where the cube strip is computed (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum CubeStrip {
+    /// On the CPU worker threads, per sample: the faster choice on a CPU backend.
+    #[default]
+    Workers,
+    /// On the batch's device, from the `equi` tensor (no CPU work): for a GPU backend.
+    Device,
 }
 
 /// How the loader batches a dataset.
@@ -103,7 +145,7 @@ pub struct LoaderConfig {
     /// Skip samples that fail to load (counted per epoch) instead of stopping with the error.
     pub skip_bad: bool,
     /// Where the cube strip is computed.
-    pub cube_on: CubeOn,
+    pub cube_strip: CubeStrip,
 }
 
 impl LoaderConfig {
@@ -118,7 +160,7 @@ impl LoaderConfig {
             prefetch: 2,
             augment: Augment::ALL,
             skip_bad: false,
-            cube_on: CubeOn::Auto,
+            cube_strip: CubeStrip::Workers,
         }
     }
 
@@ -135,14 +177,14 @@ impl LoaderConfig {
 
 /// One sample ready for batching, channel-major.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Prepared {
+pub struct PreparedSample {
     /// Dataset index.
     pub index: usize,
     /// `3·h·w` un-jittered RGB in `[0, 1]`.
     pub rgb: Vec<f32>,
     /// `3·h·w` normalised network input.
     pub equi: Vec<f32>,
-    /// `3·(h/2)·3h` normalised cube strip, with [`CubeOn::Workers`].
+    /// `3·(h/2)·3h` normalised cube strip, with [`CubeStrip::Workers`].
     pub cube: Option<Vec<f32>>,
     /// `h·w` metres.
     pub depth: Vec<f32>,
@@ -171,8 +213,26 @@ fn normalised(chw: &[f32]) -> Vec<f32> {
     out
 }
 
-/// Apply an RGB resampling map to a CHW buffer (3 planes), giving CHW.
-fn apply_chw(map: &SampleMap, chw: &[f32]) -> Vec<f32> {
+/// The network input of an HWC RGB image in `[0, 1]`: ImageNet-normalised CHW values, with
+/// exactly the loader's arithmetic (so inference rounds as training did).
+pub fn normalised_chw(rgb: &Image) -> Vec<f32> {
+    normalised(&to_chw(rgb))
+}
+
+/// The inverse of [`normalised_chw`] on a CHW buffer (3 planes): RGB in `[0, 1]` again, for
+/// pictures of network inputs.
+pub fn denormalised(chw: &[f32]) -> Vec<f32> {
+    let n = chw.len() / 3;
+    let mut out = Vec::with_capacity(chw.len());
+    for (k, plane) in chw.chunks_exact(n).enumerate() {
+        out.extend(plane.iter().map(|v| v * IMAGENET_STD[k] + IMAGENET_MEAN[k]));
+    }
+    out
+}
+
+/// Apply an RGB resampling map to a CHW buffer (3 planes), giving CHW: the cube strip of a
+/// normalised input when `map` is [`SampleMap::network_e2c`].
+pub fn apply_chw(map: &SampleMap, chw: &[f32]) -> Vec<f32> {
     let n_src = map.src_height * map.src_width;
     let n_dst = map.dst_height * map.dst_width;
     let mut out = Vec::with_capacity(3 * n_dst);
@@ -202,9 +262,9 @@ struct Job {
 }
 
 impl Job {
-    fn prepare(&self, position: usize, index: usize) -> Result<Prepared, DataError> {
+    fn prepare(&self, position: usize, index: usize) -> Result<PreparedSample, DataError> {
         let mut rng = Rng::new(&[self.seed, self.epoch, position as u64]);
-        let draw = Draw::new(&mut rng, self.augment, self.dataset.yaw_max());
+        let draw = AugmentDraw::new(&mut rng, self.augment, self.dataset.yaw_max());
         prepare_sample(&self.dataset, index, &draw, self.cube_map.as_deref())
     }
 }
@@ -215,9 +275,9 @@ impl Job {
 pub fn prepare_sample(
     dataset: &Dataset,
     index: usize,
-    draw: &Draw,
+    draw: &AugmentDraw,
     cube_map: Option<&SampleMap>,
-) -> Result<Prepared, DataError> {
+) -> Result<PreparedSample, DataError> {
     let sample = dataset.load(index)?;
     let rgb = draw.geometric(sample.rgb);
     let depth = draw.geometric(sample.depth);
@@ -236,7 +296,7 @@ pub fn prepare_sample(
         .iter()
         .map(|&d| if is_valid_depth(d) { 1.0 } else { 0.0 })
         .collect();
-    Ok(Prepared {
+    Ok(PreparedSample {
         index,
         rgb: rgb_chw,
         equi,
@@ -260,19 +320,9 @@ impl Loader {
     pub fn new(dataset: Dataset, config: LoaderConfig, device: &Device) -> Self {
         assert!(config.batch_size > 0, "batch size must be at least 1");
         let (h, w) = (dataset.height(), dataset.width());
-        let config = LoaderConfig {
-            cube_on: config.cube_on.resolve(device),
-            ..config
-        };
-        let (e2c, cube_map) = match config.cube_on {
-            CubeOn::Auto | CubeOn::Device => (
-                Some(Resampler::e2c(h, w, h / 2, Interp::Bilinear, device)),
-                None,
-            ),
-            CubeOn::Workers => (
-                None,
-                Some(Arc::new(SampleMap::e2c(h, w, h / 2, Interp::Bilinear))),
-            ),
+        let (e2c, cube_map) = match config.cube_strip {
+            CubeStrip::Device => (Some(Resampler::network_e2c(h, w, device)), None),
+            CubeStrip::Workers => (None, Some(Arc::new(SampleMap::network_e2c(h, w)))),
         };
         Self {
             dataset: Arc::new(dataset),
@@ -303,7 +353,7 @@ impl Loader {
         &self.dataset
     }
 
-    /// The configuration (with [`CubeOn::Auto`] resolved).
+    /// The configuration.
     pub fn config(&self) -> &LoaderConfig {
         &self.config
     }
@@ -374,7 +424,7 @@ struct Shared {
     window: usize,
 }
 
-type Item = (usize, Result<Prepared, DataError>);
+type Item = (usize, Result<PreparedSample, DataError>);
 
 fn worker(shared: &Shared, tx: &Sender<Item>) {
     loop {
@@ -403,9 +453,10 @@ fn worker(shared: &Shared, tx: &Sender<Item>) {
                 .map(String::as_str)
                 .or_else(|| panic.downcast_ref::<&str>().copied())
                 .unwrap_or("unknown panic");
-            Err(DataError::Config(format!(
-                "loading sample {index} panicked: {msg}"
-            )))
+            Err(DataError::WorkerPanic {
+                index,
+                message: msg.to_string(),
+            })
         });
         if tx.send((pos, result)).is_err() {
             return;
@@ -418,7 +469,7 @@ pub struct Epoch {
     shared: Arc<Shared>,
     rx: Receiver<Item>,
     handles: Vec<JoinHandle<()>>,
-    pending: BTreeMap<usize, Result<Prepared, DataError>>,
+    pending: BTreeMap<usize, Result<PreparedSample, DataError>>,
     next: usize,
     total: usize,
     inline: bool,
@@ -442,7 +493,7 @@ impl Epoch {
         &self.skipped
     }
 
-    fn take(&mut self, pos: usize) -> Result<Prepared, DataError> {
+    fn take(&mut self, pos: usize) -> Result<PreparedSample, DataError> {
         let result = if self.inline {
             self.shared.job.prepare(pos, self.shared.order[pos])
         } else {
@@ -462,9 +513,9 @@ impl Epoch {
         result
     }
 
-    fn assemble(&self, items: Vec<Prepared>) -> Batch {
+    fn assemble(&self, items: Vec<PreparedSample>) -> Batch {
         let (b, h, w) = (items.len(), self.height, self.width);
-        let cat = |f: &dyn Fn(&Prepared) -> &[f32]| -> Vec<f32> {
+        let cat = |f: &dyn Fn(&PreparedSample) -> &[f32]| -> Vec<f32> {
             let mut v = Vec::with_capacity(b * f(&items[0]).len());
             for it in &items {
                 v.extend_from_slice(f(it));
@@ -482,13 +533,19 @@ impl Epoch {
                 [b, 3, h / 2, 3 * h],
             ),
         };
+        let host = HostBatch {
+            size: [h, w],
+            rgb: cat(&|p| &p.rgb),
+            depth: cat(&|p| &p.depth),
+            mask: cat(&|p| &p.mask),
+        };
         Batch {
-            rgb: tensor(cat(&|p| &p.rgb), [b, 3, h, w]),
             equi,
             cube,
-            depth: tensor(cat(&|p| &p.depth), [b, 1, h, w]),
-            mask: tensor(cat(&|p| &p.mask), [b, 1, h, w]),
+            depth: tensor(host.depth.clone(), [b, 1, h, w]),
+            mask: tensor(host.mask.clone(), [b, 1, h, w]),
             indices: items.iter().map(|p| p.index).collect(),
+            host,
         }
     }
 }

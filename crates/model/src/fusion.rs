@@ -1,9 +1,7 @@
 //! The fusion modules that merge a cube feature (after C2E) into the equirectangular feature of
 //! the same level. Port of UniFuse `networks/layers.py::{CEELayer, SELayer, Concat, BiProj}`
-//! (spec §1.5). Each keeps the channel count `C` of its level.
-
-use std::fmt;
-use std::str::FromStr;
+//! (UniFuse `networks/layers.py::{CEELayer, SELayer, Concat, BiProj}`). Each keeps the channel
+//! count `C` of its level.
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, PaddingConfig2d};
@@ -25,37 +23,7 @@ pub enum FusionKind {
     BiProj,
 }
 
-impl FusionKind {
-    /// Every fusion kind.
-    pub const ALL: [FusionKind; 3] = [FusionKind::Cee, FusionKind::Cat, FusionKind::BiProj];
-
-    /// The reference's name (`cee`, `cat`, `biproj`).
-    pub fn name(self) -> &'static str {
-        match self {
-            FusionKind::Cee => "cee",
-            FusionKind::Cat => "cat",
-            FusionKind::BiProj => "biproj",
-        }
-    }
-}
-
-impl fmt::Display for FusionKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for FusionKind {
-    type Err = String;
-
-    /// Parse a [`FusionKind::name`].
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        FusionKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown fusion `{s}`; expected one of cee, cat, biproj"))
-    }
-}
+pano_geometry::named_enum!(FusionKind, "fusion" { Cee => "cee", Cat => "cat", BiProj => "biproj" });
 
 /// Channel reduction of the squeeze-and-excitation block.
 pub const SE_REDUCTION: usize = 16;
@@ -260,7 +228,8 @@ mod tests {
 
     #[test]
     fn se_hidden_size_rounds_down() {
-        // MobileNetV2's level-1 CEE works on 2·16 = 32 channels: hidden 2 (spec §1.5).
+        // MobileNetV2's level-1 CEE works on 2·16 = 32 channels: hidden 2 (UniFuse
+        // `networks/layers.py::SELayer`).
         let se = SeLayerConfig::new(32).init(&Device::flex());
         assert_eq!(se.fc1.weight.dims(), [32, 2]);
         let se = SeLayerConfig::new(48).init(&Device::flex());

@@ -1,6 +1,6 @@
 //! UniFuse ("UniFuse: Unidirectional Fusion for 360° Panorama Depth Estimation", Jiang et al.,
-//! RA-L 2021) and its Equi baseline in Burn: a port of the reference's `networks/` (spec
-//! `unifuse.md` §1), with weight import from its PyTorch checkpoints.
+//! RA-L 2021) and its Equi baseline in Burn: a port of the reference's `networks/`, with
+//! weight import from its PyTorch checkpoints.
 //!
 //! ```text
 //!  equi [b,3,h,w] ──► equi encoder ──► feat0..4 ─────────────┐
@@ -20,7 +20,7 @@
 //! let depth = net.forward_equi(equi); // [1, 1, 256, 512], metres in (0, 10)
 //! ```
 //! The training loop uses [`NetConfig::init`], [`DepthNet::forward`], Burn's `Module` methods,
-//! and [`weights::save_checkpoint`] / [`weights::load_checkpoint`].
+//! and [`weights::save_net`] / [`weights::load_net`].
 //!
 //! # Modules
 //! - [`resnet`], [`mobilenet`]: torchvision encoders cut into five stages; [`encoder`] picks one.
@@ -43,8 +43,9 @@ pub mod net;
 pub mod resnet;
 pub mod weights;
 
-pub use decoder::MAX_DEPTH;
 pub use encoder::Backbone;
 pub use fusion::FusionKind;
-pub use net::{ConfigError, DepthNet, MAX_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE};
+pub use net::{
+    ConfigError, DepthNet, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
+};
 pub use weights::WeightsError;

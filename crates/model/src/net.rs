@@ -1,12 +1,9 @@
-//! The whole networks: [`UniFuse`] (spec §1.4), the [`Equi`] baseline (spec §1.3), the
-//! [`DepthNet`] enum over both, and their one configuration [`NetConfig`].
-
-use std::fmt;
-use std::str::FromStr;
+//! The whole networks: [`UniFuse`] (UniFuse `networks/unifuse.py::UniFuse`), the [`Equi`] baseline
+//! (`networks/equi.py::Equi`), the [`DepthNet`] enum over both, and their one configuration
+//! [`NetConfig`].
 
 use burn::module::{ModuleVisitor, Param};
 use burn::prelude::*;
-use pano_geometry::Interp;
 use pano_geometry::tensor::Resampler;
 
 use crate::decoder::{Decoder, DecoderConfig};
@@ -22,40 +19,23 @@ pub enum NetKind {
     Equi,
 }
 
-impl NetKind {
-    /// The reference's name (`UniFuse`, `Equi`).
-    pub fn name(self) -> &'static str {
-        match self {
-            NetKind::UniFuse => "UniFuse",
-            NetKind::Equi => "Equi",
-        }
-    }
-}
+// The reference's names; parsed ignoring case (`unifuse`, `equi`).
+pano_geometry::named_enum!(NetKind, "network", ignore_case { UniFuse => "UniFuse", Equi => "Equi" });
 
-impl fmt::Display for NetKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for NetKind {
-    type Err = String;
-
-    /// Parse a [`NetKind::name`], ignoring case (`unifuse`, `equi`).
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        [NetKind::UniFuse, NetKind::Equi]
-            .into_iter()
-            .find(|k| k.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| format!("unknown network `{s}`; expected unifuse or equi"))
-    }
-}
-
-/// The height must be a multiple of this (five stride-2 stages; spec §2).
+/// The height must be a multiple of this (five stride-2 stages; the reference's `trainer.py`
+/// asserts it).
 pub const SIZE_MULTIPLE: usize = 32;
 
 /// The largest input height a network is built for (4096×8192 needs tens of GiB to train); a
-/// checkpoint whose stored size is larger is refused instead of exhausting memory.
-pub const MAX_HEIGHT: usize = 4096;
+/// checkpoint whose stored size is larger is refused instead of exhausting memory. Images may
+/// be larger (`pano_data::MAX_IMAGE_HEIGHT`): they are resized to the network's size.
+pub const MAX_NET_HEIGHT: usize = 4096;
+
+/// Whether a network can be built for inputs `height` pixels high (and `2·height` wide): a
+/// positive multiple of [`SIZE_MULTIPLE`] up to [`MAX_NET_HEIGHT`].
+pub fn is_supported_height(height: usize) -> bool {
+    height > 0 && height.is_multiple_of(SIZE_MULTIPLE) && height <= MAX_NET_HEIGHT
+}
 
 /// An invalid [`NetConfig`].
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -63,7 +43,7 @@ pub enum ConfigError {
     /// The input size is not `h × 2h` with `h` a positive multiple of 32.
     #[error(
         "network input {height}×{width} is not supported: the height must be a positive \
-         multiple of {SIZE_MULTIPLE} up to {MAX_HEIGHT} and the width twice the height (e.g. \
+         multiple of {SIZE_MULTIPLE} up to {MAX_NET_HEIGHT} and the width twice the height (e.g. \
          256×512, 512×1024)"
     )]
     Size {
@@ -85,7 +65,9 @@ pub struct NetConfig {
     #[config(default = "FusionKind::Cee")]
     pub fusion: FusionKind,
     /// Squeeze-and-excitation inside CEE fusion (ignored otherwise). The paper's models use it;
-    /// the reference's command line defaults to off (spec §7 #2).
+    /// the reference's command line defaults to off (a quirk of the reference: `train.py`'s
+    /// `--se_in_fusion` is off by default while `networks/unifuse.py::UniFuse` defaults to
+    /// `se_in_fusion=True`).
     #[config(default = true)]
     pub se: bool,
     /// Input height `h`, a multiple of 32.
@@ -121,7 +103,7 @@ impl NetConfig {
     /// Check the input size.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let (h, w) = (self.height, self.width);
-        if h == 0 || h % SIZE_MULTIPLE != 0 || h > MAX_HEIGHT || w != 2 * h {
+        if !is_supported_height(h) || w != 2 * h {
             return Err(ConfigError::Size {
                 height: h,
                 width: w,
@@ -158,11 +140,11 @@ impl NetConfig {
                     .collect(),
                 decoder,
                 // Level k: faces of h / 2^(k+2) pixels onto an h / 2^(k+1) × w / 2^(k+1)
-                // grid (spec §1.4, `projectors`).
+                // grid (UniFuse `networks/unifuse.py::UniFuse`, `projectors`).
                 c2e: (0..5)
                     .map(|k| Resampler::c2e(h >> (k + 2), h >> (k + 1), w >> (k + 1), device))
                     .collect(),
-                e2c: Resampler::e2c(h, w, h / 2, Interp::Bilinear, device),
+                e2c: Resampler::network_e2c(h, w, device),
                 height: h,
                 width: w,
             }),
@@ -170,7 +152,7 @@ impl NetConfig {
     }
 }
 
-/// The Equi baseline (spec §1.3): `Decoder(Encoder(equi))`.
+/// The Equi baseline (UniFuse `networks/equi.py::Equi`): `Decoder(Encoder(equi))`.
 #[derive(Module, Debug)]
 pub struct Equi {
     pub(crate) equi_encoder: Encoder,
@@ -179,8 +161,8 @@ pub struct Equi {
     width: usize,
 }
 
-/// UniFuse (spec §1.4): equirectangular and cube encoders, the cube features projected to
-/// the equirectangular grid (C2E) and fused into the skip features at all five levels.
+/// UniFuse (`networks/unifuse.py::UniFuse`): equirectangular and cube encoders, the cube features
+/// projected to the equirectangular grid (C2E) and fused into the skip features at all five levels.
 #[derive(Module, Debug)]
 pub struct UniFuse {
     pub(crate) equi_encoder: Encoder,
@@ -197,8 +179,8 @@ pub struct UniFuse {
 }
 
 /// Cube strip `[b, c, n, 6n]` (faces F R B L U D) → faces stacked face-major on the batch axis,
-/// `[6b, c, n, n]` with row `face·b + i` (spec §1.4, §7 #8): the reference's
-/// `torch.cat(torch.split(x, n, dim=-1), dim=0)`.
+/// `[6b, c, n, n]` with row `face·b + i` (UniFuse `networks/unifuse.py::UniFuse.forward`,
+/// face-major): the reference's `torch.cat(torch.split(x, n, dim=-1), dim=0)`.
 pub fn strip_to_faces(strip: Tensor<4>) -> Tensor<4> {
     Tensor::cat(strip.chunk(6, 3), 0)
 }
@@ -259,7 +241,7 @@ impl UniFuse {
 }
 
 /// A depth network: UniFuse or Equi. Built by [`NetConfig::init`], loaded by
-/// [`crate::weights::load_checkpoint`].
+/// [`crate::weights::load_net`].
 #[derive(Module, Debug)]
 pub enum DepthNet {
     /// See [`UniFuse`].
@@ -337,8 +319,8 @@ impl DepthNet {
         }
     }
 
-    /// Trainable parameters as the paper counts them (spec §1.6): convolution and linear
-    /// weights and biases and BatchNorm weights and biases, without BatchNorm running
+    /// Trainable parameters as the paper (Jiang et al., RA-L 2021) counts them: convolution and
+    /// linear weights and biases and BatchNorm weights and biases, without BatchNorm running
     /// statistics, `max_depth` and the C2E maps. Does not initialise lazy parameters.
     pub fn trainable_params(&self) -> usize {
         let mut counter = TrainableCounter::default();
@@ -476,9 +458,9 @@ mod tests {
         );
     }
 
-    /// Spec §1.6, every row (counts do not depend on the input size, so the networks are built
-    /// at 64×128), plus the reference fixture's UniFuse MobileNetV2 Concat
-    /// (`fixtures/unifuse_mv2_cat_256/info.json`).
+    /// The counts of the reference's modules, every model (counts do not depend on the input size,
+    /// so the networks are built at 64×128), plus the reference fixture's UniFuse MobileNetV2
+    /// Concat (`fixtures/unifuse_mv2_cat_256/info.json`).
     #[test]
     fn trainable_parameters_match_the_reference() {
         use Backbone::*;

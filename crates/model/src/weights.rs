@@ -2,11 +2,11 @@
 //! this project's own checkpoints.
 //!
 //! # Formats
-//! - **Reference checkpoints** (`model.pth`, spec §1.7): a state dict plus the plain values
-//!   `layers, height, width, dataset, net, fusion, se_in_fusion`. Both PyTorch serialisations
-//!   load (the zip one of PyTorch ≥ 1.6 and the legacy one the released models were saved
-//!   with by PyTorch 1.4). The architecture is read from the plain values
-//!   ([`read_reference_config`]); `projectors.*` (the C2E grids), `max_depth` and
+//! - **Reference checkpoints** (`model.pth`, as UniFuse `trainer.py::Trainer.save_model` writes
+//!   it): a state dict plus the plain values `layers, height, width, dataset, net, fusion,
+//!   se_in_fusion`. Both PyTorch serialisations load (the zip one of PyTorch ≥ 1.6 and the legacy
+//!   one the released models were saved with by PyTorch 1.4). The architecture is read from the
+//!   plain values ([`read_reference_config`]); `projectors.*` (the C2E grids), `max_depth` and
 //!   `*.num_batches_tracked` are skipped, since here they are constants.
 //! - **State dicts** in the reference layout as `.pth` or `.safetensors`, for a network whose
 //!   configuration is known ([`load_state_dict`]).
@@ -14,8 +14,8 @@
 //!   or their `.safetensors`) into one or both encoders ([`load_imagenet`]); `fc.*`,
 //!   `classifier.*` and `features.18.*` are ignored.
 //! - **Our checkpoints**: Burn's burnpack format with the [`NetConfig`] as JSON in its
-//!   metadata ([`save_checkpoint`]), so [`load_checkpoint`] rebuilds the network without
-//!   flags. [`load_checkpoint`] also takes reference checkpoints.
+//!   metadata ([`save_net`]), so [`load_net`] rebuilds the network without
+//!   flags. [`load_net`] also takes reference checkpoints.
 //!
 //! # Key mapping
 //! Burn module paths follow the PyTorch attribute names, so a Burn path becomes a PyTorch key
@@ -129,8 +129,9 @@ pub enum WeightsError {
     },
 }
 
-/// The reference's `equi_decoder` ModuleList (spec §1.7): Burn module path, index for Equi,
-/// index for UniFuse. Level `k + 1` of the reference is index `k` here.
+/// The reference's `equi_decoder` ModuleList (the layout `trainer.py::Trainer.save_model` writes):
+/// Burn module path, index for Equi, index for UniFuse. Level `k + 1` of the reference is index `k`
+/// here.
 const DECODER_TABLE: [(&str, Option<usize>, usize); 16] = [
     ("fusion.4", None, 0),                 // fusion_5
     ("decoder.upconv.4", Some(0), 1),      // upconv_5
@@ -191,7 +192,7 @@ pub fn key_table(net: Option<NetKind>) -> KeyRemapper {
 }
 
 /// Whether a reference state-dict key is a constant of the reference that this port rebuilds
-/// (spec §1.7).
+/// (the layout `trainer.py::Trainer.save_model` writes).
 fn reference_constant(key: &str) -> bool {
     key.starts_with("projectors.") || key == "max_depth" || key.ends_with("num_batches_tracked")
 }
@@ -296,15 +297,19 @@ fn import<M: Module>(
 /// of this crate (a block, a fusion module, an encoder), by the same key table as the whole
 /// networks; keys outside `prefix` and `num_batches_tracked` are ignored. Used to test single
 /// modules against PyTorch.
-pub fn load_module<M: Module>(module: M, path: &Path, prefix: &str) -> Result<M, WeightsError> {
+pub fn load_torch_module<M: Module>(
+    module: M,
+    path: &Path,
+    prefix: &str,
+) -> Result<M, WeightsError> {
     let tensors = read_tensors(path, prefix)?;
     import(module, path, tensors, &key_table(None), |k| {
         k.ends_with("num_batches_tracked")
     })
 }
 
-/// Load a full state dict in the reference layout (spec §1.7; `.pth` or `.safetensors`) into
-/// `net`, whose architecture must match the file's.
+/// Load a full state dict in the reference layout (UniFuse `trainer.py::Trainer.save_model`; `.pth`
+/// or `.safetensors`) into `net`, whose architecture must match the file's.
 pub fn load_state_dict(net: DepthNet, path: &Path) -> Result<DepthNet, WeightsError> {
     let kind = match net {
         DepthNet::UniFuse(_) => NetKind::UniFuse,
@@ -320,7 +325,8 @@ pub fn load_state_dict(net: DepthNet, path: &Path) -> Result<DepthNet, WeightsEr
     )
 }
 
-/// The plain values a reference `model.pth` carries next to its state dict (spec §1.7).
+/// The plain values a reference `model.pth` carries next to its state dict (the layout
+/// `trainer.py::Trainer.save_model` writes).
 #[derive(serde::Deserialize)]
 struct ReferenceSettings {
     layers: i64,
@@ -332,7 +338,8 @@ struct ReferenceSettings {
 }
 
 /// The architecture of a reference checkpoint, from its plain values `layers, height, width,
-/// net, fusion, se_in_fusion` (spec §1.7), read with Burn's PyTorch reader.
+/// net, fusion, se_in_fusion` (the layout `trainer.py::Trainer.save_model` writes), read with
+/// Burn's PyTorch reader.
 pub fn read_reference_config(path: &Path) -> Result<NetConfig, WeightsError> {
     let settings: ReferenceSettings =
         PytorchReader::load_config(path, None).map_err(|e| match e {
@@ -423,11 +430,7 @@ const CONFIG_KEY: &str = "pano.net_config";
 
 /// Save `net` (as given: pass `net.valid()` after training so BatchNorm statistics are
 /// current) and its configuration to `path` in Burn's burnpack format, replacing the file.
-pub fn save_checkpoint(
-    net: &DepthNet,
-    config: &NetConfig,
-    path: &Path,
-) -> Result<(), WeightsError> {
+pub fn save_net(net: &DepthNet, config: &NetConfig, path: &Path) -> Result<(), WeightsError> {
     let json = serde_json::to_string(config).expect("a NetConfig serialises");
     let mut store = BurnpackStore::from_file(path)
         .auto_extension(false)
@@ -459,12 +462,9 @@ fn is_burnpack(path: &Path) -> Result<bool, WeightsError> {
     Ok(file.read_exact(&mut magic).is_ok() && magic == MAGIC_NUMBER.to_le_bytes())
 }
 
-/// Load a checkpoint and the configuration it carries: one of ours ([`save_checkpoint`]) or a
+/// Load a checkpoint and the configuration it carries: one of ours ([`save_net`]) or a
 /// reference `model.pth` ([`read_reference_config`], then [`load_state_dict`]).
-pub fn load_checkpoint(
-    path: &Path,
-    device: &Device,
-) -> Result<(NetConfig, DepthNet), WeightsError> {
+pub fn load_net(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet), WeightsError> {
     let config_error = |cause| WeightsError::Config {
         path: path.to_path_buf(),
         cause,
@@ -514,9 +514,9 @@ mod tests {
             .with_size(64);
         let net = config.init(&device).unwrap();
         let path = temp_path("net.bpk");
-        save_checkpoint(&net, &config, &path).unwrap();
-        save_checkpoint(&net, &config, &path).expect("an existing checkpoint is replaced");
-        let (loaded_config, loaded) = load_checkpoint(&path, &device).unwrap();
+        save_net(&net, &config, &path).unwrap();
+        save_net(&net, &config, &path).expect("an existing checkpoint is replaced");
+        let (loaded_config, loaded) = load_net(&path, &device).unwrap();
         assert_eq!(loaded_config, config);
         let x = Tensor::<4>::random([1, 3, 64, 128], Distribution::Normal(0.0, 1.0), &device);
         let want = net.forward_equi(x.clone()).into_data();
@@ -526,7 +526,7 @@ mod tests {
         let other = temp_path("other.bpk");
         net.save_into(&mut BurnpackStore::from_file(&other).overwrite(true))
             .unwrap();
-        let err = load_checkpoint(&other, &device).unwrap_err();
+        let err = load_net(&other, &device).unwrap_err();
         assert!(
             matches!(err, WeightsError::Setting { key: "config", .. }),
             "{err:?}"
@@ -539,7 +539,7 @@ mod tests {
     #[test]
     fn a_missing_file_is_an_io_error_naming_it() {
         let path = temp_path("does-not-exist.pth");
-        let err = load_checkpoint(&path, &Device::flex()).unwrap_err();
+        let err = load_net(&path, &Device::flex()).unwrap_err();
         assert!(matches!(err, WeightsError::Io { .. }), "{err:?}");
         assert!(err.to_string().contains("does-not-exist.pth"), "{err}");
     }

@@ -62,12 +62,9 @@ impl RunLock {
             Err(std::fs::TryLockError::WouldBlock) => {
                 let mut owner = String::new();
                 let _ = file.read_to_string(&mut owner);
-                return Err(TrainError::Checkpoint {
+                return Err(TrainError::RunLocked {
                     path: run.to_path_buf(),
-                    reason: format!(
-                        "another pano process (pid {}) is training in this run folder",
-                        owner.trim()
-                    ),
+                    pid: owner.trim().to_string(),
                 });
             }
             Err(std::fs::TryLockError::Error(cause)) => {
@@ -84,26 +81,26 @@ impl RunLock {
 
 /// Serialise a module's parameters (and BatchNorm statistics) to bytes. Takes the `valid()` copy:
 /// right after a training step the live module's running statistics are one step stale
-/// (burn-notes §2).
+/// (as measured with Burn 0.22.1).
 pub fn module_bytes<M: Module>(model: &M) -> Result<Vec<u8>> {
     let bytes = model
         .valid()
         .into_record()
         .into_bytes()
-        .map_err(|e| TrainError::Checkpoint {
+        .map_err(|source| TrainError::Record {
             path: PathBuf::from("<model>"),
-            reason: e.to_string(),
+            source,
         })?;
     Ok(bytes.to_vec())
 }
 
 /// Load a module's parameters from a Burn record file, refusing a damaged file or one of another
 /// architecture with an error naming the file.
-pub fn load_module<M: Module>(model: M, path: &Path) -> Result<M> {
+pub fn load_record<M: Module>(model: M, path: &Path) -> Result<M> {
     let bytes = std::fs::read(path).map_err(io_error(path))?;
-    let bad = |e: burn::store::RecordError| TrainError::Checkpoint {
+    let bad = |source| TrainError::Record {
         path: path.into(),
-        reason: e.to_string(),
+        source,
     };
     let record =
         ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(bad)?;
@@ -117,7 +114,7 @@ pub fn checkpoints_dir(run: &Path) -> PathBuf {
 
 /// Save a complete checkpoint after `state.epoch` epochs, point `latest` at it, then delete all
 /// but the newest `keep` checkpoints (a UniFuse R18 checkpoint with Adam's state is ~360 MB).
-pub fn save_checkpoint<M: Module>(
+pub fn save_run_checkpoint<M: Module>(
     run: &Path,
     model: &M,
     optim: &ModuleOptimizer,
@@ -133,9 +130,9 @@ pub fn save_checkpoint<M: Module>(
     }
     std::fs::create_dir(&tmp).map_err(io_error(&tmp))?;
     write_atomic(&tmp.join("model.bpk"), &module_bytes(model)?)?;
-    let optim_bytes = optim.into_bytes().map_err(|e| TrainError::Checkpoint {
+    let optim_bytes = optim.into_bytes().map_err(|source| TrainError::Record {
         path: tmp.join("optim.bpk"),
-        reason: e.to_string(),
+        source,
     })?;
     write_atomic(&tmp.join("optim.bpk"), &optim_bytes)?;
     let json = serde_json::to_vec_pretty(state).expect("TrainState serialises");
@@ -205,26 +202,26 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
         .map(|(_, path)| path))
 }
 
-/// Load a checkpoint folder written by [`save_checkpoint`] into `model` and `optim`.
-pub fn load_checkpoint<M: Module>(
+/// Load a checkpoint folder written by [`save_run_checkpoint`] into `model` and `optim`.
+pub fn load_run_checkpoint<M: Module>(
     dir: &Path,
     model: M,
     optim: ModuleOptimizer,
 ) -> Result<(M, ModuleOptimizer, TrainState)> {
-    let model = load_module(model, &dir.join("model.bpk"))?;
+    let model = load_record(model, &dir.join("model.bpk"))?;
     let optim_path = dir.join("optim.bpk");
     let bytes = std::fs::read(&optim_path).map_err(io_error(&optim_path))?;
     let optim = optim
         .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-        .map_err(|e| TrainError::Checkpoint {
+        .map_err(|source| TrainError::Record {
             path: optim_path.clone(),
-            reason: e.to_string(),
+            source,
         })?;
     let state_path = dir.join("state.json");
     let text = std::fs::read_to_string(&state_path).map_err(io_error(&state_path))?;
-    let state = serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+    let state = serde_json::from_str(&text).map_err(|source| TrainError::State {
         path: state_path.clone(),
-        reason: e.to_string(),
+        source,
     })?;
     Ok((model, optim, state))
 }
@@ -236,17 +233,18 @@ mod tests {
 
     use super::*;
 
-    fn temp_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("pano-ckpt-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn temp_dir(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("pano-ckpt-{name}-"))
+            .tempdir()
+            .expect("a temporary folder")
     }
 
     #[test]
     fn checkpoint_round_trip_and_truncated_file_is_refused() {
         let device = Device::flex();
-        let dir = temp_dir("rt");
+        let dir_tmp = temp_dir("rt");
+        let dir = dir_tmp.path().to_path_buf();
         let model: Linear = LinearConfig::new(3, 2).init(&device);
         let optim = burn::optim::AdamConfig::new().init();
         let state = TrainState {
@@ -254,20 +252,20 @@ mod tests {
             step: 42,
             best: Some((0.5, 2)),
         };
-        let saved = save_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
+        let saved = save_run_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
         for epoch in 4..6 {
             let later = TrainState {
                 epoch,
                 ..state.clone()
             };
-            save_checkpoint(&dir, &model, &optim, &later, 2).unwrap();
+            save_run_checkpoint(&dir, &model, &optim, &later, 2).unwrap();
         }
         assert!(!saved.exists(), "only the newest two checkpoints are kept");
         let saved = latest_checkpoint(&dir).unwrap().unwrap();
         assert!(saved.ends_with("epoch-0005") && dir.join("checkpoints/epoch-0004").exists());
         let fresh: Linear = LinearConfig::new(3, 2).init(&device);
         let (loaded, _, back) =
-            load_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()).unwrap();
+            load_run_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()).unwrap();
         assert_eq!(back, TrainState { epoch: 5, ..state });
         let w = |m: &Linear| m.weight.val().into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(w(&loaded), w(&model));
@@ -276,18 +274,19 @@ mod tests {
         let bytes = std::fs::read(&file).unwrap();
         std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
         let fresh: Linear = LinearConfig::new(3, 2).init(&device);
-        let Err(err) = load_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init()) else {
+        let Err(err) = load_run_checkpoint(&saved, fresh, burn::optim::AdamConfig::new().init())
+        else {
             panic!("a truncated checkpoint loaded");
         };
-        assert!(matches!(err, TrainError::Checkpoint { .. }), "{err}");
+        assert!(matches!(err, TrainError::Record { .. }), "{err}");
         assert!(err.to_string().contains("model.bpk"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn pruning_orders_epochs_as_numbers_and_a_dangling_latest_falls_back() {
         let device = Device::flex();
-        let dir = temp_dir("prune");
+        let dir_tmp = temp_dir("prune");
+        let dir = dir_tmp.path().to_path_buf();
         let model: Linear = LinearConfig::new(3, 2).init(&device);
         let optim = burn::optim::AdamConfig::new().init();
         for epoch in [9998, 9999, 10000] {
@@ -295,7 +294,7 @@ mod tests {
                 epoch,
                 ..TrainState::default()
             };
-            save_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
+            save_run_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
         }
         let ckpts = dir.join("checkpoints");
         // As text, "epoch-10000" < "epoch-9998": the newest would have been deleted.
@@ -309,15 +308,15 @@ mod tests {
         std::fs::remove_file(ckpts.join("epoch-10000/state.json")).unwrap();
         let found = latest_checkpoint(&dir).unwrap().unwrap();
         assert!(found.ends_with("epoch-9999"), "{}", found.display());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn checkpoint_of_another_shape_is_refused() {
         let device = Device::flex();
-        let dir = temp_dir("shape");
+        let dir_tmp = temp_dir("shape");
+        let dir = dir_tmp.path().to_path_buf();
         let model: Linear = LinearConfig::new(3, 2).init(&device);
-        let saved = save_checkpoint(
+        let saved = save_run_checkpoint(
             &dir,
             &model,
             &burn::optim::AdamConfig::new().init(),
@@ -326,8 +325,7 @@ mod tests {
         )
         .unwrap();
         let other: Linear = LinearConfig::new(4, 2).init(&device);
-        let err = load_module(other, &saved.join("model.bpk")).unwrap_err();
+        let err = load_record(other, &saved.join("model.bpk")).unwrap_err();
         assert!(err.to_string().contains("model.bpk"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pano_data::DatasetKind;
-use pano_model::{FusionKind, MAX_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE};
+use pano_model::{
+    FusionKind, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError, io_error};
@@ -94,7 +96,8 @@ pub struct DataConfig {
     /// in the reference, else 1].
     #[serde(default)]
     pub train_repeat: Option<usize>,
-    /// Sizes of the synthetic splits `[train, val, test]`.
+    /// Scenes of the synthetic splits `[train, val, test]`, with the run's seed the
+    /// [`pano_data::SyntheticSplits`] of the run ([`pano_data::SyntheticSplits::from_counts`]).
     #[serde(default = "synthetic_sizes")]
     pub synthetic: [usize; 3],
 }
@@ -247,11 +250,11 @@ impl ExperimentConfig {
             })
         };
         let (h, w) = (self.model.height, self.model.width);
-        if h == 0 || !h.is_multiple_of(SIZE_MULTIPLE) || h > MAX_HEIGHT {
+        if !is_supported_height(h) {
             return bad(
                 "model.height",
                 format!(
-                    "must be a positive multiple of {SIZE_MULTIPLE} up to {MAX_HEIGHT}, got {h}"
+                    "must be a positive multiple of {SIZE_MULTIPLE} up to {MAX_NET_HEIGHT}, got {h}"
                 ),
             );
         }

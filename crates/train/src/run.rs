@@ -9,27 +9,28 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::optim::GradientsParams;
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use pano_data::io::write_through;
 use pano_data::{
-    Augment, Batch, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSel,
-    SyntheticSplits, open,
+    Augment, Batch, CubeStrip, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split,
+    SplitSpec, SyntheticSplits, open,
 };
 use pano_model::DepthNet;
-use pano_model::weights::{Encoders, load_imagenet, save_checkpoint as save_net};
+use pano_model::weights::{Encoders, load_imagenet, save_net};
 
 use crate::checkpoint::{
-    RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_checkpoint, save_checkpoint,
-    write_atomic,
+    RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint,
+    save_run_checkpoint, write_atomic,
 };
 use crate::config::ExperimentConfig;
-use crate::error::{Result, TrainError, io_error};
+use crate::error::{Result, TrainError};
 use crate::finite::{grads_are_finite, module_is_finite};
 use crate::loss::berhu;
 use crate::metrics::{DepthMetrics, MetricMean};
 use crate::plot::{TrainingCurves, training_figure};
 use crate::progress::Progress;
+use crate::runlog::RunLog;
 use crate::samples::save_batch_pictures;
 
 /// What a finished [`train`] reports.
@@ -50,32 +51,30 @@ pub struct TrainSummary {
 pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
     let data = &cfg.data;
     let sel = match data.dataset {
-        DatasetKind::Synthetic => SplitSel::synthetic(split),
+        DatasetKind::Synthetic => SplitSpec::synthetic(split),
         kind => {
             let splits = data
                 .splits
                 .as_ref()
                 .or(data.data_path.as_ref())
-                .expect("validated: real datasets have a data path");
-            SplitSel::list(
+                .ok_or_else(|| TrainError::Config {
+                    source_name: "configuration".into(),
+                    field: "data.data_path".into(),
+                    reason: format!("dataset {kind} needs a data path"),
+                })?;
+            SplitSpec::list(
                 split,
                 splits.join(format!("{}_{}.txt", kind.name(), split.name())),
             )
         }
     };
-    let [train, val, test] = data.synthetic;
     let options = OpenOptions {
         repeat: if split == Split::Train {
             data.train_repeat
         } else {
             None
         },
-        synthetic: SyntheticSplits {
-            seed: cfg.seed,
-            train,
-            val,
-            test,
-        },
+        synthetic: SyntheticSplits::from_counts(cfg.seed, data.synthetic),
     };
     let (h, w) = (cfg.model.height, cfg.model.width);
     Ok(open(
@@ -89,8 +88,14 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
 }
 
 /// The loader of one split: training shuffles, drops the last partial batch and augments as
-/// configured; validation and test read every sample in order.
-pub fn loader(cfg: &ExperimentConfig, split: Split, device: &Device) -> Result<Loader> {
+/// configured; validation and test read every sample in order. `cube_strip`: where the cube
+/// strip is computed (the caller knows its backend).
+pub fn loader(
+    cfg: &ExperimentConfig,
+    split: Split,
+    device: &Device,
+    cube_strip: CubeStrip,
+) -> Result<Loader> {
     let d = &cfg.data;
     let mut lc = match split {
         Split::Train => LoaderConfig::train(cfg.batch_size, cfg.seed),
@@ -105,17 +110,19 @@ pub fn loader(cfg: &ExperimentConfig, split: Split, device: &Device) -> Result<L
     }
     lc.workers = d.workers;
     lc.skip_bad = d.skip_bad;
+    lc.cube_strip = cube_strip;
     Ok(Loader::new(open_split(cfg, split)?, lc, device))
 }
 
-/// The mean per-image metrics of `net` on every batch of `loader`, calling `each` on the first
-/// `pictures` batches with the prediction (for pictures). `net` and `loader` share a device
-/// without autodiff.
+/// The mean per-image metrics of `net` on every batch of `loader`, calling `each` with every
+/// batch and its prediction read back to the host (`b·h·w` metres, for pictures). `net` and
+/// `loader` share a device without autodiff. Only the prediction comes back from the device:
+/// ground truth and mask are the batch's host copies.
 pub fn evaluate(
     net: &DepthNet,
     loader: &Loader,
     median_align: bool,
-    mut each: impl FnMut(usize, &Batch, &Tensor<4>) -> Result<()>,
+    mut each: impl FnMut(usize, &Batch, &[f32]) -> Result<()>,
 ) -> Result<MetricMean> {
     let mut mean = MetricMean::default();
     let mut progress = Progress::new("eval", loader.len() as u64);
@@ -123,14 +130,12 @@ pub fn evaluate(
         let batch = batch?;
         let pred = net.forward(batch.equi.clone(), batch.cube.clone());
         let [b, _, h, w] = pred.dims();
-        let host = |t: &Tensor<4>| {
-            t.clone()
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .expect("f32 data")
-        };
-        let (p, g, m) = (host(&pred), host(&batch.depth), host(&batch.mask));
+        let p = pred
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .expect("f32 data");
+        let (g, m) = (&batch.host.depth, &batch.host.mask);
         for i in 0..b {
             let px = i * h * w..(i + 1) * h * w;
             if let Some(metrics) =
@@ -139,7 +144,7 @@ pub fn evaluate(
                 mean.add(&metrics);
             }
         }
-        each(k, &batch, &pred)?;
+        each(k, &batch, &p)?;
         progress.inc(&format!(
             "AbsRel {:.4}",
             mean.mean().map_or(f64::NAN, |m| m.abs_rel)
@@ -148,82 +153,6 @@ pub fn evaluate(
     progress.finish(&format!("{} images", mean.images()));
     Ok(mean)
 }
-
-/// The data rows of a CSV written here that are complete: ending in a newline and with as many
-/// columns as `header` (a file from before a crash may end in a torn row).
-fn csv_rows(path: &Path, header: &str) -> Result<Vec<String>> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    let columns = header.split(',').count();
-    Ok(text
-        .split_inclusive('\n')
-        .skip(1)
-        .filter(|l| l.ends_with('\n') && l.trim_end().split(',').count() == columns)
-        .map(|l| l.trim_end().to_string())
-        .collect())
-}
-
-/// Write `header` and `rows` as the CSV file `path`, atomically.
-fn write_csv(path: &Path, header: &str, rows: &[String]) -> Result<()> {
-    let mut text = String::from(header);
-    text.push('\n');
-    for row in rows {
-        text.push_str(row);
-        text.push('\n');
-    }
-    Ok(write_atomic(path, text.as_bytes())?)
-}
-
-/// Add `lines` to the CSV file `path` (created with `header` if new), rewriting it atomically.
-fn append_csv(path: &Path, header: &str, lines: &[String]) -> Result<()> {
-    let mut rows = csv_rows(path, header)?;
-    rows.extend_from_slice(lines);
-    write_csv(path, header, &rows)
-}
-
-/// Keep the complete rows of a CSV whose first column is at most `last` (drop what a crash left
-/// after the checkpoint we resume from, and a torn last row).
-fn truncate_csv(path: &Path, header: &str, last: u64) -> Result<()> {
-    if !path.exists() {
-        return Ok(());
-    }
-    let kept: Vec<String> = csv_rows(path, header)?
-        .into_iter()
-        .filter(|l| {
-            l.split(',')
-                .next()
-                .and_then(|v| v.parse::<u64>().ok())
-                .is_some_and(|v| v <= last)
-        })
-        .collect();
-    write_csv(path, header, &kept)
-}
-
-/// Read `(x, y)` pairs of two columns of a CSV written here.
-fn csv_points(path: &Path, x: usize, y: usize) -> Result<Vec<(f64, f64)>> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    Ok(text
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let cols: Vec<&str> = l.split(',').collect();
-            Some((cols.get(x)?.parse().ok()?, cols.get(y)?.parse().ok()?))
-        })
-        .collect())
-}
-
-/// The per-step log of a run, and its columns.
-const STEPS: &str = "steps.csv";
-const STEP_HEADER: &str = "step,epoch,loss,lr";
-/// The per-epoch log of a run, and its columns.
-const EPOCHS: &str = "epochs.csv";
-const EPOCH_HEADER: &str =
-    "epoch,step,train_loss,lr,MAE,AbsRel,SqRel,RMSE,RMSElog,log10,a1,a2,a3,skipped";
 
 fn validate(
     net: &DepthNet,
@@ -238,17 +167,9 @@ fn validate(
         if left == 0 {
             return Ok(());
         }
-        let n = left.min(batch.rgb.dims()[0]);
+        let n = left.min(batch.host.len());
         left -= n;
-        let take = |t: &Tensor<4>| t.clone().narrow(0, 0, n);
-        save_batch_pictures(
-            &samples,
-            &format!("epoch-{epoch:04}-{k}-"),
-            &take(&batch.rgb),
-            &take(&batch.depth),
-            &take(&batch.mask),
-            &take(pred),
-        )
+        save_batch_pictures(&samples, &format!("epoch-{epoch:04}-{k}-"), batch, pred, n)
     })?;
     mean.mean().ok_or_else(|| TrainError::Config {
         source_name: "validation split".into(),
@@ -263,19 +184,15 @@ fn save_best(run: &Path, cfg: &ExperimentConfig, net: &DepthNet, epoch: usize) -
     if !module_is_finite(&net) {
         return Err(TrainError::NonFiniteModel { path, epoch });
     }
-    write_through(&path, |tmp| {
-        save_net(&net, &cfg.model, tmp).map_err(|e| TrainError::Checkpoint {
-            path: tmp.to_path_buf(),
-            reason: e.to_string(),
-        })
-    })
+    write_through(&path, |tmp| Ok(save_net(&net, &cfg.model, tmp)?))
 }
 
 /// Refresh `training.png` from the run's CSV files (through a temporary file and a rename).
 fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
-    let step_loss = csv_points(&run.join(STEPS), 0, 2)?;
-    let epoch_loss = csv_points(&run.join(EPOCHS), 1, 2)?;
-    let abs_rel = csv_points(&run.join(EPOCHS), 1, 5)?;
+    let (steps, epochs) = (RunLog::steps(run), RunLog::epochs(run));
+    let step_loss = steps.points("step", "loss")?;
+    let epoch_loss = epochs.points("step", "train_loss")?;
+    let abs_rel = epochs.points("step", "AbsRel")?;
     let name = run.file_name().map_or_else(
         || run.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
@@ -426,62 +343,27 @@ pub fn train(
     resume: bool,
     device: &Device,
 ) -> Result<TrainSummary> {
+    train_with(cfg, run, resume, device, CubeStrip::default())
+}
+
+/// [`train`], with the cube strip computed where `cube_strip` says (the binary chooses
+/// [`CubeStrip::Device`] on a GPU backend).
+pub fn train_with(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    device: &Device,
+    cube_strip: CubeStrip,
+) -> Result<TrainSummary> {
     let _lock = RunLock::claim(run)?;
     let config_path = run.join("config.json");
     let source_name = config_path.display().to_string();
-    let cfg = if resume {
-        if !config_path.exists() {
-            return Err(TrainError::Checkpoint {
-                path: run.to_path_buf(),
-                reason: "holds no run to resume (no config.json): start it without --resume".into(),
-            });
-        }
-        ExperimentConfig::load(&config_path)?.resumed_with(cfg, &source_name)?
-    } else {
-        if config_path.exists() && holds_progress(run)? {
-            return Err(TrainError::Checkpoint {
-                path: run.to_path_buf(),
-                reason: "already holds a run: pass --resume to continue it, or another --run-dir"
-                    .into(),
-            });
-        }
-        cfg.clone()
-    };
+    let cfg = run_config(cfg, run, resume, &config_path, &source_name)?;
     let ad = device.clone().autodiff();
     ad.seed(cfg.seed);
-    let mut net = cfg.model.init(&ad).map_err(|e| TrainError::Config {
-        source_name: source_name.clone(),
-        field: "model".into(),
-        reason: e.to_string(),
-    })?;
-    let mut optim = cfg.optim.init();
-    let mut state = TrainState::default();
-    if resume {
-        let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::Checkpoint {
-            path: run.to_path_buf(),
-            reason: "has no checkpoint to resume from (its first epoch never finished): start \
-                     it again without --resume"
-                .into(),
-        })?;
-        (net, optim, state) = load_checkpoint(&ckpt, net, optim)?;
-        if state.epoch >= cfg.epochs {
-            return Err(TrainError::Config {
-                source_name,
-                field: "epochs".into(),
-                reason: format!(
-                    "the run has already finished {} epochs; pass --epochs with more to extend it",
-                    state.epoch
-                ),
-            });
-        }
-    } else if let Some(path) = &cfg.pretrained {
-        net = load_imagenet(net, path, Encoders::All).map_err(|e| TrainError::Checkpoint {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
-    }
-    let train_loader = loader(&cfg, Split::Train, &ad)?;
-    let val_loader = loader(&cfg, Split::Val, device)?;
+    let (mut net, mut optim, mut state) = starting_point(&cfg, run, resume, &ad, &source_name)?;
+    let train_loader = loader(&cfg, Split::Train, &ad, cube_strip)?;
+    let val_loader = loader(&cfg, Split::Val, device, cube_strip)?;
     if train_loader.is_empty() {
         return Err(TrainError::Config {
             source_name,
@@ -493,27 +375,9 @@ pub fn train(
         });
     }
     // Nothing failed: now the folder's files change.
-    let json = serde_json::to_vec_pretty(&cfg).expect("config serialises");
-    if resume {
-        truncate_csv(&run.join(STEPS), STEP_HEADER, state.step)?;
-        truncate_csv(&run.join(EPOCHS), EPOCH_HEADER, state.epoch as u64)?;
-        eprintln!(
-            "resuming {} after epoch {} (step {})",
-            run.display(),
-            state.epoch,
-            state.step
-        );
-    } else {
-        // The logs of a failed start are not this run's.
-        for stale in [STEPS, EPOCHS] {
-            let path = run.join(stale);
-            if path.exists() {
-                std::fs::remove_file(&path).map_err(io_error(&path))?;
-            }
-        }
-    }
-    write_atomic(&config_path, &json)?;
+    prepare_folder(&cfg, run, resume, &state, &config_path)?;
     print_header(&cfg, run, &train_loader, &val_loader, device, state.epoch);
+    let epochs_log = RunLog::epochs(run);
     let mut initial = None;
     let mut last = None;
     let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
@@ -521,8 +385,7 @@ pub fn train(
         let start = std::time::Instant::now();
         let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
         estimate.validation = Some(start.elapsed().as_secs_f64());
-        let row = format!("0,0,,,{}", m.values().map(|v| format!("{v:.6}")).join(","));
-        append_csv(&run.join(EPOCHS), EPOCH_HEADER, &[row + ",0"])?;
+        epochs_log.append(&[RunLog::epoch_row(0, 0, None, &m, 0)])?;
         eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
         initial = Some(m);
         last = Some(m);
@@ -530,99 +393,27 @@ pub fn train(
     let mut skipped = 0;
     for epoch in state.epoch + 1..=cfg.epochs {
         let lr = cfg.optim.lr_at(epoch, cfg.epochs);
-        let mut progress = Progress::new(
-            &format!("epoch {epoch}/{}", cfg.epochs),
-            train_loader.len() as u64,
-        );
-        let mut rows = Vec::new();
-        let (mut sum, mut count, mut empty, mut nonfinite) = (0.0, 0usize, 0usize, 0usize);
-        let mut batches = train_loader.epoch(epoch);
-        for (k, batch) in (&mut batches).enumerate() {
-            let batch = batch?;
-            let pred = net.forward(batch.equi.clone(), batch.cube.clone());
-            let Some(loss) = berhu(pred, batch.depth.clone(), batch.mask.clone()) else {
-                empty += 1; // no valid pixel: no step (spec §3 would crash here)
-                progress.inc("batch without valid depth skipped");
-                continue;
-            };
-            let value = loss.clone().into_scalar::<f32>() as f64;
-            let diverged = |what| TrainError::Diverged {
-                epoch,
-                batch: k + 1,
-                step: state.step + 1,
-                what,
-            };
-            let grads = if value.is_finite() {
-                let grads = GradientsParams::from_grads(loss.backward(), &net);
-                grads_are_finite(&net, &grads)
-                    .then_some(grads)
-                    .ok_or_else(|| diverged("gradient"))
-            } else {
-                Err(diverged("loss"))
-            };
-            let grads = match grads {
-                Ok(grads) => grads,
-                Err(e) if cfg.skip_nonfinite => {
-                    nonfinite += 1;
-                    progress.println(&format!("skipped: {e}"));
-                    progress.inc("non-finite step skipped");
-                    continue;
-                }
-                Err(e) => return Err(e),
-            };
-            net = optim.step(lr, net, grads);
-            state.step += 1;
-            sum += value;
-            count += 1;
-            rows.push(format!("{},{epoch},{value:.6},{lr:e}", state.step));
-            progress.inc(&format!("loss {value:.4}"));
-            if let Some(line) = estimate.step_done() {
-                progress.println(&line);
-            }
-        }
-        let bad = batches.skipped();
-        let passed = empty + bad + nonfinite;
-        skipped += passed;
-        let train_loss = if count > 0 {
-            sum / count as f64
-        } else {
-            f64::NAN
-        };
-        progress.finish(&format!("mean loss {train_loss:.4}"));
-        if passed > 0 {
-            eprintln!(
-                "epoch {epoch}: skipped {empty} batches without valid depth, {nonfinite} with a \
-                 non-finite loss or gradient, and {bad} unreadable samples"
-            );
-        }
-        append_csv(&run.join(STEPS), STEP_HEADER, &rows)?;
-        let m = validate(&net.valid(), &val_loader, run, epoch, cfg.pictures)?;
-        let values = m.values().map(|v| format!("{v:.6}")).join(",");
-        let row = format!(
-            "{epoch},{},{train_loss:.6},{lr:e},{values},{}",
-            state.step, passed
-        );
-        append_csv(&run.join(EPOCHS), EPOCH_HEADER, &[row])?;
-        eprintln!(
-            "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
-            m.abs_rel, m.a1
-        );
-        state.epoch = epoch;
-        // A NaN AbsRel is never best (and `x < NaN` never replaces it).
-        if m.abs_rel.is_finite() && state.best.is_none_or(|(b, _)| m.abs_rel < b) {
-            state.best = Some((m.abs_rel, epoch));
-            save_best(run, &cfg, &net, epoch)?;
-        }
-        write_figure(run, &cfg)?;
-        if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
-            if !module_is_finite(&net.valid()) {
-                return Err(TrainError::NonFiniteModel {
-                    path: checkpoints_dir(run),
-                    epoch,
-                });
-            }
-            save_checkpoint(run, &net, &optim, &state, cfg.keep_checkpoints)?;
-        }
+        let stats;
+        (net, stats) = train_epoch(
+            net,
+            &mut optim,
+            &mut state,
+            &train_loader,
+            (epoch, lr),
+            &cfg,
+            &mut estimate,
+        )?;
+        skipped += stats.skipped();
+        let m = end_epoch(
+            &cfg,
+            run,
+            &net,
+            &optim,
+            &mut state,
+            &val_loader,
+            (epoch, lr),
+            &stats,
+        )?;
         last = Some(m);
     }
     let last = last.expect("a fresh run validates first, a resumed one trains an epoch");
@@ -632,6 +423,247 @@ pub fn train(
         best: state.best.unwrap_or((last.abs_rel, 0)),
         skipped,
     })
+}
+
+/// The configuration to train: `cfg` for a fresh start (refusing a folder that holds a run), or
+/// on resume the run's `config.json` with the safe changes of `cfg`.
+fn run_config(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    config_path: &Path,
+    source_name: &str,
+) -> Result<ExperimentConfig> {
+    if resume {
+        if !config_path.exists() {
+            return Err(TrainError::NoRun {
+                path: run.to_path_buf(),
+            });
+        }
+        ExperimentConfig::load(config_path)?.resumed_with(cfg, source_name)
+    } else {
+        if config_path.exists() && holds_progress(run)? {
+            return Err(TrainError::RunExists {
+                path: run.to_path_buf(),
+            });
+        }
+        Ok(cfg.clone())
+    }
+}
+
+/// The network, optimiser and state a run starts from: built (with the pretrained weights if
+/// configured), or on resume the run's newest checkpoint, refused if the run already trained
+/// all its epochs.
+fn starting_point(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    device: &Device,
+    source_name: &str,
+) -> Result<(DepthNet, ModuleOptimizer, TrainState)> {
+    let mut net = cfg.model.init(device).map_err(|source| TrainError::Model {
+        source_name: source_name.into(),
+        source,
+    })?;
+    let optim = cfg.optim.init();
+    if !resume {
+        if let Some(path) = &cfg.pretrained {
+            net = load_imagenet(net, path, Encoders::All)?;
+        }
+        return Ok((net, optim, TrainState::default()));
+    }
+    let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::NoCheckpoint {
+        path: run.to_path_buf(),
+    })?;
+    let (net, optim, state) = load_run_checkpoint(&ckpt, net, optim)?;
+    if state.epoch >= cfg.epochs {
+        return Err(TrainError::Finished {
+            source_name: source_name.into(),
+            epochs: state.epoch,
+        });
+    }
+    Ok((net, optim, state))
+}
+
+/// The first change to the run folder: on resume the logs cut back to the checkpoint, on a
+/// fresh start the logs of a failed start removed; then `config.json` written.
+fn prepare_folder(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    resume: bool,
+    state: &TrainState,
+    config_path: &Path,
+) -> Result<()> {
+    let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
+    let (steps_log, epochs_log) = (RunLog::steps(run), RunLog::epochs(run));
+    if resume {
+        steps_log.truncate(state.step)?;
+        epochs_log.truncate(state.epoch as u64)?;
+        eprintln!(
+            "resuming {} after epoch {} (step {})",
+            run.display(),
+            state.epoch,
+            state.step
+        );
+    } else {
+        steps_log.remove()?;
+        epochs_log.remove()?;
+    }
+    Ok(write_atomic(config_path, &json)?)
+}
+
+/// What one epoch of training did.
+#[derive(Default)]
+struct EpochStats {
+    /// Sum of the losses of the steps taken.
+    loss_sum: f64,
+    /// Steps taken.
+    steps: usize,
+    /// Batches without a valid pixel (no step).
+    empty: usize,
+    /// Steps skipped for a non-finite loss or gradient (with `skip_nonfinite`).
+    nonfinite: usize,
+    /// Samples that could not be read (with `skip_bad`).
+    unreadable: usize,
+    /// The `steps.csv` rows of the steps taken.
+    rows: Vec<String>,
+}
+
+impl EpochStats {
+    /// The mean loss of the steps taken (NaN without any).
+    fn mean_loss(&self) -> f64 {
+        if self.steps > 0 {
+            self.loss_sum / self.steps as f64
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// Batches and samples passed over.
+    fn skipped(&self) -> usize {
+        self.empty + self.unreadable + self.nonfinite
+    }
+}
+
+/// One epoch of optimiser steps at learning rate `lr`; a non-finite loss or gradient stops the
+/// run (or, with `skip_nonfinite`, skips the step).
+fn train_epoch(
+    mut net: DepthNet,
+    optim: &mut ModuleOptimizer,
+    state: &mut TrainState,
+    loader: &Loader,
+    (epoch, lr): (usize, f64),
+    cfg: &ExperimentConfig,
+    estimate: &mut Estimate,
+) -> Result<(DepthNet, EpochStats)> {
+    let mut progress = Progress::new(
+        &format!("epoch {epoch}/{}", cfg.epochs),
+        loader.len() as u64,
+    );
+    let mut stats = EpochStats::default();
+    let mut batches = loader.epoch(epoch);
+    for (k, batch) in (&mut batches).enumerate() {
+        let batch = batch?;
+        let pred = net.forward(batch.equi.clone(), batch.cube.clone());
+        let Some(loss) = berhu(pred, batch.depth.clone(), batch.mask.clone()) else {
+            stats.empty += 1; // no valid pixel: no step (the reference's `losses.py::BerhuLoss` would crash here)
+            progress.inc("batch without valid depth skipped");
+            continue;
+        };
+        let value = loss.clone().into_scalar::<f32>() as f64;
+        let diverged = |what| TrainError::Diverged {
+            epoch,
+            batch: k + 1,
+            step: state.step + 1,
+            what,
+        };
+        let grads = if value.is_finite() {
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            grads_are_finite(&net, &grads)
+                .then_some(grads)
+                .ok_or_else(|| diverged("gradient"))
+        } else {
+            Err(diverged("loss"))
+        };
+        let grads = match grads {
+            Ok(grads) => grads,
+            Err(e) if cfg.skip_nonfinite => {
+                stats.nonfinite += 1;
+                progress.println(&format!("skipped: {e}"));
+                progress.inc("non-finite step skipped");
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        net = optim.step(lr, net, grads);
+        state.step += 1;
+        stats.loss_sum += value;
+        stats.steps += 1;
+        stats
+            .rows
+            .push(RunLog::step_row(state.step, epoch, value, lr));
+        progress.inc(&format!("loss {value:.4}"));
+        if let Some(line) = estimate.step_done() {
+            progress.println(&line);
+        }
+    }
+    stats.unreadable = batches.skipped();
+    progress.finish(&format!("mean loss {:.4}", stats.mean_loss()));
+    Ok((net, stats))
+}
+
+/// After an epoch's steps: the logs, validation, the best model, the figure and (every
+/// `save_every` epochs and after the last) a checkpoint. Returns the validation metrics.
+#[allow(clippy::too_many_arguments)]
+fn end_epoch(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    net: &DepthNet,
+    optim: &ModuleOptimizer,
+    state: &mut TrainState,
+    val_loader: &Loader,
+    (epoch, lr): (usize, f64),
+    stats: &EpochStats,
+) -> Result<DepthMetrics> {
+    let train_loss = stats.mean_loss();
+    if stats.skipped() > 0 {
+        eprintln!(
+            "epoch {epoch}: skipped {} batches without valid depth, {} with a non-finite loss or \
+             gradient, and {} unreadable samples",
+            stats.empty, stats.nonfinite, stats.unreadable
+        );
+    }
+    RunLog::steps(run).append(&stats.rows)?;
+    let m = validate(&net.valid(), val_loader, run, epoch, cfg.pictures)?;
+    let row = RunLog::epoch_row(
+        epoch,
+        state.step,
+        Some((train_loss, lr)),
+        &m,
+        stats.skipped(),
+    );
+    RunLog::epochs(run).append(&[row])?;
+    eprintln!(
+        "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
+        m.abs_rel, m.a1
+    );
+    state.epoch = epoch;
+    // A NaN AbsRel is never best (and `x < NaN` never replaces it).
+    if m.abs_rel.is_finite() && state.best.is_none_or(|(b, _)| m.abs_rel < b) {
+        state.best = Some((m.abs_rel, epoch));
+        save_best(run, cfg, net, epoch)?;
+    }
+    write_figure(run, cfg)?;
+    if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
+        if !module_is_finite(&net.valid()) {
+            return Err(TrainError::NonFiniteModel {
+                path: checkpoints_dir(run),
+                epoch,
+            });
+        }
+        save_run_checkpoint(run, net, optim, state, cfg.keep_checkpoints)?;
+    }
+    Ok(m)
 }
 
 /// The best model of a run directory, or the file itself.

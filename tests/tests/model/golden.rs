@@ -11,7 +11,7 @@ use pano_geometry::{face_type, face_uv};
 use pano_model::fusion::{FusionConfig, FusionKind};
 use pano_model::mobilenet::InvertedResidualConfig;
 use pano_model::resnet::{BlockConfig, BlockKind};
-use pano_model::weights::{load_module, load_state_dict};
+use pano_model::weights::{load_state_dict, load_torch_module};
 use pano_model::{Backbone, NetConfig, NetKind};
 
 use super::{Fixture, formula_state_dict, golden_path, max_abs_diff, temp_dir, write_safetensors};
@@ -31,7 +31,7 @@ fn check<const D: usize>(case: &str, got: Tensor<D>, fixture: &Fixture, name: &s
 /// Load the `weights.*` of a module fixture into `module` and return it with the fixture.
 fn module_case<M: Module>(case: &str, module: M) -> (M, Fixture) {
     let path = golden_path(case, "fixture.safetensors");
-    let module = load_module(module, &path, "weights.").unwrap_or_else(|e| panic!("{e}"));
+    let module = load_torch_module(module, &path, "weights.").unwrap_or_else(|e| panic!("{e}"));
     (module, Fixture::read(&path))
 }
 
@@ -135,7 +135,8 @@ fn cube_to_equirect() {
 /// state dict, against the PyTorch depth.
 fn network_case(case: &str, config: NetConfig) {
     let device = Device::flex();
-    let dir = temp_dir(case);
+    let dir_tmp = temp_dir(case);
+    let dir = dir_tmp.path().to_path_buf();
     let path = dir.join("state_dict.safetensors");
     write_safetensors(&path, &formula_state_dict(case));
     let net = config.with_size(64).init(&device).unwrap();
@@ -146,7 +147,6 @@ fn network_case(case: &str, config: NetConfig) {
         fx.tensor("input.cube", &device),
     );
     check(case, depth, &fx, "output.depth", NETWORK_TOLERANCE_M);
-    std::fs::remove_dir_all(dir).ok();
 }
 
 #[test]

@@ -9,8 +9,8 @@ use burn::nn::{BatchNorm, BatchNormConfig};
 use burn::prelude::*;
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, bridge};
 use pano_model::weights::{
-    Encoders, WeightsError, key_table, load_checkpoint, load_imagenet, load_module,
-    load_state_dict, read_reference_config,
+    Encoders, WeightsError, key_table, load_imagenet, load_net, load_state_dict, load_torch_module,
+    read_reference_config,
 };
 use pano_model::{Backbone, DepthNet, NetConfig, NetKind};
 
@@ -55,7 +55,8 @@ fn both_serializations_load_with_their_settings_and_values() {
                 .init(&device),
             bn1: BatchNormConfig::new(4).init(&device),
         };
-        let stem = load_module(stem, &path, "equi_encoder.").unwrap_or_else(|e| panic!("{e}"));
+        let stem =
+            load_torch_module(stem, &path, "equi_encoder.").unwrap_or_else(|e| panic!("{e}"));
         let bn = &stem.bn1;
         let got = [
             ("conv1.weight", values(stem.conv1.weight.val())),
@@ -69,7 +70,7 @@ fn both_serializations_load_with_their_settings_and_values() {
         }
         // The settings and skipped keys do not get in the way: the only complaint about this
         // miniature state dict in a full-size network is its first tensor's shape.
-        match load_checkpoint(&path, &device) {
+        match load_net(&path, &device) {
             Err(WeightsError::ShapeMismatch {
                 key,
                 expected,
@@ -86,34 +87,33 @@ fn both_serializations_load_with_their_settings_and_values() {
 
 #[test]
 fn a_truncated_file_is_a_read_error_naming_it() {
-    let dir = temp_dir("truncated");
+    let dir_tmp = temp_dir("truncated");
+    let dir = dir_tmp.path().to_path_buf();
     let device = Device::flex();
     for file in ["legacy.pth", "zip.pth"] {
         let bytes = std::fs::read(golden_path("legacy_pth", file)).unwrap();
         let path = dir.join(format!("truncated_{file}"));
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-        let err = load_checkpoint(&path, &device).unwrap_err();
+        let err = load_net(&path, &device).unwrap_err();
         assert!(matches!(err, WeightsError::Read { .. }), "{file}: {err:?}");
         assert!(
             err.to_string().contains(&path.display().to_string()),
             "{err}"
         );
     }
-    std::fs::remove_dir_all(dir).ok();
 }
 
 /// Load `entries` as a safetensors state dict into a fresh tiny Equi R18.
 fn load_equi_r18(name: &str, entries: &[Entry]) -> Result<DepthNet, WeightsError> {
-    let dir = temp_dir(name);
+    let dir_tmp = temp_dir(name);
+    let dir = dir_tmp.path().to_path_buf();
     let path = dir.join("state_dict.safetensors");
     write_safetensors(&path, entries);
     let net = NetConfig::equi(Backbone::ResNet18)
         .with_size(64)
         .init(&Device::flex())
         .unwrap();
-    let result = load_state_dict(net, &path);
-    std::fs::remove_dir_all(dir).ok();
-    result
+    load_state_dict(net, &path)
 }
 
 #[test]
@@ -193,7 +193,8 @@ fn imagenet_weights_go_into_the_chosen_encoders() {
         .collect();
     torchvision.push(("fc.weight".into(), vec![10, 512], vec![0.5; 5120]));
     torchvision.push(("fc.bias".into(), vec![10], vec![0.5; 10]));
-    let dir = temp_dir("imagenet");
+    let dir_tmp = temp_dir("imagenet");
+    let dir = dir_tmp.path().to_path_buf();
     let path = dir.join("resnet18.safetensors");
     write_safetensors(&path, &torchvision);
     let want: BTreeMap<&str, &Vec<f32>> = torchvision
@@ -234,5 +235,4 @@ fn imagenet_weights_go_into_the_chosen_encoders() {
         matches!(&err, WeightsError::MissingKey { key, .. } if key == "features.0.0.weight"),
         "{err:?}"
     );
-    std::fs::remove_dir_all(dir).ok();
 }
