@@ -513,8 +513,8 @@ fn split_rows<'a>(
         .collect()
 }
 
-/// The input gradient `dx` (`[batch, channels_in, h, w]`, all zeros on entry, as `vec![0.0; n]`
-/// makes it without a pass of its own) of [`forward`] for the output gradient `dy`.
+/// The input gradient `dx` (`[batch, channels_in, h, w]`, overwritten) of [`forward`] for the
+/// output gradient `dy`.
 pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
     if let Some(tap) = g.single_tap() {
         return backward_input(&g.pointwise(), &tap_weights(g, w, tap), dy, dx);
@@ -561,6 +561,10 @@ pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
             );
             return;
         }
+        // Zeroed here, each piece its own planes in order, although the caller's buffer may be
+        // zero already: a fresh buffer's pages faulted in by the scattered adds below instead
+        // made the input gradient of 3×3 96→32 at 256×512 3× slower.
+        dxn.fill(0.0);
         for tile in g.tiles() {
             let width = tile.len() * g.out[1];
             let taps = cb.len() * kk;
@@ -621,6 +625,7 @@ fn backward_input_by_groups(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]
         dxs.par_chunks_exact_mut(image)
             .enumerate()
             .for_each(|(n, dxn)| {
+                dxn.fill(0.0);
                 col2im_add_strided(g, &col[n * p..], 0..g.out[0], 0..g.channels_in, dxn, all);
             });
     }
