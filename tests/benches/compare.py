@@ -6,7 +6,9 @@
 The networks are the project's own PyTorch definition, `tests/golden/pano_ref.py` (never the
 reference repository's code). The thread count is `OMP_NUM_THREADS` (set by xtask for both
 sides, next to `RAYON_NUM_THREADS` for pano). Row names, timings and the JSON line are those of
-`compare.rs`; see its header.
+`compare.rs`; see its header. `PANO_BENCH_DEVICE=cuda` runs the network rows on the GPU (the
+`gpu-check` script), synchronising after each run and adding the peak GPU memory that
+PyTorch's allocator held (`peak_cuda_mib`).
 """
 
 import json
@@ -23,6 +25,12 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import pano_ref  # noqa: E402  (after the path; it sets one thread and determinism: undone below)
 
 RUNS = 3
+DEVICE = torch.device(os.environ.get("PANO_BENCH_DEVICE", "cpu"))
+
+
+def sync():
+    if DEVICE.type == "cuda":
+        torch.cuda.synchronize()
 BERHU_THRESHOLD = 0.2
 LR, BETAS, EPS = 1e-4, (0.9, 0.999), 1e-8  # pano_train::optim::OptimConfig::default()
 
@@ -30,10 +38,12 @@ LR, BETAS, EPS = 1e-4, (0.9, 0.999), 1e-8  # pano_train::optim::OptimConfig::def
 def median_secs(f):
     """Run `f` once to warm up, then RUNS times; the median in seconds."""
     f()
+    sync()
     times = []
     for _ in range(RUNS):
         start = time.perf_counter()
         f()
+        sync()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
 
@@ -53,16 +63,16 @@ def ints(text):
 
 def network(name, height):
     if name == "unifuse":
-        return pano_ref.UniFuseNet("resnet18", height, "cee", True)
+        return pano_ref.UniFuseNet("resnet18", height, "cee", True).to(DEVICE)
     if name == "equi":
-        return pano_ref.EquiNet("resnet18")
+        return pano_ref.EquiNet("resnet18").to(DEVICE)
     raise ValueError(f"unknown network {name!r}")
 
 
 def random_inputs(batch, height):
     """Normal ERP input [b, 3, h, 2h] and cube strip [b, 3, h/2, 3h], as compare.rs draws them."""
-    equi = torch.randn(batch, 3, height, 2 * height)
-    cube = torch.randn(batch, 3, height // 2, 3 * height)
+    equi = torch.randn(batch, 3, height, 2 * height, device=DEVICE)
+    cube = torch.randn(batch, 3, height // 2, 3 * height, device=DEVICE)
     return equi, cube
 
 
@@ -92,7 +102,7 @@ def train_row(name, batch, height):
     net = network(name, height).train()
     optim = torch.optim.Adam(net.parameters(), lr=LR, betas=BETAS, eps=EPS)
     equi, cube = random_inputs(batch, height)
-    gt = torch.empty(batch, 1, height, 2 * height).uniform_(0.5, 8.0)
+    gt = torch.empty(batch, 1, height, 2 * height, device=DEVICE).uniform_(0.5, 8.0)
     mask = torch.ones_like(gt)
 
     def step():
@@ -215,15 +225,18 @@ def main():
     threads = int(os.environ.get("OMP_NUM_THREADS", "2"))
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(False)
+    torch.backends.cudnn.benchmark = True  # PyTorch's own autotuning, as Burn's autotune on GPUs
     if sys.argv[1] == "ops":
         print(json.dumps(ops_rows()))
         return
     row = sys.argv[1]
     secs = run_row(row)
+    cuda = DEVICE.type == "cuda"
     print(json.dumps({
         "row": row,
         "secs": secs,
         "peak_rss_mib": peak_rss_mib(),
+        "peak_cuda_mib": torch.cuda.max_memory_allocated() / 2**20 if cuda else None,
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
     }))

@@ -8,21 +8,26 @@
 //! cargo xtask bench geometry|model|data|prepare|train|backends|predict
 //! cargo xtask bench compare [--quick] [--only TEXT] [--threads N]   pano vs PyTorch, one table
 //! cargo xtask ci                               fmt --check, clippy -D warnings, the test suite
+//! cargo xtask test-wgpu                        the GPU suite on wgpu (its own target dir)
+//! cargo xtask gpu-check                        prepare gpu-check/ for an NVIDIA machine
 //! ```
 
 mod compare;
+mod gpu;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci> [--features F] [ARGS...]
+const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci|test-wgpu|gpu-check> [--features F] [ARGS...]
   train   train a model (all ARGS go to `pano train`, see `cargo xtask train --help`)
   eval    evaluate a checkpoint (ARGS go to `pano eval`)
   bench   geometry | model | data | prepare | train | backends | predict (backends also builds ndarray)
           | compare: pano vs PyTorch on the same work (`cargo xtask bench compare --help`)
   ci      cargo fmt --check, cargo clippy -D warnings, and the README's test command
+  test-wgpu  the GPU suite on wgpu (Vulkan; lavapipe on a machine without a GPU)
+  gpu-check  prepare gpu-check/, the GPU check for a machine with an NVIDIA GPU
   --features F   extra Cargo features of the pano binary, e.g. wgpu or ndarray";
 
 fn cargo(args: &[&str]) -> Result<()> {
@@ -128,6 +133,19 @@ fn main() -> Result<()> {
             ])?;
             cargo(&["test", "--release", "--workspace"])
         }
+        "test-wgpu" | "gpu-check" if rest.iter().any(|a| *a == "--help" || *a == "-h") => {
+            eprintln!(
+                "{}",
+                if task == "test-wgpu" {
+                    gpu::HELP_TEST
+                } else {
+                    gpu::HELP_CHECK
+                }
+            );
+            Ok(())
+        }
+        "test-wgpu" => gpu::test_wgpu(),
+        "gpu-check" => gpu::gpu_check(),
         "-h" | "--help" | "help" => {
             eprintln!("{HELP}");
             Ok(())

@@ -14,18 +14,34 @@ pub enum Backend {
     Ndarray,
     /// GPU through wgpu: Vulkan, Metal, DX12 (feature `wgpu`).
     Wgpu,
+    /// NVIDIA GPU through CUDA (feature `cuda`).
+    Cuda,
 }
 
 impl Backend {
     /// The device of this backend, or an error naming the Cargo feature that compiles it.
     pub fn device(self) -> Result<Device> {
+        Ok(self.devices(1)?.remove(0))
+    }
+
+    /// `n` devices of this backend for data-parallel training: GPUs `0 … n−1` (the default GPU
+    /// when `n` is 1), or the one CPU device `n` times (Burn has a single flex or ndarray
+    /// device; the batch is then split into `n` shards computed side by side).
+    pub fn devices(self, n: usize) -> Result<Vec<Device>> {
         match self {
-            Backend::Flex => Ok(Device::flex()),
+            Backend::Flex => Ok(vec![Device::flex(); n]),
             #[cfg(feature = "ndarray")]
             #[allow(deprecated)] // the user asked for ndarray; flex is the default
-            Backend::Ndarray => Ok(Device::ndarray()),
+            Backend::Ndarray => Ok(vec![Device::ndarray(); n]),
             #[cfg(feature = "wgpu")]
-            Backend::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+            Backend::Wgpu => Ok(match n {
+                1 => vec![Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)],
+                n => (0..n)
+                    .map(|i| Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(i)))
+                    .collect(),
+            }),
+            #[cfg(feature = "cuda")]
+            Backend::Cuda => Ok((0..n).map(Device::cuda).collect()),
             #[allow(unreachable_patterns)]
             other => {
                 let feature = format!("{other:?}").to_lowercase();

@@ -120,6 +120,11 @@ pub struct TrainArgs {
     /// Continue the run in --run-dir from its newest checkpoint (`--load_weights_dir`).
     #[arg(long)]
     resume: bool,
+    /// Devices of --backend to split each batch across (data parallel; the reference's
+    /// `--gpu_devices`): GPUs 0 … N−1 (cuda, wgpu's discrete GPUs); on flex and ndarray, N
+    /// shards on the one CPU device.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    devices: u16,
     /// Network (`--net`).
     #[arg(long)]
     net: Option<NetKind>,
@@ -246,11 +251,11 @@ fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
 }
 
 pub fn run_train(args: TrainArgs) -> Result<()> {
-    let device = args.data.backend.device()?;
+    let devices = args.data.backend.devices(args.devices.into())?;
     let cfg = train_config(&args)?;
     let run = run_dir(&args, cfg.data.dataset);
     let start = std::time::Instant::now();
-    let summary = train(&cfg, &run, args.resume, &device)?;
+    let summary = train(&cfg, &run, args.resume, &devices)?;
     if let Some(initial) = summary.initial {
         eprintln!(
             "validation AbsRel {:.4} before training, {:.4} after ({:.0}% of it)",

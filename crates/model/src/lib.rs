@@ -19,14 +19,16 @@
 //! let equi = Tensor::<4>::zeros([1, 3, 256, 512], &device); // ImageNet-normalised RGB
 //! let depth = net.forward_equi(equi); // [1, 1, 256, 512], metres in (0, 10)
 //! ```
-//! The training loop uses [`NetConfig::init`], [`DepthNet::forward`], Burn's `Module` methods,
-//! and [`weights::save_checkpoint`] / [`weights::load_checkpoint`].
+//! The training loop uses [`NetConfig::init_drawn`] (weights drawn on the host, the same on
+//! every backend), [`DepthNet::forward`], Burn's `Module` methods, and
+//! [`weights::save_checkpoint`] / [`weights::load_checkpoint`].
 //!
 //! # Modules
 //! - [`resnet`], [`mobilenet`]: torchvision encoders cut into five stages; [`encoder`] picks one.
 //! - [`layers`]: `Conv3x3`, `ConvBlock`, `upsample`; [`decoder`]: the shared decoder and head.
 //! - [`fusion`]: CEE (± SE), Concat, BiProj.
 //! - [`net`]: `UniFuse`, `Equi`, the [`DepthNet`] enum and [`NetConfig`].
+//! - [`init`]: random initial weights drawn on the host.
 //! - [`weights`]: PyTorch import (reference checkpoints, torchvision ImageNet weights) and our
 //!   burnpack checkpoints.
 
@@ -37,6 +39,7 @@
 pub mod decoder;
 pub mod encoder;
 pub mod fusion;
+pub mod init;
 pub mod layers;
 pub mod mobilenet;
 pub mod net;

@@ -17,24 +17,65 @@ pub const BERHU_THRESHOLD: f32 = 0.2;
 /// - `pred`, `gt`, `mask`: `[batch, 1, height, width]` (mask 1.0 valid, 0.0 invalid)
 /// - output: `[1]`
 pub fn berhu(pred: Tensor<4>, gt: Tensor<4>, mask: Tensor<4>) -> Option<Tensor<1>> {
-    // `gt > 0` is false for NaN; invalid pixels are filled, not multiplied (NaN · 0 = NaN).
-    let valid = gt
-        .clone()
-        .greater_elem(0.0)
-        .bool_and(mask.greater_elem(0.5));
-    let count = valid.clone().float().sum().into_scalar::<f32>();
-    if count == 0.0 {
-        return None;
+    let part = BerhuPart::new(pred, gt, mask);
+    let (delta, count) = BerhuPart::batch(std::slice::from_ref(&part))?;
+    Some(part.loss(delta, count))
+}
+
+/// One shard of a batch for [`berhu`] split across devices: the loss of the whole batch is the
+/// sum of [`BerhuPart::loss`] over its shards, with the threshold and pixel count of the whole
+/// batch ([`BerhuPart::batch`]).
+pub struct BerhuPart {
+    /// `|gt − pred|`, 0 on invalid pixels.
+    diff: Tensor<4>,
+    /// Valid pixels of the shard.
+    count: f64,
+    /// Largest `diff` of the shard.
+    max: f32,
+}
+
+impl BerhuPart {
+    /// The shard's absolute errors, its valid pixel count and largest error (both read to the
+    /// host: δ is a constant of the step, numpy in the reference).
+    pub fn new(pred: Tensor<4>, gt: Tensor<4>, mask: Tensor<4>) -> Self {
+        // `gt > 0` is false for NaN; invalid pixels are filled, not multiplied (NaN · 0 = NaN).
+        let valid = gt
+            .clone()
+            .greater_elem(0.0)
+            .bool_and(mask.greater_elem(0.5));
+        let count = valid.clone().float().sum().into_scalar::<f32>() as f64;
+        let diff = (gt - pred).abs().mask_fill(valid.bool_not(), 0.0);
+        let max = if count > 0.0 {
+            diff.clone().max().into_scalar::<f32>()
+        } else {
+            0.0
+        };
+        Self { diff, count, max }
     }
-    let diff = (gt - pred).abs().mask_fill(valid.bool_not(), 0.0); // 0 on invalid pixels
-    // δ is a constant of the step (numpy in the reference), so read it to the host.
-    let delta = BERHU_THRESHOLD * diff.clone().max().into_scalar::<f32>();
-    let l2 = (diff.clone().powi_scalar(2) + delta * delta) / (2.0 * delta).max(f32::MIN_POSITIVE);
-    let cost = diff
-        .clone()
-        .mask_where(diff.clone().greater_elem(delta), l2)
-        .mask_fill(diff.equal_elem(delta), 0.0);
-    Some(cost.sum() / count)
+
+    /// The batch's threshold δ and valid pixel count from its shards, or `None` when no shard
+    /// has a valid pixel.
+    pub fn batch(parts: &[BerhuPart]) -> Option<(f32, f64)> {
+        let count: f64 = parts.iter().map(|p| p.count).sum();
+        // A NaN error (a diverged prediction) stays NaN, as `max` of the tensor would give.
+        let max = parts
+            .iter()
+            .map(|p| p.max)
+            .fold(0.0f32, |a, b| if b > a || b.is_nan() { b } else { a });
+        (count > 0.0).then_some((BERHU_THRESHOLD * max, count))
+    }
+
+    /// This shard's share of the batch loss: its pixels' costs summed, over the batch's `count`.
+    pub fn loss(self, delta: f32, count: f64) -> Tensor<1> {
+        let diff = self.diff;
+        let l2 =
+            (diff.clone().powi_scalar(2) + delta * delta) / (2.0 * delta).max(f32::MIN_POSITIVE);
+        let cost = diff
+            .clone()
+            .mask_where(diff.clone().greater_elem(delta), l2)
+            .mask_fill(diff.equal_elem(delta), 0.0);
+        cost.sum() / count
+    }
 }
 
 #[cfg(test)]
@@ -123,5 +164,44 @@ mod tests {
             .try_to_vec::<f32>()
             .unwrap();
         assert!(grad.iter().all(|g| g.is_finite()), "{grad:?}");
+    }
+
+    /// The spec's vector split into two shards (pixels 0–1 and 2–4) gives the whole batch's loss
+    /// and gradient: δ comes from the largest error of either shard (pixel 3's 9 is invalid; the
+    /// largest valid error, 1 at pixel 2, lies in the second shard).
+    #[test]
+    fn shards_sum_to_the_whole_batch() {
+        let device = Device::flex().autodiff();
+        let pred = row(&[1.1, 2.0, 4.0, 9.0, 4.8], &device).require_grad();
+        let gt = row(&[1.0, 2.0, 3.0, 0.0, 5.0], &device);
+        let mask = gt.clone().greater_elem(0.0).float();
+        let shard = |t: &Tensor<4>, r: std::ops::Range<usize>| t.clone().slice(s![.., .., .., r]);
+        let parts: Vec<BerhuPart> = [0..2, 2..5]
+            .into_iter()
+            .map(|r| {
+                BerhuPart::new(
+                    shard(&pred, r.clone()),
+                    shard(&gt, r.clone()),
+                    shard(&mask, r),
+                )
+            })
+            .collect();
+        let (delta, count) = BerhuPart::batch(&parts).unwrap();
+        assert_eq!((delta, count), (0.2, 4.0));
+        let loss = parts
+            .into_iter()
+            .map(|p| p.loss(delta, count))
+            .reduce(|a, b| a + b)
+            .unwrap();
+        assert!((loss.clone().into_scalar::<f32>() - 0.725).abs() < 1e-6);
+        let grad = pred.grad(&loss.backward()).unwrap().into_data();
+        for (g, e) in grad
+            .try_to_vec::<f32>()
+            .unwrap()
+            .iter()
+            .zip([0.25, 0.0, 1.25, 0.0, -0.25])
+        {
+            assert!((g - e).abs() < 1e-6, "gradient {g} vs {e}");
+        }
     }
 }

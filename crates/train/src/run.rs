@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::optim::GradientsParams;
+use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::prelude::*;
 use pano_data::io::write_through;
 use pano_data::{
@@ -26,7 +26,7 @@ use crate::checkpoint::{
 use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io_error};
 use crate::finite::{grads_are_finite, module_is_finite};
-use crate::loss::berhu;
+use crate::loss::BerhuPart;
 use crate::metrics::{DepthMetrics, MetricMean};
 use crate::plot::{TrainingCurves, training_figure};
 use crate::progress::Progress;
@@ -147,6 +147,128 @@ pub fn evaluate(
     }
     progress.finish(&format!("{} images", mean.images()));
     Ok(mean)
+}
+
+/// The key of the random stream of a run's initial weights (after the seed; the loader's streams
+/// are keyed by seed, epoch and position).
+const WEIGHTS_STREAM: u64 = u64::from_le_bytes(*b"weights\0");
+
+/// Build the configured network on `device` with initial weights drawn on the host from the
+/// run's seed ([`pano_model::NetConfig::init_drawn`]): the same seed gives the same weights on
+/// every backend.
+pub fn init_net(
+    cfg: &ExperimentConfig,
+    device: &Device,
+) -> std::result::Result<DepthNet, pano_model::ConfigError> {
+    let mut rng = pano_data::Rng::new(&[cfg.seed, WEIGHTS_STREAM]);
+    cfg.model.init_drawn(device, &mut || rng.uniform())
+}
+
+/// Sample ranges of `batch` samples split over `n` devices: sizes differ by at most one, the
+/// larger first.
+fn shard_ranges(batch: usize, n: usize) -> Vec<std::ops::Range<usize>> {
+    let (size, extra) = (batch / n, batch % n);
+    let mut start = 0;
+    (0..n)
+        .map(|i| {
+            let len = size + usize::from(i < extra);
+            start += len;
+            start - len..start
+        })
+        .collect()
+}
+
+/// A training step's loss with its batch split across devices (data parallelism as Burn's
+/// `burn-train` runs it with `MultiDeviceOptim::OptimMainDevice`, `strategies/multi/epoch.rs`):
+/// each device holds a replica of the network (`Module::fork`) and one shard of the batch.
+/// The shards' BerHu shares use the threshold and valid pixel count of the whole batch, so the
+/// loss is the whole batch's BerHu. BatchNorm normalises each shard by its own statistics (as
+/// PyTorch's `DataParallel` and DDP without `SyncBatchNorm` do).
+pub struct ShardedLoss {
+    /// Each device's replica and its share of the loss.
+    shards: Vec<(DepthNet, Tensor<1>)>,
+    value: f64,
+    /// Where the network lives and the gradients are summed.
+    main: Device,
+}
+
+impl ShardedLoss {
+    /// The forward pass and loss of `batch` (on `devices[0]`, where `net` lives) split over
+    /// `devices` (one shard each, at least one sample per device), the devices running in
+    /// parallel; `None` when the batch has no valid depth pixel.
+    pub fn new(net: &DepthNet, batch: &Batch, devices: &[Device]) -> Option<Self> {
+        let ranges = shard_ranges(batch.depth.dims()[0], devices.len());
+        let forward = |i: usize| {
+            let device = &devices[i];
+            let r = ranges[i].clone();
+            let shard = |t: &Tensor<4>| t.clone().narrow(0, r.start, r.len()).to_device(device);
+            let replica = if i == 0 {
+                net.clone()
+            } else {
+                net.clone().fork(device)
+            };
+            let pred = replica.forward(shard(&batch.equi), shard(&batch.cube));
+            let part = BerhuPart::new(pred, shard(&batch.depth), shard(&batch.mask));
+            (replica, part)
+        };
+        let (replicas, parts): (Vec<DepthNet>, Vec<BerhuPart>) =
+            on_each((0..devices.len()).collect(), forward)
+                .into_iter()
+                .unzip();
+        let (delta, count) = BerhuPart::batch(&parts)?;
+        let shards: Vec<(DepthNet, Tensor<1>)> = replicas
+            .into_iter()
+            .zip(parts)
+            .map(|(replica, part)| (replica, part.loss(delta, count)))
+            .collect();
+        let value = shards
+            .iter()
+            .map(|(_, loss)| loss.clone().into_scalar::<f32>() as f64)
+            .sum();
+        Some(Self {
+            shards,
+            value,
+            main: devices[0].clone(),
+        })
+    }
+
+    /// The batch loss.
+    pub fn value(&self) -> f64 {
+        self.value
+    }
+
+    /// The gradients of the batch loss on `net`'s device: each replica's backward pass on its
+    /// own device, then its gradients moved to the main device and summed
+    /// (`GradientsParams::to_device`, `GradientsAccumulator`).
+    pub fn grads(self, net: &DepthNet) -> GradientsParams {
+        let main = &self.main;
+        let grads = on_each(self.shards, |(replica, loss)| {
+            GradientsParams::from_grads(loss.backward(), &replica).to_device(main, &replica)
+        });
+        let mut sum = GradientsAccumulator::<DepthNet>::new();
+        for g in grads {
+            sum.accumulate(net, g);
+        }
+        sum.grads()
+    }
+}
+
+/// `f` of each item, each on its own thread (the first on this one), in order: one item per
+/// device, so that the devices work at the same time.
+fn on_each<I: Send, T: Send>(items: Vec<I>, f: impl Fn(I) -> T + Sync) -> Vec<T> {
+    let mut items = items.into_iter();
+    let first = items.next().expect("at least one device");
+    std::thread::scope(|scope| {
+        let f = &f;
+        let others: Vec<_> = items.map(|item| scope.spawn(move || f(item))).collect();
+        let mut out = vec![f(first)];
+        out.extend(
+            others
+                .into_iter()
+                .map(|h| h.join().expect("a device's step panicked")),
+        );
+        out
+    })
 }
 
 /// The data rows of a CSV written here that are complete: ending in a newline and with as many
@@ -312,7 +434,7 @@ fn print_header(
     run: &Path,
     train: &Loader,
     val: &Loader,
-    device: &Device,
+    devices: &[Device],
     done: usize,
 ) {
     let steps = train.len();
@@ -336,7 +458,13 @@ fn print_header(
         },
         cfg.epochs,
         cfg.epochs * steps,
-        backend_name(device),
+        match devices.len() {
+            1 => backend_name(&devices[0]),
+            n => format!(
+                "{} × {n} devices (each batch split across them)",
+                backend_name(&devices[0])
+            ),
+        },
         run.display(),
     );
 }
@@ -420,11 +548,14 @@ fn holds_progress(run: &Path) -> Result<bool> {
 /// is checked before `config.json` is written. On resume, `cfg` is compared with the run's
 /// `config.json` ([`ExperimentConfig::resumed_with`]: safe changes apply and are saved, the
 /// others are refused), and the pretrained weights are not read again.
+///
+/// `devices[0]` is the main device: it holds the network, the optimiser and the validation
+/// passes; every training batch is split across all of `devices` ([`ShardedLoss`]).
 pub fn train(
     cfg: &ExperimentConfig,
     run: &Path,
     resume: bool,
-    device: &Device,
+    devices: &[Device],
 ) -> Result<TrainSummary> {
     let _lock = RunLock::claim(run)?;
     let config_path = run.join("config.json");
@@ -447,9 +578,20 @@ pub fn train(
         }
         cfg.clone()
     };
-    let ad = device.clone().autodiff();
-    ad.seed(cfg.seed);
-    let mut net = cfg.model.init(&ad).map_err(|e| TrainError::Config {
+    let device = devices.first().expect("at least one device");
+    let ad: Vec<Device> = devices.iter().map(|d| d.clone().autodiff()).collect();
+    if cfg.batch_size < devices.len() {
+        return Err(TrainError::Config {
+            source_name: source_name.clone(),
+            field: "batch_size".into(),
+            reason: format!(
+                "a batch of {} cannot be split across {} devices (one sample each at least)",
+                cfg.batch_size,
+                devices.len()
+            ),
+        });
+    }
+    let mut net = init_net(&cfg, &ad[0]).map_err(|e| TrainError::Config {
         source_name: source_name.clone(),
         field: "model".into(),
         reason: e.to_string(),
@@ -480,7 +622,7 @@ pub fn train(
             reason: e.to_string(),
         })?;
     }
-    let train_loader = loader(&cfg, Split::Train, &ad)?;
+    let train_loader = loader(&cfg, Split::Train, &ad[0])?;
     let val_loader = loader(&cfg, Split::Val, device)?;
     if train_loader.is_empty() {
         return Err(TrainError::Config {
@@ -513,7 +655,7 @@ pub fn train(
         }
     }
     write_atomic(&config_path, &json)?;
-    print_header(&cfg, run, &train_loader, &val_loader, device, state.epoch);
+    print_header(&cfg, run, &train_loader, &val_loader, devices, state.epoch);
     let mut initial = None;
     let mut last = None;
     let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
@@ -539,13 +681,12 @@ pub fn train(
         let mut batches = train_loader.epoch(epoch);
         for (k, batch) in (&mut batches).enumerate() {
             let batch = batch?;
-            let pred = net.forward(batch.equi.clone(), batch.cube.clone());
-            let Some(loss) = berhu(pred, batch.depth.clone(), batch.mask.clone()) else {
+            let Some(loss) = ShardedLoss::new(&net, &batch, &ad) else {
                 empty += 1; // no valid pixel: no step (spec §3 would crash here)
                 progress.inc("batch without valid depth skipped");
                 continue;
             };
-            let value = loss.clone().into_scalar::<f32>() as f64;
+            let value = loss.value();
             let diverged = |what| TrainError::Diverged {
                 epoch,
                 batch: k + 1,
@@ -553,7 +694,7 @@ pub fn train(
                 what,
             };
             let grads = if value.is_finite() {
-                let grads = GradientsParams::from_grads(loss.backward(), &net);
+                let grads = loss.grads(&net);
                 grads_are_finite(&net, &grads)
                     .then_some(grads)
                     .ok_or_else(|| diverged("gradient"))

@@ -55,7 +55,7 @@ fn copy_dir(from: &Path, to: &Path) {
 fn loss_falls_and_resume_continues_exactly() {
     let device = Device::flex();
     let full = temp_run("full");
-    let summary = train(&tiny_config(2), &full, false, &device).unwrap();
+    let summary = train(&tiny_config(2), &full, false, std::slice::from_ref(&device)).unwrap();
     let losses = step_losses(&full);
     assert_eq!(losses.len(), 12, "6 steps per epoch, 2 epochs");
     let first: f64 = losses[..3].iter().map(|l| l.1).sum();
@@ -81,9 +81,21 @@ fn loss_falls_and_resume_continues_exactly() {
         .collect();
     std::fs::write(resumed.join("steps.csv"), partial.join("\n") + "\n").unwrap();
 
-    let err = train(&tiny_config(2), &resumed, false, &device).unwrap_err();
+    let err = train(
+        &tiny_config(2),
+        &resumed,
+        false,
+        std::slice::from_ref(&device),
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("--resume"), "{err}");
-    train(&tiny_config(2), &resumed, true, &device).unwrap();
+    train(
+        &tiny_config(2),
+        &resumed,
+        true,
+        std::slice::from_ref(&device),
+    )
+    .unwrap();
     let again = step_losses(&resumed);
     assert_eq!(again.len(), 12);
     for ((s0, l0), (s1, l1)) in losses.iter().zip(&again) {
@@ -119,7 +131,13 @@ fn best_is_finite(run: &Path) -> bool {
 fn divergence_stops_the_run_and_keeps_the_last_finite_model() {
     let device = Device::flex();
     let run = temp_run("diverge");
-    let err = train(&diverging_config(), &run, false, &device).unwrap_err();
+    let err = train(
+        &diverging_config(),
+        &run,
+        false,
+        std::slice::from_ref(&device),
+    )
+    .unwrap_err();
     let msg = err.to_string();
     assert!(
         matches!(err, pano_train::TrainError::Diverged { epoch: 2, .. }),
@@ -144,7 +162,7 @@ fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
     let run = temp_run("diverge-skip");
     let mut cfg = diverging_config();
     cfg.skip_nonfinite = true;
-    let err = train(&cfg, &run, false, &device).unwrap_err();
+    let err = train(&cfg, &run, false, std::slice::from_ref(&device)).unwrap_err();
     assert!(
         matches!(err, pano_train::TrainError::NonFiniteModel { epoch: 2, .. }),
         "{err}"
@@ -173,12 +191,12 @@ fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
 fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained() {
     let device = Device::flex();
     let run = temp_run("resume-rules");
-    train(&tiny_config(1), &run, false, &device).unwrap();
+    train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
     let steps = std::fs::read(run.join("steps.csv")).unwrap();
     let config = std::fs::read(run.join("config.json")).unwrap();
 
     // Finished: resuming without more epochs says how to extend it.
-    let err = train(&tiny_config(1), &run, true, &device).unwrap_err();
+    let err = train(&tiny_config(1), &run, true, std::slice::from_ref(&device)).unwrap_err();
     assert!(err.to_string().contains("--epochs"), "{err}");
     // Changes of meaning are refused, naming each field, and nothing is written.
     let mut changed = tiny_config(2);
@@ -186,7 +204,7 @@ fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained
     changed.seed = 7;
     changed.model.height = 96;
     changed.model.width = 192;
-    let err = train(&changed, &run, true, &device)
+    let err = train(&changed, &run, true, std::slice::from_ref(&device))
         .unwrap_err()
         .to_string();
     for field in ["optim.lr", "seed", "model.height", "model.width"] {
@@ -200,7 +218,7 @@ fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained
     let mut more = tiny_config(2);
     more.data.workers = 1;
     more.pretrained = Some(run.join("moved-away.pth"));
-    train(&more, &run, true, &device).unwrap();
+    train(&more, &run, true, std::slice::from_ref(&device)).unwrap();
     assert_eq!(step_losses(&run).len(), 12);
     let saved = ExperimentConfig::load(&run.join("config.json")).unwrap();
     assert_eq!(
@@ -216,7 +234,7 @@ fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
     let run = temp_run("retry");
     let mut too_big = tiny_config(1);
     too_big.batch_size = 100;
-    let err = train(&too_big, &run, false, &device).unwrap_err();
+    let err = train(&too_big, &run, false, std::slice::from_ref(&device)).unwrap_err();
     assert!(err.to_string().contains("batch_size"), "{err}");
     assert!(
         !run.join("config.json").exists(),
@@ -225,17 +243,74 @@ fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
     // A start that died in its first epoch (config and logs, no checkpoint) is taken over.
     std::fs::write(run.join("config.json"), "{}").unwrap();
     std::fs::write(run.join("steps.csv"), "step,epoch,loss,lr\n1,1,9.0,1e-3\n").unwrap();
-    let err = train(&tiny_config(1), &run, true, &device).unwrap_err();
+    let err = train(&tiny_config(1), &run, true, std::slice::from_ref(&device)).unwrap_err();
     assert!(err.to_string().contains("config.json"), "{err}");
     let lock = pano_train::checkpoint::RunLock::claim(&run).unwrap();
-    let err = train(&tiny_config(1), &run, false, &device).unwrap_err();
+    let err = train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap_err();
     let pid = std::process::id().to_string();
     assert!(
         err.to_string().contains("another pano process") && err.to_string().contains(&pid),
         "{err}"
     );
     drop(lock);
-    train(&tiny_config(1), &run, false, &device).unwrap();
+    train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
     assert_eq!(step_losses(&run).len(), 6, "the failed start's row is gone");
     std::fs::remove_dir_all(&run).unwrap();
+}
+
+/// Data parallelism: five Adam steps with each batch split across two devices give the losses
+/// of the unsplit batch within 1e-4 (relative). Each batch is two samples repeated (`[x, y, x,
+/// y]`), so both shards have the whole batch's BatchNorm statistics and only the split, the
+/// threshold and count of the sharded BerHu, the replicas and the gradient reduction are under
+/// test (BatchNorm normalises each shard on its own, as PyTorch's DataParallel does). Burn has
+/// one flex device, so the two devices are the same one, each shard on its own thread.
+#[test]
+fn two_devices_take_the_steps_of_one() {
+    use pano_data::Split;
+    use pano_train::run::{ShardedLoss, init_net, loader};
+    let mut cfg = tiny_config(1);
+    // The reference's rate: at tiny_config's 1e-3, Adam's ±lr first steps on gradients that
+    // are rounding noise make a 64×128 MobileNetV2 chaotic within 3 steps (differences of 1e-7
+    // at step 2 grew to 5e-3 by step 5 between the two summation orders).
+    cfg.optim.lr = 1e-4;
+    let device = Device::flex().autodiff();
+    let batches: Vec<_> = loader(&cfg, Split::Train, &device)
+        .unwrap()
+        .epoch(1)
+        .take(5)
+        .map(|b| {
+            let b = b.unwrap();
+            let twice = |t: &Tensor<4>| Tensor::cat(vec![t.clone(), t.clone()], 0);
+            pano_data::Batch {
+                rgb: twice(&b.rgb),
+                equi: twice(&b.equi),
+                cube: twice(&b.cube),
+                depth: twice(&b.depth),
+                mask: twice(&b.mask),
+                indices: [b.indices.clone(), b.indices].concat(),
+            }
+        })
+        .collect();
+    let losses = |devices: &[Device]| {
+        let mut net = init_net(&cfg, &device).unwrap();
+        let mut optim = cfg.optim.init();
+        let mut out = Vec::new();
+        for batch in &batches {
+            let loss = ShardedLoss::new(&net, batch, devices).unwrap();
+            out.push(loss.value());
+            let grads = loss.grads(&net);
+            net = optim.step(cfg.optim.lr, net, grads);
+        }
+        out
+    };
+    let one = losses(std::slice::from_ref(&device));
+    let two = losses(&[device.clone(), device.clone()]);
+    eprintln!("losses on one device {one:?}, on two {two:?}");
+    assert_eq!(one.len(), 5);
+    for (a, b) in one.iter().zip(&two) {
+        assert!(
+            (a - b).abs() <= 1e-4 * a.abs(),
+            "one device {one:?}, two {two:?}"
+        );
+    }
 }

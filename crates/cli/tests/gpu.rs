@@ -1,0 +1,495 @@
+//! The GPU suite: the same computations on a GPU backend and on flex (the CPU reference), from
+//! the same host-drawn weights and inputs. Built only with `--features wgpu` or `cuda`; run by
+//! `cargo xtask test-wgpu` (wgpu, e.g. on lavapipe) and by the `gpu-check` script (cuda and
+//! wgpu on an NVIDIA machine). `PANO_GPU_BACKEND` (`wgpu` or `cuda`, default `wgpu`) picks the
+//! backend. Every figure is printed as `parity <what>: <relative error>` for the record.
+//!
+//! Relative errors are `max |gpu − flex| / max |flex|` over a tensor, so they are measured
+//! against the tensor's scale, not per element.
+#![cfg(any(feature = "wgpu", feature = "cuda"))]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::GradientsParams;
+use burn::prelude::*;
+use pano_data::{Batch, Rng, Split};
+use pano_geometry::tensor::Resampler;
+use pano_model::{Backbone, DepthNet, FusionKind, NetConfig, NetKind};
+use pano_train::config::ExperimentConfig;
+use pano_train::run::{ShardedLoss, init_net, loader};
+
+/// The backend under test, as named on `pano`'s command line.
+fn backend() -> String {
+    std::env::var("PANO_GPU_BACKEND").unwrap_or_else(|_| "wgpu".into())
+}
+
+fn gpu() -> Device {
+    match backend().as_str() {
+        #[cfg(feature = "wgpu")]
+        "wgpu" => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
+        #[cfg(feature = "cuda")]
+        "cuda" => Device::cuda(0),
+        other => panic!("PANO_GPU_BACKEND={other} is not a GPU backend of this build"),
+    }
+}
+
+fn host(t: &Tensor<4>) -> Vec<f32> {
+    t.clone()
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .unwrap()
+}
+
+/// `max |a − b| / max |b|`.
+fn rel(a: &[f32], b: &[f32]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(0f64, |m, &x| m.max((x as f64).abs()));
+    let err = a
+        .iter()
+        .zip(b)
+        .fold(0f64, |m, (&x, &y)| m.max((x as f64 - y as f64).abs()));
+    err / scale.max(f64::MIN_POSITIVE)
+}
+
+fn report(what: &str, err: f64, limit: f64) {
+    eprintln!(
+        "parity {what} ({}): {err:.2e} (limit {limit:.0e})",
+        backend()
+    );
+    assert!(err <= limit, "{what}: relative error {err:.3e} > {limit:e}");
+}
+
+/// A uniform source on the host (the weights of every test network).
+fn source(seed: u64) -> impl FnMut() -> f64 {
+    let mut rng = Rng::new(&[seed]);
+    move || rng.uniform()
+}
+
+/// A host tensor of standard normal numbers.
+fn normal(shape: [usize; 4], seed: u64, device: &Device) -> Tensor<4> {
+    let mut rng = Rng::new(&[seed, 1]);
+    let n = shape.iter().product();
+    let values: Vec<f32> = (0..n)
+        .map(|_| {
+            let (u, v) = (1.0 - rng.uniform(), rng.uniform());
+            ((-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()) as f32
+        })
+        .collect();
+    Tensor::from_data(TensorData::new(values, shape), device)
+}
+
+/// Every float parameter's values, in visiting order.
+fn weights(net: &DepthNet) -> Vec<Vec<f32>> {
+    struct Values(Vec<Vec<f32>>);
+    impl ModuleVisitor for Values {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let data = param.val().into_data().convert::<f32>();
+            self.0.push(data.try_into_vec::<f32>().unwrap());
+        }
+    }
+    let mut v = Values(Vec::new());
+    net.visit(&mut v);
+    v.0
+}
+
+/// Every float parameter's gradient (empty where it has none), in visiting order.
+fn gradients(net: &DepthNet, grads: &GradientsParams) -> Vec<Vec<f32>> {
+    struct Grads<'a>(&'a GradientsParams, Vec<Vec<f32>>);
+    impl ModuleVisitor for Grads<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let g = self.0.get::<D>(param.id).map_or_else(Vec::new, |g| {
+                g.into_data()
+                    .convert::<f32>()
+                    .try_into_vec::<f32>()
+                    .unwrap()
+            });
+            self.1.push(g);
+        }
+    }
+    let mut v = Grads(grads, Vec::new());
+    net.visit(&mut v);
+    v.1
+}
+
+fn tiny(net: NetKind, backbone: Backbone, fusion: FusionKind) -> NetConfig {
+    NetConfig::new(net, backbone)
+        .with_fusion(fusion)
+        .with_size(64)
+}
+
+/// The forward pass of one network on `device` against flex, from the same host-drawn weights
+/// (bit-identical after upload) and input.
+fn forward_parity(device: &Device, config: &NetConfig, name: &str) {
+    let flex = Device::flex();
+    let a = config.init_drawn(&flex, &mut source(1)).unwrap();
+    let b = config.init_drawn(device, &mut source(1)).unwrap();
+    assert!(
+        weights(&a) == weights(&b),
+        "{name}: the same source gave other weights"
+    );
+    let equi = |d: &Device| normal([1, 3, 64, 128], 2, d);
+    let (ya, yb) = (a.forward_equi(equi(&flex)), b.forward_equi(equi(device)));
+    report(
+        &format!("forward {name}"),
+        rel(&host(&yb), &host(&ya)),
+        1e-4,
+    );
+}
+
+#[test]
+fn forward_matches_flex() {
+    let device = gpu();
+    let nets = [
+        (
+            tiny(NetKind::UniFuse, Backbone::ResNet18, FusionKind::Cee),
+            "UniFuse R18 CEE+SE",
+        ),
+        (
+            tiny(NetKind::UniFuse, Backbone::MobileNetV2, FusionKind::BiProj),
+            "UniFuse MV2 BiProj",
+        ),
+        (
+            tiny(NetKind::Equi, Backbone::ResNet18, FusionKind::Cee),
+            "Equi R18",
+        ),
+    ];
+    for (config, name) in &nets {
+        forward_parity(&device, config, name);
+    }
+}
+
+/// The tiny training config: UniFuse R18 CEE+SE at 64×128, batch 2, synthetic rooms.
+fn train_config() -> ExperimentConfig {
+    let mut cfg: ExperimentConfig =
+        serde_json::from_str(include_str!("../../../configs/synthetic.json")).unwrap();
+    cfg.data.synthetic = [20, 2, 2];
+    cfg.data.workers = 1;
+    cfg.batch_size = 2;
+    cfg
+}
+
+/// Training batches made on the CPU, so both backends see the same numbers.
+fn batches(cfg: &ExperimentConfig, n: usize) -> Vec<Batch> {
+    loader(cfg, Split::Train, &Device::flex())
+        .unwrap()
+        .epoch(1)
+        .take(n)
+        .map(|b| b.unwrap())
+        .collect()
+}
+
+fn to_device(b: &Batch, device: &Device) -> Batch {
+    let m = |t: &Tensor<4>| t.clone().to_device(device);
+    Batch {
+        rgb: m(&b.rgb),
+        equi: m(&b.equi),
+        cube: m(&b.cube),
+        depth: m(&b.depth),
+        mask: m(&b.mask),
+        indices: b.indices.clone(),
+    }
+}
+
+/// The largest relative error over parameters (each against its own scale), skipping the
+/// parameters whose reference is empty or all zero.
+fn worst(a: &[Vec<f32>], b: &[Vec<f32>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .filter(|(_, y)| y.iter().any(|&v| v != 0.0))
+        .map(|(x, y)| rel(x, y))
+        .fold(0.0, f64::max)
+}
+
+/// One training step on `device` against flex: the loss, every parameter's gradient and Adam's
+/// update, then `steps` − 1 more steps' losses.
+fn step_parity(device: &Device, steps: usize) {
+    let cfg = train_config();
+    let (fa, ga) = (Device::flex().autodiff(), device.clone().autodiff());
+    let batches = batches(&cfg, steps);
+    let (mut na, mut nb) = (init_net(&cfg, &fa).unwrap(), init_net(&cfg, &ga).unwrap());
+    let (mut oa, mut ob) = (cfg.optim.init(), cfg.optim.init());
+    let lr = cfg.optim.lr;
+    let mut losses = (Vec::new(), Vec::new());
+    for (k, batch) in batches.iter().enumerate() {
+        let la = ShardedLoss::new(&na, &to_device(batch, &fa), std::slice::from_ref(&fa)).unwrap();
+        let lb = ShardedLoss::new(&nb, &to_device(batch, &ga), std::slice::from_ref(&ga)).unwrap();
+        losses.0.push(la.value() as f32);
+        losses.1.push(lb.value() as f32);
+        let (gra, grb) = (la.grads(&na), lb.grads(&nb));
+        if k > 0 {
+            na = oa.step(lr, na, gra);
+            nb = ob.step(lr, nb, grb);
+            continue;
+        }
+        let (before_a, before_b) = (weights(&na), weights(&nb));
+        let (ga_host, gb_host) = (gradients(&na, &gra), gradients(&nb, &grb));
+        report("first step loss", rel(&losses.1, &losses.0), 1e-3);
+        report(
+            "first step gradients (worst parameter)",
+            worst(&gb_host, &ga_host),
+            1e-3,
+        );
+        na = oa.step(lr, na, gra);
+        nb = ob.step(lr, nb, grb);
+        // Adam's first update is ±lr where the gradient is well above ε, so compare it where
+        // flex's gradient is above 1e-3 of the parameter's largest (elsewhere its sign is
+        // rounding noise on either backend).
+        let update = |after: Vec<Vec<f32>>, before: &[Vec<f32>], grads: &[Vec<f32>]| {
+            after
+                .iter()
+                .zip(before)
+                .zip(grads)
+                .map(|((w1, w0), g)| {
+                    let big = g.iter().fold(0f32, |m, x| m.max(x.abs())) * 1e-3;
+                    w1.iter()
+                        .zip(w0)
+                        .zip(g.iter().chain(std::iter::repeat(&0.0)))
+                        .map(|((a, b), g)| if g.abs() > big { a - b } else { 0.0 })
+                        .collect::<Vec<f32>>()
+                })
+                .collect::<Vec<_>>()
+        };
+        let ua = update(weights(&na), &before_a, &ga_host);
+        let ub = update(weights(&nb), &before_b, &ga_host);
+        report("first Adam update (worst parameter)", worst(&ub, &ua), 1e-3);
+    }
+    for (k, (a, b)) in losses.0.iter().zip(&losses.1).enumerate() {
+        eprintln!("step {} loss: flex {a:.6}, {} {b:.6}", k + 1, backend());
+    }
+    report(
+        &format!("{steps} steps' losses (worst step)"),
+        losses
+            .0
+            .iter()
+            .zip(&losses.1)
+            .map(|(a, b)| ((a - b) / a).abs() as f64)
+            .fold(0.0, f64::max),
+        1e-3,
+    );
+}
+
+#[test]
+fn training_steps_match_flex() {
+    step_parity(&gpu(), 10);
+}
+
+/// The C2E resampler of UniFuse's finest level at 64×128 (faces of 16 onto 32×64), forward and
+/// the gradient of its input.
+#[test]
+fn c2e_resampler_forward_and_backward() {
+    let run = |device: &Device| {
+        let device = device.clone().autodiff();
+        let c2e = Resampler::c2e(16, 32, 64, &device);
+        let x = normal([2, 8, 16, 96], 4, &device).require_grad();
+        let y = c2e.forward(x.clone());
+        let w = normal([2, 8, 32, 64], 5, &device);
+        let grads = (y.clone() * w).sum().backward();
+        let dx = x.grad(&grads).unwrap();
+        (host(&y), host(&dx))
+    };
+    let ((ya, da), (yb, db)) = (run(&Device::flex()), run(&gpu()));
+    report("C2E forward", rel(&yb, &ya), 1e-5);
+    report("C2E backward (input gradient)", rel(&db, &da), 1e-5);
+}
+
+/// Data parallelism across two devices, the GPU and flex, against the GPU alone: five steps on
+/// batches of two samples repeated (so that BatchNorm's per-shard statistics are the whole
+/// batch's; `crates/train/tests/runs.rs` explains).
+#[test]
+fn data_parallel_across_gpu_and_flex() {
+    let cfg = train_config();
+    let (gpu, flex) = (gpu().autodiff(), Device::flex().autodiff());
+    let batches: Vec<Batch> = batches(&cfg, 5)
+        .iter()
+        .map(|b| {
+            let twice = |t: &Tensor<4>| Tensor::cat(vec![t.clone(), t.clone()], 0);
+            let b = Batch {
+                rgb: twice(&b.rgb),
+                equi: twice(&b.equi),
+                cube: twice(&b.cube),
+                depth: twice(&b.depth),
+                mask: twice(&b.mask),
+                indices: [b.indices.clone(), b.indices.clone()].concat(),
+            };
+            to_device(&b, &gpu)
+        })
+        .collect();
+    let losses = |devices: &[Device]| {
+        let mut net = init_net(&cfg, &gpu).unwrap();
+        let mut optim = cfg.optim.init();
+        let mut out = Vec::new();
+        for batch in &batches {
+            let loss = ShardedLoss::new(&net, batch, devices).unwrap();
+            out.push(loss.value() as f32);
+            let grads = loss.grads(&net);
+            net = optim.step(cfg.optim.lr, net, grads);
+        }
+        out
+    };
+    let one = losses(std::slice::from_ref(&gpu));
+    let two = losses(&[gpu.clone(), flex]);
+    eprintln!("data parallel losses: one device {one:?}, GPU + flex {two:?}");
+    report(
+        "data parallel, 5 steps' losses (worst step)",
+        rel(&two, &one),
+        1e-4,
+    );
+}
+
+#[cfg(feature = "ndarray")]
+#[test]
+#[allow(deprecated)] // ndarray is tested because the user asked for it
+fn ndarray_forward_and_training_step_match_flex() {
+    let device = Device::ndarray();
+    let config = tiny(NetKind::UniFuse, Backbone::ResNet18, FusionKind::Cee);
+    forward_parity(&device, &config, "UniFuse R18 CEE+SE on ndarray");
+    step_parity(&device, 1);
+}
+
+// ---- the `pano` binary with `--backend <gpu>` ----
+
+/// The binary under test: `PANO_BIN` (the gpu-check folder's copy) or the one cargo built.
+fn pano(args: &[&str]) -> Output {
+    let bin = std::env::var("PANO_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_pano").into());
+    let out = Command::new(bin)
+        .args(args)
+        .output()
+        .expect("the pano binary runs");
+    assert!(
+        out.status.success(),
+        "pano {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pano-gpu-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A column of a run's CSV log.
+fn column(path: &Path, col: usize) -> Vec<f32> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(col)?.parse().ok())
+        .collect()
+}
+
+/// `eval` of `checkpoint` on `backend`: the nine metrics.
+fn eval(checkpoint: &Path, backend: &str, out: &Path) -> Vec<f32> {
+    pano(&[
+        "eval",
+        "--checkpoint",
+        s(checkpoint),
+        "--backend",
+        backend,
+        "--out",
+        s(out),
+    ]);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    json["metrics"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect()
+}
+
+fn npy(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap();
+    let header = 10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    bytes[header..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect()
+}
+
+/// `pano train`, `eval` and `predict` with `--backend <gpu>`: two epochs of the same config and
+/// seed on flex and on the GPU take the same steps; each run's best checkpoint evaluates alike
+/// on both backends; predict gives flex's depth.
+#[test]
+fn cli_train_eval_predict_and_checkpoints_across_backends() {
+    let gpu = backend();
+    let dir = temp_dir("cli");
+    let config = dir.join("tiny.json");
+    let mut cfg = train_config();
+    cfg.data.synthetic = [8, 2, 2];
+    cfg.epochs = 2;
+    cfg.pictures = 1;
+    std::fs::write(&config, serde_json::to_vec_pretty(&cfg).unwrap()).unwrap();
+    let run = |backend: &str| {
+        let run_dir = dir.join(format!("run-{backend}"));
+        pano(&[
+            "train",
+            "--config",
+            s(&config),
+            "--run-dir",
+            s(&run_dir),
+            "--backend",
+            backend,
+        ]);
+        run_dir
+    };
+    let (run_flex, run_gpu) = (run("flex"), run(&gpu));
+    let losses = |r: &Path| column(&r.join("steps.csv"), 2);
+    report(
+        "pano train, 2 epochs' step losses (worst step)",
+        rel(&losses(&run_gpu), &losses(&run_flex)),
+        1e-3,
+    );
+    let initial = |r: &Path| column(&r.join("epochs.csv"), 5)[..1].to_vec();
+    report(
+        "pano train, initial validation AbsRel",
+        rel(&initial(&run_gpu), &initial(&run_flex)),
+        1e-4,
+    );
+    for (name, r) in [("flex", &run_flex), (gpu.as_str(), &run_gpu)] {
+        let best = r.join("best/model.bpk");
+        let on_flex = eval(&best, "flex", &dir.join(format!("eval-{name}-on-flex")));
+        let on_gpu = eval(&best, &gpu, &dir.join(format!("eval-{name}-on-gpu")));
+        report(
+            &format!("pano eval of the {name} checkpoint, GPU vs flex (9 metrics)"),
+            rel(&on_gpu, &on_flex),
+            1e-4,
+        );
+    }
+    let (rgb, _) =
+        pano_data::synthetic::Scene::empty_room([4.0, 2.8, 5.0], [1.5, 1.4, 2.0]).render(64, 128);
+    let room = dir.join("room.png");
+    pano_data::io::write_rgb(&room, &rgb).unwrap();
+    let predict = |backend: &str| {
+        let out = dir.join(format!("predict-{backend}"));
+        pano(&[
+            "predict",
+            "--checkpoint",
+            s(&run_gpu),
+            s(&room),
+            "-o",
+            s(&out),
+            "--format",
+            "npy",
+            "--backend",
+            backend,
+        ]);
+        npy(&out.join("room_depth.npy"))
+    };
+    report(
+        "pano predict, depth GPU vs flex",
+        rel(&predict(&gpu), &predict("flex")),
+        1e-4,
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
