@@ -7,8 +7,8 @@ prepared (no Rust, no network needed; Python 3 with PyTorch for the PyTorch rows
 1. The parity suite (`crates/cli/tests/gpu.rs`, the same tests as `cargo xtask test-wgpu`) on
    each GPU backend, cuda then wgpu: every `parity ...` figure and the test results.
 2. Timings of UniFuse R18 CEE+SE: forward at 1×3×512×1024, training steps at batch 6 at
-   512×1024 and batch 8 at 256×512 (median of 5 after a warm-up; samples/s), on pano-cuda,
-   pano-wgpu and PyTorch CUDA (`benches/compare.py`, the project's PyTorch network
+   512×1024 and batch 8 at 256×512 (median of 5 after a warm-up; samples/s), on pano-cuda
+   (the suite's ignored test `timing`), pano-wgpu and PyTorch CUDA (`benches/compare.py`, the project's PyTorch network
    `golden/pano_ref.py`), side by side in this run. Peak GPU memory is the largest
    `nvidia-smi` reading for the row's process (the same measure on every side), polled every
    0.2 s.
@@ -112,6 +112,7 @@ def main():
             continue
         code, out, _, secs = run(
             [os.path.join(BIN, "gpu-tests"), "--nocapture", "--test-threads", "1"],
+            # (the ignored `timing` test is not run here)
             {**env, "PANO_GPU_BACKEND": backend}, min(left - 60, 240),
         )
         with open(os.path.join(REPORT, f"parity-{backend}.log"), "w") as f:
@@ -122,11 +123,13 @@ def main():
 
     lines += ["", "## Timings (median of 5 after a warm-up)", "",
               "| row | side | time | samples/s | peak GPU MiB |", "|---|---|---|---|---|"]
+    tests = os.path.join(BIN, "gpu-tests")
+    timing = [tests, "--ignored", "--exact", "timing", "--nocapture"]
     sides = [
-        ("pano cuda", [os.path.join(BIN, "gpu-bench")], {"PANO_GPU_BACKEND": "cuda"}),
-        ("PyTorch CUDA", [sys.executable, os.path.join(HERE, "benches", "compare.py")],
-         {"PANO_BENCH_DEVICE": "cuda", "OMP_NUM_THREADS": str(os.cpu_count() or 1)}),
-        ("pano wgpu", [os.path.join(BIN, "gpu-bench")], {"PANO_GPU_BACKEND": "wgpu"}),
+        ("pano cuda", lambda row: timing, lambda row: {"PANO_GPU_BACKEND": "cuda", "PANO_BENCH_ROW": row}),
+        ("PyTorch CUDA", lambda row: [sys.executable, os.path.join(HERE, "benches", "compare.py"), row],
+         lambda row: {"PANO_BENCH_DEVICE": "cuda", "OMP_NUM_THREADS": str(os.cpu_count() or 1)}),
+        ("pano wgpu", lambda row: timing, lambda row: {"PANO_GPU_BACKEND": "wgpu", "PANO_BENCH_ROW": row}),
     ]
     raw = []
     for row, label in ROWS:
@@ -136,8 +139,9 @@ def main():
             if left < 30:
                 lines.append(f"| {label} | {side} | skipped ({left:.0f} s left) | | |")
                 continue
-            code, out, peak, _ = run(cmd + [row], {**env, **side_env}, min(left - 10, 150))
-            result = next((json.loads(l) for l in out.splitlines() if l.startswith("{")), None)
+            code, out, peak, _ = run(cmd(row), {**env, **side_env(row)}, min(left - 10, 150))
+            found = [l[l.find('{"row"'):] for l in out.splitlines() if '{"row"' in l]
+            result = json.loads(found[0]) if found else None
             raw.append({"row": row, "side": side, "code": code, "result": result, "peak_gpu_mib": peak,
                         "output": out[-2000:]})
             if result is None:

@@ -28,7 +28,7 @@ pub const HELP_TEST: &str = "usage: cargo xtask test-wgpu
   2 cores) and runs the GPU suite (crates/cli/tests/gpu.rs) on Device::wgpu";
 
 pub const HELP_CHECK: &str = "usage: cargo xtask gpu-check
-  builds (as test-wgpu does) the pano binary, the GPU suite and the GPU bench, strips and
+  builds (as test-wgpu does) the pano binary and the GPU suite (with its timings), strips and
   compresses them into gpu-check/ with benches/gpu_check.py and the PyTorch twin; on a machine
   with an NVIDIA GPU, `python3 gpu-check/gpu_check.py` runs the parity checks on cuda and wgpu
   and times pano and PyTorch side by side (README, \"GPU check\")";
@@ -184,21 +184,19 @@ pub fn gpu_check() -> Result<()> {
         &[&["test"][..], &common, &["--test", "gpu", "--no-run"]].concat(),
         true,
     )?;
-    let bench = cargo(
-        &[&["test"][..], &common, &["--bench", "gpu", "--no-run"]].concat(),
-        true,
-    )?;
     cargo(&[&["build"][..], &common].concat(), false)?;
     let pano = target_dir().join("release").join("pano");
-    let (Some(tests), Some(bench)) = (tests.first(), bench.first()) else {
-        bail!("cargo reported no test or bench executable");
+    let Some(tests) = tests.first() else {
+        bail!("cargo reported no test executable");
     };
     let folder = workspace().join(FOLDER);
     let _ = std::fs::remove_dir_all(&folder);
     let bin = folder.join("bin");
     std::fs::create_dir_all(&bin)?;
     let mut total = 0;
-    for (from, name) in [(&pano, "pano"), (tests, "gpu-tests"), (bench, "gpu-bench")] {
+    // The suite's binary also holds the timings (its ignored test `timing`): each binary carries
+    // Burn's whole GPU stack, so a third would not fit the 64 MiB.
+    for (from, name) in [(&pano, "pano"), (tests, "gpu-tests")] {
         let size = pack(from, &bin.join(name))?;
         eprintln!("{name}: {:.1} MiB compressed", size as f64 / 1048576.0);
         total += size;

@@ -6,6 +6,13 @@
 //!
 //! Relative errors are `max |gpu − flex| / max |flex|` over a tensor, so they are measured
 //! against the tensor's scale, not per element.
+//!
+//! The ignored test `timing` is the `gpu-check` script's pano side of the timings (one binary
+//! travels to the GPU machine for both): `PANO_BENCH_ROW=forward:unifuse:BxH` (inference) or
+//! `train:unifuse:BxH` (forward, BerHu, backward, Adam, as `pano train` steps) times UniFuse
+//! R18 CEE+SE on random inputs, once to warm up (kernel compilation, autotuning) and then
+//! `RUNS` times, synchronising the device after each, and prints one JSON line with the median,
+//! the twin of `tests/benches/compare.py ROW` with `PANO_BENCH_DEVICE=cuda`.
 #![cfg(any(feature = "wgpu", feature = "cuda"))]
 
 use std::path::{Path, PathBuf};
@@ -430,8 +437,8 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
     cfg.epochs = 2;
     cfg.pictures = 1;
     std::fs::write(&config, serde_json::to_vec_pretty(&cfg).unwrap()).unwrap();
-    let run = |backend: &str| {
-        let run_dir = dir.join(format!("run-{backend}"));
+    let run = |backend: &str, name: &str| {
+        let run_dir = dir.join(format!("run-{name}"));
         pano(&[
             "train",
             "--config",
@@ -443,7 +450,7 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
         ]);
         run_dir
     };
-    let (run_flex, run_gpu) = (run("flex"), run(&gpu));
+    let (run_flex, run_gpu) = (run("flex", "flex"), run(&gpu, "gpu"));
     let losses = |r: &Path| column(&r.join("steps.csv"), 2);
     report(
         "pano train, 2 epochs' step losses (worst step)",
@@ -456,7 +463,7 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
         rel(&initial(&run_gpu), &initial(&run_flex)),
         1e-4,
     );
-    for (name, r) in [("flex", &run_flex), (gpu.as_str(), &run_gpu)] {
+    for (name, r) in [("flex", &run_flex), ("GPU", &run_gpu)] {
         let best = r.join("best/model.bpk");
         let on_flex = eval(&best, "flex", &dir.join(format!("eval-{name}-on-flex")));
         let on_gpu = eval(&best, &gpu, &dir.join(format!("eval-{name}-on-gpu")));
@@ -470,8 +477,8 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
         pano_data::synthetic::Scene::empty_room([4.0, 2.8, 5.0], [1.5, 1.4, 2.0]).render(64, 128);
     let room = dir.join("room.png");
     pano_data::io::write_rgb(&room, &rgb).unwrap();
-    let predict = |backend: &str| {
-        let out = dir.join(format!("predict-{backend}"));
+    let predict = |backend: &str, name: &str| {
+        let out = dir.join(format!("predict-{name}"));
         pano(&[
             "predict",
             "--checkpoint",
@@ -488,8 +495,83 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
     };
     report(
         "pano predict, depth GPU vs flex",
-        rel(&predict(&gpu), &predict("flex")),
+        rel(&predict(&gpu, "gpu"), &predict("flex", "flex")),
         1e-4,
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// ---- timings for gpu-check ----
+
+/// Timed runs after the warm-up.
+const RUNS: usize = 5;
+
+/// The median of `RUNS` timed calls of `f` after one warm-up call, in seconds.
+fn median_secs(device: &Device, mut f: impl FnMut()) -> f64 {
+    f();
+    device.sync().expect("the device runs");
+    let mut times: Vec<f64> = (0..RUNS)
+        .map(|_| {
+            let start = std::time::Instant::now();
+            f();
+            device.sync().expect("the device runs");
+            start.elapsed().as_secs_f64()
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[RUNS / 2]
+}
+
+#[test]
+#[ignore = "a timing for gpu-check: PANO_BENCH_ROW names the row"]
+#[allow(clippy::print_stdout)] // the JSON line is what the script reads
+fn timing() {
+    let row = std::env::var("PANO_BENCH_ROW").expect("PANO_BENCH_ROW=forward|train:unifuse:BxH");
+    let parts: Vec<&str> = row.split(':').collect();
+    let [kind, "unifuse", size] = parts[..] else {
+        panic!("unknown row {row}")
+    };
+    let (b, h) = size.split_once('x').expect("BxH");
+    let (b, h): (usize, usize) = (b.parse().unwrap(), h.parse().unwrap());
+    let device = gpu();
+    let mut cfg = train_config();
+    cfg.model = NetConfig::unifuse(Backbone::ResNet18).with_size(h);
+    let secs = match kind {
+        "forward" => {
+            let net = init_net(&cfg, &device).unwrap();
+            let (equi, cube) = (
+                normal([b, 3, h, 2 * h], 1, &device),
+                normal([b, 3, h / 2, 3 * h], 2, &device),
+            );
+            median_secs(&device, || {
+                let _ = net.forward(equi.clone(), cube.clone());
+            })
+        }
+        "train" => {
+            let ad = device.autodiff();
+            let mut net = Some(init_net(&cfg, &ad).unwrap());
+            let mut optim = cfg.optim.init();
+            let rgb = normal([b, 3, h, 2 * h], 1, &ad);
+            let batch = Batch {
+                equi: rgb.clone(),
+                rgb,
+                cube: normal([b, 3, h / 2, 3 * h], 2, &ad),
+                depth: normal([b, 1, h, 2 * h], 3, &ad).abs() + 0.5,
+                mask: Tensor::ones([b, 1, h, 2 * h], &ad),
+                indices: (0..b).collect(),
+            };
+            let devices = [ad.clone()];
+            median_secs(&ad, || {
+                let n = net.take().expect("the network");
+                let loss = ShardedLoss::new(&n, &batch, &devices).expect("valid pixels");
+                let grads = loss.grads(&n);
+                net = Some(optim.step(cfg.optim.lr, n, grads));
+            })
+        }
+        other => panic!("unknown row kind {other}"),
+    };
+    println!(
+        r#"{{"row": "{row}", "run": {secs:.6}, "samples_per_s": {:.3}}}"#,
+        b as f64 / secs
+    );
 }
