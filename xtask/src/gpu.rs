@@ -31,7 +31,9 @@ pub const HELP_CHECK: &str = "usage: cargo xtask gpu-check
   builds (as test-wgpu does) the pano binary and the GPU suite (with its timings), strips and
   compresses them into gpu-check/ with benches/gpu_check.py and the PyTorch twin; on a machine
   with an NVIDIA GPU, `python3 gpu-check/gpu_check.py` runs the parity checks on cuda and wgpu
-  and times pano and PyTorch side by side (README, \"GPU check\")";
+  and times pano and PyTorch side by side (README, \"GPU check\"). Without nvcc here, the
+  cuda build binds CUDA 13.4's API: set CUDARC_CUDA_VERSION (e.g. 12080) to the GPU machine's
+  toolkit version";
 
 fn target_dir() -> PathBuf {
     std::env::var_os("PANO_GPU_TARGET_DIR").map_or_else(
