@@ -11,10 +11,15 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 use serde_json::Value;
 
-/// The features of the GPU build: both GPU backends (cubecl-cuda loads the CUDA driver and NVRTC
-/// at run time, so building it needs no CUDA toolkit) and ndarray, whose parity tests run in
-/// this suite rather than in the default one (README, "Backends").
-const FEATURES: &str = "wgpu,cuda,ndarray";
+/// The features of the GPU suite's build: wgpu, and ndarray, whose parity tests run in this
+/// suite rather than in the default one (README, "Backends").
+const FEATURES: &str = "wgpu,ndarray";
+
+/// The features of the GPU check's build: the suite's and cuda. cubecl-cuda loads the CUDA
+/// driver and NVRTC at run time, but its cubecl-llvm dependency downloads an LLVM bundle from
+/// GitHub (tracel-llvm) when it is built, into `~/.local/share/tracel`: the first such build
+/// needs the network.
+const CHECK_FEATURES: &str = "wgpu,ndarray,cuda";
 
 /// The folder `gpu-check` writes, at the workspace root (ignored by git).
 const FOLDER: &str = "gpu-check";
@@ -23,12 +28,13 @@ const FOLDER: &str = "gpu-check";
 const TRAVEL_LIMIT: u64 = 64 * 1024 * 1024;
 
 pub const HELP_TEST: &str = "usage: cargo xtask test-wgpu
-  checks for Vulkan, builds pano with --features wgpu,cuda,ndarray in its own target directory
+  checks for Vulkan, builds pano with --features wgpu,ndarray in its own target directory
   ($PANO_GPU_TARGET_DIR, default ~/.cache/pano-target-gpu; the first build takes ~40 min on
   2 cores) and runs the GPU suite (crates/cli/tests/gpu.rs) on Device::wgpu";
 
 pub const HELP_CHECK: &str = "usage: cargo xtask gpu-check
-  builds (as test-wgpu does) the pano binary and the GPU suite (with its timings), strips and
+  builds (as test-wgpu does, plus --features cuda: the first build downloads cubecl-llvm's LLVM
+  bundle from GitHub) the pano binary and the GPU suite (with its timings), strips and
   compresses them into gpu-check/ with benches/gpu_check.py and the PyTorch twin; on a machine
   with an NVIDIA GPU, `python3 gpu-check/gpu_check.py` runs the parity checks on cuda and wgpu
   and times pano and PyTorch side by side (README, \"GPU check\"). Without nvcc here, the
@@ -181,7 +187,7 @@ fn pack(from: &Path, to: &Path) -> Result<u64> {
 
 /// `cargo xtask gpu-check`.
 pub fn gpu_check() -> Result<()> {
-    let common = ["--release", "-p", "pano", "--features", FEATURES];
+    let common = ["--release", "-p", "pano", "--features", CHECK_FEATURES];
     let tests = cargo(
         &[&["test"][..], &common, &["--test", "gpu", "--no-run"]].concat(),
         true,
