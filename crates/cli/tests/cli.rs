@@ -23,10 +23,12 @@ fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pano-cli-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A temporary folder for one test, removed when dropped (also when the test panics).
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pano-cli-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn s(p: &Path) -> &str {
@@ -49,7 +51,8 @@ fn checkpoint_and_room(dir: &Path) -> (PathBuf, PathBuf) {
 
 #[test]
 fn predict_writes_every_format_and_a_masked_point_cloud_at_the_input_size() {
-    let dir = temp_dir("predict");
+    let tmp = temp_dir("predict");
+    let dir = tmp.path().to_path_buf();
     let (ckpt, room) = checkpoint_and_room(&dir);
     let out = dir.join("out");
     let run = pano(&[
@@ -106,12 +109,12 @@ fn predict_writes_every_format_and_a_masked_point_cloud_at_the_input_size() {
     assert!(run.status.success(), "{}", stderr(&run));
     let img = image::open(&picture).unwrap();
     assert_eq!((img.width(), img.height()), (80, 60));
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn only_the_formats_asked_for_are_written() {
-    let dir = temp_dir("formats");
+    let tmp = temp_dir("formats");
+    let dir = tmp.path().to_path_buf();
     let (ckpt, room) = checkpoint_and_room(&dir);
     let out = dir.join("out");
     let run = pano(&[
@@ -133,12 +136,12 @@ fn only_the_formats_asked_for_are_written() {
     assert_eq!(names, ["room.ply", "room_depth.npy"]);
     // The network's size: 64×128 points.
     assert_eq!(read_ply(&out.join("room.ply")).unwrap().len(), 64 * 128);
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn inputs_with_one_stem_are_refused_before_anything_is_written() {
-    let dir = temp_dir("stems");
+    let tmp = temp_dir("stems");
+    let dir = tmp.path().to_path_buf();
     let (ckpt, room) = checkpoint_and_room(&dir);
     for sub in ["a", "b"] {
         std::fs::create_dir_all(dir.join(sub)).unwrap();
@@ -159,12 +162,12 @@ fn inputs_with_one_stem_are_refused_before_anything_is_written() {
         &["room.png would both"],
     );
     assert!(!out.exists(), "a refused predict made its output folder");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn data_preview_writes_its_pictures() {
-    let dir = temp_dir("preview");
+    let tmp = temp_dir("preview");
+    let dir = tmp.path().to_path_buf();
     let out = dir.join("preview");
     let run = pano(&[
         "data",
@@ -192,7 +195,6 @@ fn data_preview_writes_its_pictures() {
         &["data", "preview", "--height", "100000", "-o", s(&out)],
         &["--height", "100000"],
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Run `pano` with `args` and check it fails with every one of `expect` in its message.
@@ -261,7 +263,8 @@ fn predict_with_the_reference_checkpoint_gives_the_reference_depth() {
     if !pano_tests::shared_exists(&case.join("model.pth")) {
         return;
     }
-    let dir = temp_dir("reference");
+    let tmp = temp_dir("reference");
+    let dir = tmp.path().to_path_buf();
     let run = pano(&[
         "predict",
         "--checkpoint",
@@ -282,7 +285,6 @@ fn predict_with_the_reference_checkpoint_gives_the_reference_depth() {
         .map(|(a, b)| (a - b).abs())
         .fold(0.0f32, f32::max);
     assert!(worst < 1e-3, "max difference {worst} m");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// A 2:1 RGB float EXR of `h` rows, with `nan` at its first pixel if given.
@@ -303,7 +305,8 @@ fn declare_exr_size(path: &Path, w: i32, h: i32) {
 
 #[test]
 fn predict_reports_every_bad_input_writes_the_good_ones_and_fails_with_a_count() {
-    let dir = temp_dir("bad-inputs");
+    let tmp = temp_dir("bad-inputs");
+    let dir = tmp.path().to_path_buf();
     let (ckpt, room) = checkpoint_and_room(&dir);
     let inputs = dir.join("in");
     std::fs::create_dir_all(&inputs).unwrap();
@@ -391,7 +394,6 @@ fn predict_reports_every_bad_input_writes_the_good_ones_and_fails_with_a_count()
             "room_depth_mm.png"
         ]
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// A 1-epoch MobileNetV2 run on 4 synthetic rooms at 64×128 (a few seconds).
@@ -405,7 +407,8 @@ const TINY_RUN: &str = r#"{
 
 #[test]
 fn train_resume_and_eval_through_the_binary() {
-    let dir = temp_dir("train");
+    let tmp = temp_dir("train");
+    let dir = tmp.path().to_path_buf();
     let config = dir.join("tiny.json");
     std::fs::write(&config, TINY_RUN).unwrap();
     let run_dir = dir.join("run");
@@ -467,12 +470,12 @@ fn train_resume_and_eval_through_the_binary() {
     let table = String::from_utf8_lossy(&run.stdout).into_owned();
     assert!(table.contains("synthetic test (2 images"), "{table}");
     assert!(run_dir.join("best/eval-test/metrics.json").exists());
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn synthesize_and_check_a_copy_with_bad_lines_and_files() {
-    let dir = temp_dir("synth");
+    let tmp = temp_dir("synth");
+    let dir = tmp.path().to_path_buf();
     let root = dir.join("data");
     let list = dir.join("list.txt");
     let mut lines: Vec<String> = (0..4)
@@ -557,12 +560,12 @@ fn synthesize_and_check_a_copy_with_bad_lines_and_files() {
     ] {
         assert!(report.contains(expect), "`{expect}` not in {report}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn cubemap_round_trip_and_size_limits() {
-    let dir = temp_dir("cube");
+    let tmp = temp_dir("cube");
+    let dir = tmp.path().to_path_buf();
     let (_, room) = checkpoint_and_room(&dir);
     let strip = dir.join("strip.png");
     let back = dir.join("back.png");
@@ -584,7 +587,6 @@ fn cubemap_round_trip_and_size_limits() {
         &["c2e", s(&room), s(&back)],
         &["room.png is 256×128", "cube strip"],
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Three epochs of four steps (8 rooms, batch 2) of a MobileNetV2 UniFuse at 64×128, a
@@ -628,7 +630,8 @@ fn weights_of(path: &Path) -> Vec<Vec<f32>> {
 #[test]
 fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
     use std::process::Stdio;
-    let dir = temp_dir("kill-drill");
+    let tmp = temp_dir("kill-drill");
+    let dir = tmp.path().to_path_buf();
     let config = dir.join("drill.json");
     std::fs::write(&config, DRILL_RUN).unwrap();
     let args = |run: &Path, resume: bool| {
@@ -711,5 +714,4 @@ fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
     for (k, (x, y)) in a.iter().zip(&b).enumerate() {
         assert!(x == y, "tensor {k} of best/ differs");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -1,7 +1,7 @@
 //! Whole training runs at 64×128 on the synthetic rooms: the loss falls, and a run resumed from
 //! its checkpoint takes exactly the steps the uninterrupted run took.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::prelude::*;
 use pano_train::config::ExperimentConfig;
@@ -18,12 +18,6 @@ fn tiny_config(epochs: usize) -> ExperimentConfig {
     cfg.pictures = 1;
     cfg.optim.lr = 1e-3;
     cfg
-}
-
-fn temp_run(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pano-run-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
 }
 
 fn step_losses(run: &Path) -> Vec<(u64, f64)> {
@@ -54,7 +48,8 @@ fn copy_dir(from: &Path, to: &Path) {
 #[test]
 fn loss_falls_and_resume_continues_exactly() {
     let device = Device::flex();
-    let full = temp_run("full");
+    let full_tmp = tempfile::tempdir().unwrap();
+    let full = full_tmp.path().join("full");
     let summary = train(&tiny_config(2), &full, false, std::slice::from_ref(&device)).unwrap();
     let losses = step_losses(&full);
     assert_eq!(losses.len(), 12, "6 steps per epoch, 2 epochs");
@@ -65,7 +60,8 @@ fn loss_falls_and_resume_continues_exactly() {
 
     // Interrupt after epoch 1: keep what a crash after that checkpoint leaves (the config, the
     // checkpoint, and step rows up to some later step that must be discarded).
-    let resumed = temp_run("resumed");
+    let resumed_tmp = tempfile::tempdir().unwrap();
+    let resumed = resumed_tmp.path().join("resumed");
     std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
     std::fs::copy(full.join("config.json"), resumed.join("config.json")).unwrap();
     copy_dir(
@@ -105,8 +101,6 @@ fn loss_falls_and_resume_continues_exactly() {
             "step {s0}: {l0} uninterrupted vs {l1} resumed"
         );
     }
-    std::fs::remove_dir_all(&full).unwrap();
-    std::fs::remove_dir_all(&resumed).unwrap();
 }
 
 /// A run whose second epoch's learning rate (1e30) blows the weights up after one step.
@@ -130,7 +124,8 @@ fn best_is_finite(run: &Path) -> bool {
 #[test]
 fn divergence_stops_the_run_and_keeps_the_last_finite_model() {
     let device = Device::flex();
-    let run = temp_run("diverge");
+    let run_tmp = tempfile::tempdir().unwrap();
+    let run = run_tmp.path().join("diverge");
     let err = train(
         &diverging_config(),
         &run,
@@ -153,13 +148,13 @@ fn divergence_stops_the_run_and_keeps_the_last_finite_model() {
         .unwrap();
     assert!(ckpt.ends_with("epoch-0001"), "{}", ckpt.display());
     assert!(best_is_finite(&run));
-    std::fs::remove_dir_all(&run).unwrap();
 }
 
 #[test]
 fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
     let device = Device::flex();
-    let run = temp_run("diverge-skip");
+    let run_tmp = tempfile::tempdir().unwrap();
+    let run = run_tmp.path().join("diverge-skip");
     let mut cfg = diverging_config();
     cfg.skip_nonfinite = true;
     let err = train(&cfg, &run, false, std::slice::from_ref(&device)).unwrap_err();
@@ -184,13 +179,13 @@ fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
         .unwrap()
         .unwrap();
     assert!(ckpt.ends_with("epoch-0001"), "{}", ckpt.display());
-    std::fs::remove_dir_all(&run).unwrap();
 }
 
 #[test]
 fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained() {
     let device = Device::flex();
-    let run = temp_run("resume-rules");
+    let run_tmp = tempfile::tempdir().unwrap();
+    let run = run_tmp.path().join("resume-rules");
     train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
     let steps = std::fs::read(run.join("steps.csv")).unwrap();
     let config = std::fs::read(run.join("config.json")).unwrap();
@@ -225,13 +220,13 @@ fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained
         (saved.epochs, saved.data.workers, saved.pretrained),
         (2, 1, None)
     );
-    std::fs::remove_dir_all(&run).unwrap();
 }
 
 #[test]
 fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
     let device = Device::flex();
-    let run = temp_run("retry");
+    let run_tmp = tempfile::tempdir().unwrap();
+    let run = run_tmp.path().join("retry");
     let mut too_big = tiny_config(1);
     too_big.batch_size = 100;
     let err = train(&too_big, &run, false, std::slice::from_ref(&device)).unwrap_err();
@@ -255,7 +250,6 @@ fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
     drop(lock);
     train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
     assert_eq!(step_losses(&run).len(), 6, "the failed start's row is gone");
-    std::fs::remove_dir_all(&run).unwrap();
 }
 
 /// Data parallelism: five Adam steps with each batch split across two devices give the losses
