@@ -502,10 +502,6 @@ mod tests {
     use super::*;
     use burn::tensor::Distribution;
 
-    fn temp_path(name: &str) -> PathBuf {
-        std::env::temp_dir().join(format!("pano-weights-{}-{name}", std::process::id()))
-    }
-
     #[test]
     fn our_checkpoints_carry_their_config() {
         let device = Device::flex();
@@ -513,7 +509,8 @@ mod tests {
             .with_fusion(FusionKind::BiProj)
             .with_size(64);
         let net = config.init(&device).unwrap();
-        let path = temp_path("net.bpk");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("net.bpk");
         save_net(&net, &config, &path).unwrap();
         save_net(&net, &config, &path).expect("an existing checkpoint is replaced");
         let (loaded_config, loaded) = load_net(&path, &device).unwrap();
@@ -523,7 +520,7 @@ mod tests {
         loaded.forward_equi(x).into_data().assert_eq(&want, true);
 
         // A burnpack of some other program has no configuration to rebuild the network from.
-        let other = temp_path("other.bpk");
+        let other = dir.path().join("other.bpk");
         net.save_into(&mut BurnpackStore::from_file(&other).overwrite(true))
             .unwrap();
         let err = load_net(&other, &device).unwrap_err();
@@ -531,14 +528,12 @@ mod tests {
             matches!(err, WeightsError::Setting { key: "config", .. }),
             "{err:?}"
         );
-        for p in [path, other] {
-            std::fs::remove_file(p).ok();
-        }
     }
 
     #[test]
     fn a_missing_file_is_an_io_error_naming_it() {
-        let path = temp_path("does-not-exist.pth");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("does-not-exist.pth");
         let err = load_net(&path, &Device::flex()).unwrap_err();
         assert!(matches!(err, WeightsError::Io { .. }), "{err:?}");
         assert!(err.to_string().contains("does-not-exist.pth"), "{err}");
