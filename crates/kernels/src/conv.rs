@@ -356,7 +356,7 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
                 .map(move |(tile, block)| (n, tile, block))
         })
         .collect();
-    let threaded = !enough_pieces(pieces.len());
+    // Enough pieces (checked above), so each product runs on one core.
     let image = g.channels_in * g.pixels_in();
     pieces.into_par_iter().for_each(|(n, tile, mut out)| {
         let width = tile.len() * ow;
@@ -375,7 +375,7 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
                     row_stride: width,
                     col_stride: 1,
                 },
-                threaded,
+                false,
             );
         });
     });
@@ -694,12 +694,15 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
                 acc
             },
         )
-        .reduce_with(|mut a, b| {
-            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-            a
-        })
+        .reduce_with(add_partials)
         .unwrap_or_else(|| vec![0.0; o * k]);
     transpose(&dw_t, k, o, o)
+}
+
+/// Two threads' partial weight gradients summed into the first.
+fn add_partials(mut a: Vec<f32>, b: Vec<f32>) -> Vec<f32> {
+    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+    a
 }
 
 /// `dw_t += (grad_t)ᵀ · taps_t` stored transposed: `dw_t` `[taps, channels_out]`, `grad_t`
@@ -802,10 +805,7 @@ fn backward_weight_whole_batch(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32>
             );
             dw
         })
-        .reduce_with(|mut a, b| {
-            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-            a
-        })
+        .reduce_with(add_partials)
         .expect("at least one part")
 }
 
