@@ -425,7 +425,7 @@ fn forward_by_groups(
         let images = ys.len() / (o * p);
         let (first, all) = (group * per, images * p);
         let col = group_taps(g, &x[first * image..][..images * image], images);
-        let mut out = vec![0.0; o * all];
+        let mut out = crate::zeroed(o * all);
         matmul_by_rows(
             &mut out,
             weights,
@@ -453,7 +453,7 @@ fn forward_by_groups(
 fn group_taps(g: &ConvShape, x: &[f32], images: usize) -> Vec<f32> {
     let (p, image) = (g.pixels_out(), g.channels_in * g.pixels_in());
     let all = images * p;
-    let mut col = vec![0.0; g.taps() * all];
+    let mut col = crate::zeroed(g.taps() * all);
     col.par_chunks_mut(all).enumerate().for_each(|(t, row)| {
         for (xn, out) in x.chunks_exact(image).zip(row.chunks_exact_mut(p)) {
             tap_row(g, xn, t, 0..g.out[0], out);
@@ -466,7 +466,7 @@ fn group_taps(g: &ConvShape, x: &[f32], images: usize) -> Vec<f32> {
 /// images·pixels]`.
 fn side_by_side(data: &[f32], channels: usize, pixels: usize, images: usize) -> Vec<f32> {
     let all = images * pixels;
-    let mut out = vec![0.0; channels * all];
+    let mut out = crate::zeroed(channels * all);
     for (n, image) in data
         .chunks_exact(channels * pixels)
         .take(images)
@@ -604,7 +604,7 @@ fn backward_input_by_groups(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]
         let images = dxs.len() / image;
         let all = images * p;
         let grad = side_by_side(&dy[group * per * o * p..], o, p, images);
-        let mut col = vec![0.0; k * all];
+        let mut col = crate::zeroed(k * all);
         matmul_by_rows(
             &mut col,
             Mat {

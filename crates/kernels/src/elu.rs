@@ -37,7 +37,7 @@ fn exp_m1_nonpositive(x: f32) -> f32 {
 
 /// `elu(x)` elementwise, in parallel.
 pub fn forward(x: &[f32]) -> Vec<f32> {
-    let mut y = vec![0.0; x.len()];
+    let mut y = crate::zeroed(x.len());
     y.par_chunks_mut(CHUNK)
         .zip(x.par_chunks(CHUNK))
         .for_each(|(y, x)| {
@@ -51,7 +51,7 @@ pub fn forward(x: &[f32]) -> Vec<f32> {
 
 /// The input gradient of [`forward`] from its output `y` and the output gradient `dy`.
 pub fn backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
-    let mut dx = vec![0.0; y.len()];
+    let mut dx = crate::zeroed(y.len());
     dx.par_chunks_mut(CHUNK)
         .zip(y.par_chunks(CHUNK).zip(dy.par_chunks(CHUNK)))
         .for_each(|(dx, (y, dy))| {

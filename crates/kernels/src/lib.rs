@@ -26,6 +26,23 @@ pub use conv::ConvShape;
 pub use ops::PanoOps;
 pub use raw::keep_freed_memory;
 
+/// Floats from which [`zeroed`] clears a buffer on the whole pool.
+const PARALLEL_ZEROS: usize = 1 << 16;
+
+/// `len` zeros, cleared in parallel for large buffers: with freed memory kept for reuse
+/// ([`keep_freed_memory`]) a large allocation is recycled memory the allocator must clear, and
+/// clearing every kernel's output on the calling thread alone left the other cores idle (about
+/// a twentieth of a training step on two cores, measured with `perf`).
+fn zeroed(len: usize) -> Vec<f32> {
+    use rayon::prelude::*;
+    if len < PARALLEL_ZEROS {
+        return vec![0.0; len];
+    }
+    let mut v = Vec::with_capacity(len);
+    v.par_extend(rayon::iter::repeat_n(0.0f32, len));
+    v
+}
+
 /// Whether `device` is flex, with or without autodiff: the backend these kernels serve.
 pub fn runs_kernels(device: &Device) -> bool {
     matches!(

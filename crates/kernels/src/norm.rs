@@ -79,7 +79,7 @@ pub fn forward(
     let channels = gamma.len();
     let (a, b) = affine(gamma, beta, stats, epsilon);
     let pixels = (x.len() / (batch * channels).max(1)).max(1);
-    let mut y = vec![0.0; x.len()];
+    let mut y = crate::zeroed(x.len());
     y.par_chunks_mut(pixels)
         .zip(x.par_chunks(pixels))
         .enumerate()
@@ -123,7 +123,7 @@ pub fn backward(
             })
         })
         .collect();
-    let mut dx = vec![0.0; x.len()];
+    let mut dx = crate::zeroed(x.len());
     dx.par_chunks_mut(pixels)
         .zip(x.par_chunks(pixels).zip(dy.par_chunks(pixels)))
         .enumerate()

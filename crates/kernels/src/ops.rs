@@ -135,7 +135,7 @@ fn conv_forward(
     bias: Option<&FlexTensor>,
 ) -> FlexTensor {
     let (x, weight, bias) = (values(x), values(weight), bias.map(values));
-    let mut y = vec![0.0; g.batch * g.channels_out * g.out[0] * g.out[1]];
+    let mut y = crate::zeroed(g.batch * g.channels_out * g.out[0] * g.out[1]);
     conv::forward(
         g,
         slice(&x),
@@ -348,7 +348,7 @@ impl<const N: usize> Backward<Flex, N> for ConvBackward {
         let [node_x, node_weight, node_bias] =
             [0, 1, 2].map(|i| ops.parents.get(i).cloned().flatten());
         if let Some(node) = node_x {
-            let mut dx = vec![0.0; x.shape().num_elements()];
+            let mut dx = crate::zeroed(x.shape().num_elements());
             conv::backward_input(&g, slice(&weight), slice(&dy), &mut dx);
             grads.register::<Flex>(node.id, tensor(dx, x.shape()));
         }

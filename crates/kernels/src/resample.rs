@@ -22,7 +22,7 @@ pub fn forward<I: Copy + Into<i64> + Sync>(
 ) -> Vec<f32> {
     let dst = index.len() / taps;
     let planes = x.len() / src;
-    let mut y = vec![0.0; planes * dst];
+    let mut y = crate::zeroed(planes * dst);
     y.par_chunks_mut(dst)
         .zip(x.par_chunks(src))
         .for_each(|(y, x)| {
@@ -47,7 +47,7 @@ pub fn backward<I: Copy + Into<i64> + Sync>(
 ) -> Vec<f32> {
     let dst = index.len() / taps;
     let planes = dy.len() / dst;
-    let mut dx = vec![0.0; planes * src];
+    let mut dx = crate::zeroed(planes * src);
     dx.par_chunks_mut(src)
         .zip(dy.par_chunks(dst))
         .for_each(|(dx, dy)| {
