@@ -12,14 +12,15 @@ mod elu;
 mod norm;
 mod ops;
 mod raw;
+mod relu;
 mod resample;
 
 use burn::backend::{Dispatch, DispatchDevice};
 use burn::nn::conv::Conv2d;
 use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
-use burn::tensor::DType;
 use burn::tensor::ops::ConvOptions;
+use burn::tensor::{DType, activation};
 
 pub use adam::AdamStep;
 pub use conv::ConvShape;
@@ -127,6 +128,22 @@ pub fn elu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     Tensor::from_dispatch(<Dispatch as PanoOps>::pano_elu(x.into_dispatch()))
 }
 
+/// `relu(a + b)` (a residual block's output), in one pass each way on flex for two float32
+/// tensors of one shape; Burn's ops elsewhere, and for broadcasting or other types.
+pub fn add_relu<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> Tensor<D> {
+    let fused = runs_kernels(&a.device())
+        && a.dims() == b.dims()
+        && a.dtype() == DType::F32
+        && b.dtype() == DType::F32;
+    if !fused {
+        return activation::relu(a + b);
+    }
+    Tensor::from_dispatch(<Dispatch as PanoOps>::pano_add_relu(
+        a.into_dispatch(),
+        b.into_dispatch(),
+    ))
+}
+
 /// One Adam step in a single pass over memory: the updated `(param, moment1, moment2)`, equal to
 /// the last bit to Burn's `Adam` (`burn-optim` `optim/adam.rs`); the moments start at zero. `None`
 /// where the tensors are not on flex (then Burn's own `Adam` serves).
@@ -160,63 +177,89 @@ pub fn adam<const D: usize>(
 pub trait BatchNormExt {
     /// The module's forward pass, as `BatchNorm::forward`, through these kernels on flex.
     fn run(&self, x: Tensor<4>) -> Tensor<4>;
+
+    /// `relu(self.run(x))`, one pass each way on flex.
+    fn run_relu(&self, x: Tensor<4>) -> Tensor<4>;
 }
 
 impl BatchNormExt for BatchNorm {
     fn run(&self, x: Tensor<4>) -> Tensor<4> {
-        let device = x.device();
-        if !runs_kernels(&device) {
-            return self.forward(x);
-        }
-        let channels = self.gamma.dims()[0];
-        let train = device.is_autodiff() && self.training.is_enabled();
-        let stats = if train {
-            let stats: Tensor<1> = Tensor::from_dispatch(
-                <Dispatch as PanoOps>::pano_channel_stats(x.clone().into_dispatch()),
-            );
-            let keep = 1.0 - self.momentum;
-            let [mean, var] = [0, 1].map(|i| stats.clone().narrow(0, i * channels, channels));
-            self.running_mean.update(
-                self.running_mean
-                    .value_sync()
-                    .to_device(&device)
-                    .mul_scalar(keep)
-                    .add(mean.mul_scalar(self.momentum))
-                    .detach(),
-            );
-            self.running_var.update(
-                self.running_var
-                    .value_sync()
-                    .to_device(&device)
-                    .mul_scalar(keep)
-                    .add(var.mul_scalar(self.momentum))
-                    .detach(),
-            );
-            stats
-        } else {
-            let [mean, var] =
-                [&self.running_mean, &self.running_var].map(|s| s.value().to_device(&device));
-            Tensor::cat(vec![mean, var], 0)
-        };
-        Tensor::from_dispatch(<Dispatch as PanoOps>::pano_batch_norm(
-            x.into_dispatch(),
-            self.gamma.val().into_dispatch(),
-            self.beta.val().into_dispatch(),
-            stats.into_dispatch(),
-            self.epsilon,
-            train,
-        ))
+        batch_norm(self, x, false)
     }
+
+    fn run_relu(&self, x: Tensor<4>) -> Tensor<4> {
+        batch_norm(self, x, true)
+    }
+}
+
+/// [`BatchNormExt::run`], followed by ReLU with `relu`.
+fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
+    let device = x.device();
+    if !runs_kernels(&device) {
+        let y = bn.forward(x);
+        return if relu { activation::relu(y) } else { y };
+    }
+    let channels = bn.gamma.dims()[0];
+    let train = device.is_autodiff() && bn.training.is_enabled();
+    let stats = if train {
+        let stats: Tensor<1> = Tensor::from_dispatch(<Dispatch as PanoOps>::pano_channel_stats(
+            x.clone().into_dispatch(),
+        ));
+        let keep = 1.0 - bn.momentum;
+        let [mean, var] = [0, 1].map(|i| stats.clone().narrow(0, i * channels, channels));
+        bn.running_mean.update(
+            bn.running_mean
+                .value_sync()
+                .to_device(&device)
+                .mul_scalar(keep)
+                .add(mean.mul_scalar(bn.momentum))
+                .detach(),
+        );
+        bn.running_var.update(
+            bn.running_var
+                .value_sync()
+                .to_device(&device)
+                .mul_scalar(keep)
+                .add(var.mul_scalar(bn.momentum))
+                .detach(),
+        );
+        stats
+    } else {
+        let [mean, var] = [&bn.running_mean, &bn.running_var].map(|s| s.value().to_device(&device));
+        Tensor::cat(vec![mean, var], 0)
+    };
+    Tensor::from_dispatch(<Dispatch as PanoOps>::pano_batch_norm(
+        x.into_dispatch(),
+        bn.gamma.val().into_dispatch(),
+        bn.beta.val().into_dispatch(),
+        stats.into_dispatch(),
+        bn.epsilon,
+        train,
+        relu,
+    ))
 }
 
 /// `bn(conv(x))`. Where BatchNorm uses its running statistics (inference, or a frozen layer) it
 /// is an affine map per output channel, folded into the convolution's weights and bias, so the
 /// pair is one convolution and no pass over its output.
 pub fn conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
-    let device = x.device();
-    if device.is_autodiff() && bn.training.is_enabled() {
+    if x.device().is_autodiff() && bn.training.is_enabled() {
         return bn.run(conv.run(x));
     }
+    folded_conv_bn(conv, bn, x)
+}
+
+/// `relu(bn(conv(x)))`: [`conv_bn`], with the ReLU in BatchNorm's pass while it trains.
+pub fn conv_bn_relu(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
+    if x.device().is_autodiff() && bn.training.is_enabled() {
+        return bn.run_relu(conv.run(x));
+    }
+    activation::relu(folded_conv_bn(conv, bn, x))
+}
+
+/// `bn(conv(x))` with BatchNorm's running statistics folded into the convolution.
+fn folded_conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
     let [mean, var] = [&bn.running_mean, &bn.running_var].map(|s| s.value().to_device(&device));
     let scale = bn.gamma.val() / (var + bn.epsilon).sqrt(); // [out]
     let shift = match &conv.bias {

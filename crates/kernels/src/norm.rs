@@ -1,5 +1,6 @@
 //! BatchNorm over NCHW `f32` slices in two passes each way: per-channel statistics, then one
-//! fused scale-and-shift; backward, per-channel sums of `dy` and `dy·x̂`, then one pass for `dx`.
+//! fused scale-and-shift (and ReLU, where the network applies one next); backward, per-channel
+//! sums of `dy` and `dy·x̂`, then one pass for `dx`.
 
 use rayon::prelude::*;
 
@@ -67,7 +68,13 @@ fn affine(gamma: &[f32], beta: &[f32], stats: &[f32], epsilon: f64) -> (Vec<f32>
         .unzip()
 }
 
-/// `y = γ·(x − mean)/√(var + ε) + β` per channel.
+/// ReLU as Burn's `relu`: 0 where `y ≤ 0`, `y` elsewhere (NaN kept).
+#[inline(always)]
+fn relu(y: f32) -> f32 {
+    if y <= 0.0 { 0.0 } else { y }
+}
+
+/// `y = γ·(x − mean)/√(var + ε) + β` per channel, then `max(y, 0)` with `relu`.
 pub fn forward(
     x: &[f32],
     batch: usize,
@@ -75,6 +82,7 @@ pub fn forward(
     beta: &[f32],
     stats: &[f32],
     epsilon: f64,
+    relu_after: bool,
 ) -> Vec<f32> {
     let channels = gamma.len();
     let (a, b) = affine(gamma, beta, stats, epsilon);
@@ -85,8 +93,10 @@ pub fn forward(
         .enumerate()
         .for_each(|(i, (y, x))| {
             let (a, b) = (a[i % channels], b[i % channels]);
-            for (y, &x) in y.iter_mut().zip(x) {
-                *y = a * x + b;
+            if relu_after {
+                y.iter_mut().zip(x).for_each(|(y, &x)| *y = relu(a * x + b));
+            } else {
+                y.iter_mut().zip(x).for_each(|(y, &x)| *y = a * x + b);
             }
         });
     y
@@ -94,7 +104,10 @@ pub fn forward(
 
 /// Gradients of [`forward`]: `(dx, dγ, dβ)`. With `batch_stats` the statistics are those of `x`
 /// itself (training), and `dx` carries their dependence on `x`; otherwise they are constants
-/// (running statistics).
+/// (running statistics). `relu_beta` is β where the forward pass applied ReLU: the output is
+/// recomputed from `x` exactly as [`forward`] does, and `dy` passes only where it is not ≤ 0
+/// (Burn's `relu` backward).
+#[allow(clippy::too_many_arguments)]
 pub fn backward(
     x: &[f32],
     batch: usize,
@@ -102,9 +115,18 @@ pub fn backward(
     stats: &[f32],
     epsilon: f64,
     batch_stats: bool,
+    relu_beta: Option<&[f32]>,
     dy: &[f32],
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let channels = gamma.len();
+    // Per channel, the forward map `y = a·x + b` whose sign gates `dy` (ReLU), if any.
+    let gate: Option<(Vec<f32>, Vec<f32>)> =
+        relu_beta.map(|beta| affine(gamma, beta, stats, epsilon));
+    let gate = |c: usize| gate.as_ref().map(|(a, b)| (a[c], b[c]));
+    let gated = |ab: Option<(f32, f32)>, x: f32, g: f32| match ab {
+        Some((a, b)) if a * x + b <= 0.0 => 0.0,
+        _ => g,
+    };
     let pixels = (x.len() / (batch * channels).max(1)).max(1);
     let count = (batch * pixels) as f64;
     let inv_std: Vec<f64> = (0..channels)
@@ -114,11 +136,14 @@ pub fn backward(
     let sums: Vec<(f64, f64)> = (0..channels)
         .into_par_iter()
         .map(|c| {
-            let (mean, inv) = (stats[c], inv_std[c] as f32);
+            let (mean, inv, ab) = (stats[c], inv_std[c] as f32, gate(c));
             (0..batch).fold((0.0, 0.0), |(s, t), n| {
                 let at = (n * channels + c) * pixels;
                 let (xp, gp) = (&x[at..][..pixels], &dy[at..][..pixels]);
-                let (ps, pt) = pair_sums(xp, gp, |x, g| (g, g * (x - mean) * inv));
+                let (ps, pt) = pair_sums(xp, gp, |x, g| {
+                    let g = gated(ab, x, g);
+                    (g, g * (x - mean) * inv)
+                });
                 (s + ps, t + pt)
             })
         })
@@ -128,10 +153,12 @@ pub fn backward(
         .zip(x.par_chunks(pixels).zip(dy.par_chunks(pixels)))
         .enumerate()
         .for_each(|(i, (dx, (x, dy)))| {
-            let c = i % channels;
+            let (c, ab) = (i % channels, gate(i % channels));
             let scale = (f64::from(gamma[c]) * inv_std[c]) as f32;
             if !batch_stats {
-                dx.iter_mut().zip(dy).for_each(|(d, &g)| *d = scale * g);
+                for ((d, &x), &g) in dx.iter_mut().zip(x).zip(dy) {
+                    *d = scale * gated(ab, x, g);
+                }
                 return;
             }
             let (mean, inv) = (stats[c], inv_std[c] as f32);
@@ -139,7 +166,7 @@ pub fn backward(
             let mean_dy_xhat = (sums[c].1 / count) as f32;
             for ((d, &x), &g) in dx.iter_mut().zip(x).zip(dy) {
                 let xhat = (x - mean) * inv;
-                *d = scale * (g - mean_dy - xhat * mean_dy_xhat);
+                *d = scale * (gated(ab, x, g) - mean_dy - xhat * mean_dy_xhat);
             }
         });
     let dgamma = sums.iter().map(|&(_, t)| t as f32).collect();

@@ -15,7 +15,7 @@ use burn::tensor::{DType, TensorData};
 
 use crate::adam::{self, AdamStep};
 use crate::conv::{self, ConvShape};
-use crate::{elu, norm, resample};
+use crate::{elu, norm, relu, resample};
 
 /// The operations this crate implements for flex.
 #[backend_extension(Flex, Autodiff)]
@@ -38,6 +38,9 @@ pub trait PanoOps: Backend {
     /// ELU with α = 1.
     fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self>;
 
+    /// `relu(a + b)` of two float32 tensors of one shape.
+    fn pano_add_relu(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self>;
+
     /// The sparse resampling of [`crate::resample`]: `x` `[b, c, h, w]` to `[b, c, dst]`, each
     /// output pixel `Σₜ weight[p, t] · x[index[p, t]]`.
     fn pano_resample(
@@ -52,8 +55,9 @@ pub trait PanoOps: Backend {
     fn pano_channel_stats(x: FloatTensor<Self>) -> FloatTensor<Self>;
 
     /// BatchNorm of `x` with the statistics `stats` (laid out as
-    /// [`pano_channel_stats`](PanoOps::pano_channel_stats)); `batch_stats` says they are `x`'s
-    /// own, so that the gradient flows through them too.
+    /// [`pano_channel_stats`](PanoOps::pano_channel_stats)), then ReLU with `relu`;
+    /// `batch_stats` says the statistics are `x`'s own, so that the gradient flows through
+    /// them too.
     fn pano_batch_norm(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
@@ -61,6 +65,7 @@ pub trait PanoOps: Backend {
         stats: FloatTensor<Self>,
         epsilon: f64,
         batch_stats: bool,
+        relu: bool,
     ) -> FloatTensor<Self>;
 
     /// One Adam step: the updated `(param, moment1, moment2)` from the gradient `grad`, each
@@ -146,6 +151,15 @@ fn conv_forward(
     tensor(y, [g.batch, g.channels_out, g.out[0], g.out[1]])
 }
 
+fn add_relu_forward(a: &FlexTensor, b: &FlexTensor) -> FlexTensor {
+    assert!(
+        a.dtype() == DType::F32 && b.dtype() == DType::F32 && a.shape() == b.shape(),
+        "add_relu of two float32 tensors of one shape"
+    );
+    let (a, b) = (values(a), values(b));
+    tensor(relu::add_forward(slice(&a), slice(&b)), a.shape())
+}
+
 fn elu_forward(x: &FlexTensor) -> FlexTensor {
     let x = values(x);
     tensor(elu::forward(slice(&x)), x.shape())
@@ -166,6 +180,7 @@ fn norm_forward(
     beta: &FlexTensor,
     stats: &FlexTensor,
     epsilon: f64,
+    relu: bool,
 ) -> FlexTensor {
     let (x, gamma, beta, stats) = (values(x), values(gamma), values(beta), values(stats));
     let y = norm::forward(
@@ -175,6 +190,7 @@ fn norm_forward(
         slice(&beta),
         slice(&stats),
         epsilon,
+        relu,
     );
     tensor(y, x.shape())
 }
@@ -306,12 +322,17 @@ impl PanoOps for Flex {
         stats: FlexTensor,
         epsilon: f64,
         _batch_stats: bool,
+        relu: bool,
     ) -> FlexTensor {
         assert!(
             norm_supported(&x),
             "BatchNorm of a float32 tensor of rank ≥ 2"
         );
-        norm_forward(&x, &gamma, &beta, &stats, epsilon)
+        norm_forward(&x, &gamma, &beta, &stats, epsilon, relu)
+    }
+
+    fn pano_add_relu(a: FlexTensor, b: FlexTensor) -> FlexTensor {
+        add_relu_forward(&a, &b)
     }
 
     fn pano_elu(x: FlexTensor) -> FlexTensor {
@@ -388,6 +409,23 @@ fn conv_tracked<C: CheckpointStrategy, const N: usize>(
     }
 }
 
+/// The backward node of [`PanoOps::pano_add_relu`]; its state is the output.
+#[derive(Debug)]
+struct AddReluBackward;
+
+impl Backward<Flex, 2> for AddReluBackward {
+    type State = FlexTensor;
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let y = ops.state;
+        let g = tensor(relu::backward(slice(&y), slice(&dy)), y.shape());
+        for node in ops.parents.into_iter().flatten() {
+            grads.register::<Flex>(node.id, g.clone());
+        }
+    }
+}
+
 /// The backward node of [`PanoOps::pano_elu`]; its state is the output.
 #[derive(Debug)]
 struct EluBackward;
@@ -410,9 +448,19 @@ impl Backward<Flex, 1> for EluBackward {
 #[derive(Debug)]
 struct NormBackward;
 
-/// What [`NormBackward`] keeps: `x`'s checkpoint, γ, the statistics, ε and whether they are
-/// the batch's own.
-type NormState = (NodeId, FlexTensor, FlexTensor, f64, bool);
+/// What [`NormBackward`] keeps.
+#[derive(Clone, Debug)]
+struct NormState {
+    /// `x`'s checkpoint.
+    x: NodeId,
+    gamma: FlexTensor,
+    /// β, where a ReLU followed (its gradient needs the output's sign).
+    relu_beta: Option<FlexTensor>,
+    stats: FlexTensor,
+    epsilon: f64,
+    /// Whether the statistics are the batch's own.
+    batch_stats: bool,
+}
 
 impl Backward<Flex, 3> for NormBackward {
     type State = NormState;
@@ -423,17 +471,19 @@ impl Backward<Flex, 3> for NormBackward {
         grads: &mut Gradients,
         checkpointer: &mut Checkpointer,
     ) {
-        let (x_id, gamma, stats, epsilon, batch_stats) = ops.state;
+        let state = ops.state;
         let dy = values(&grads.consume::<Flex>(&ops.node));
-        let x = values(&checkpointer.retrieve_node_output::<FlexTensor>(x_id));
-        let (gamma, stats) = (values(&gamma), values(&stats));
+        let x = values(&checkpointer.retrieve_node_output::<FlexTensor>(state.x));
+        let (gamma, stats) = (values(&state.gamma), values(&state.stats));
+        let relu_beta = state.relu_beta.as_ref().map(values);
         let (dx, dgamma, dbeta) = norm::backward(
             slice(&x),
             x.shape()[0],
             slice(&gamma),
             slice(&stats),
-            epsilon,
-            batch_stats,
+            state.epsilon,
+            state.batch_stats,
+            relu_beta.as_ref().map(slice),
             slice(&dy),
         );
         let [node_x, node_gamma, node_beta] = ops.parents;
@@ -550,6 +600,7 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
         stats: FloatTensor<Self>,
         epsilon: f64,
         batch_stats: bool,
+        relu: bool,
     ) -> FloatTensor<Self> {
         assert!(
             norm_supported(x.primitive()),
@@ -564,21 +615,37 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
                 beta.primitive(),
                 &stats,
                 epsilon,
+                relu,
             )
         };
         match NormBackward.prepare::<C>(nodes).compute_bound().stateful() {
             OpsKind::Tracked(mut prep) => {
                 let y = forward();
-                let state = (
-                    prep.checkpoint(&x),
-                    gamma.primitive().clone(),
-                    stats.clone(),
+                let state = NormState {
+                    x: prep.checkpoint(&x),
+                    gamma: gamma.primitive().clone(),
+                    relu_beta: relu.then(|| beta.primitive().clone()),
+                    stats: stats.clone(),
                     epsilon,
                     batch_stats,
-                );
+                };
                 prep.finish(state, y)
             }
             OpsKind::UnTracked(prep) => prep.finish(forward()),
+        }
+    }
+
+    fn pano_add_relu(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self> {
+        match AddReluBackward
+            .prepare::<C>([a.node(), b.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let y = add_relu_forward(a.primitive(), b.primitive());
+                prep.finish(y.clone(), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(add_relu_forward(a.primitive(), b.primitive())),
         }
     }
 

@@ -236,6 +236,22 @@ fn conv_module_runs_through_the_kernels() {
 }
 
 #[test]
+fn add_relu_matches_burn_relu_of_the_sum_with_both_gradients() {
+    let device = Device::flex().autodiff();
+    let shape = [3, 5, 4, 7];
+    let a = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device).require_grad();
+    let b = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device).require_grad();
+    let weights = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+    let ours = crate::add_relu(a.clone(), b.clone());
+    let stock = burn::tensor::activation::relu(a.clone() + b.clone());
+    let g_ours = (ours.clone() * weights.clone()).sum().backward();
+    let g_stock = (stock.clone() * weights).sum().backward();
+    assert_close("add_relu", ours.inner(), stock.inner());
+    assert_close("da", a.grad(&g_ours).unwrap(), a.grad(&g_stock).unwrap());
+    assert_close("db", b.grad(&g_ours).unwrap(), b.grad(&g_stock).unwrap());
+}
+
+#[test]
 fn elu_matches_burn_and_its_gradient() {
     let device = Device::flex().autodiff();
     let x = (Tensor::<4>::random([2, 3, 5, 7], Distribution::Normal(0.0, 1.0), &device) * 3.0)
@@ -280,16 +296,21 @@ fn batch_norm_pair(device: &Device) -> (burn::nn::BatchNorm, burn::nn::BatchNorm
     (bn.clone(), bn)
 }
 
-#[test]
-fn batch_norm_training_matches_burn_with_gradients_and_running_stats() {
+/// BatchNorm (then ReLU with `relu`) through the kernels and through Burn's modules on the same
+/// input, in training mode: outputs, input and parameter gradients, running statistics.
+fn check_batch_norm_training(relu: bool) {
     use crate::BatchNormExt;
     let device = Device::flex().autodiff();
     let (ours_bn, stock_bn) = batch_norm_pair(&device);
     let x =
         (Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.5, 2.0), &device)).require_grad();
     let weights = Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.0, 1.0), &device);
-    let ours = ours_bn.run(x.clone());
-    let stock = stock_bn.forward(x.clone());
+    let (ours, stock) = if relu {
+        let stock = burn::tensor::activation::relu(stock_bn.forward(x.clone()));
+        (ours_bn.run_relu(x.clone()), stock)
+    } else {
+        (ours_bn.run(x.clone()), stock_bn.forward(x.clone()))
+    };
     let g_ours = (ours.clone() * weights.clone()).sum().backward();
     let g_stock = (stock.clone() * weights).sum().backward();
     assert_close("bn forward", ours.inner(), stock.inner());
@@ -309,6 +330,43 @@ fn batch_norm_training_matches_burn_with_gradients_and_running_stats() {
         "running var",
         ours_bn.running_var.value_sync(),
         stock_bn.running_var.value_sync(),
+    );
+}
+
+#[test]
+fn batch_norm_training_matches_burn_with_gradients_and_running_stats() {
+    check_batch_norm_training(false);
+}
+
+#[test]
+fn batch_norm_relu_training_matches_burn_relu_after_batch_norm() {
+    // β and the input's spread put about half of each channel's outputs below zero.
+    check_batch_norm_training(true);
+}
+
+#[test]
+fn batch_norm_relu_with_running_stats_gates_the_gradient() {
+    use crate::BatchNormExt;
+    let device = Device::flex().autodiff();
+    let (bn, _) = batch_norm_pair(&device);
+    let _ = bn.forward(Tensor::<4>::random(
+        [2, 5, 3, 3],
+        Distribution::Normal(1.0, 3.0),
+        &device,
+    ));
+    // A frozen layer on an autodiff device: running statistics, gradients still flow.
+    let bn = burn::module::Module::no_grad(bn.valid().to_device(&device));
+    let x =
+        Tensor::<4>::random([2, 5, 3, 3], Distribution::Normal(0.0, 2.0), &device).require_grad();
+    let ours = bn.run_relu(x.clone());
+    let stock = burn::tensor::activation::relu(bn.forward(x.clone()));
+    let g_ours = ours.clone().sum().backward();
+    let g_stock = stock.clone().sum().backward();
+    assert_close("frozen bn relu", ours.inner(), stock.inner());
+    assert_close(
+        "frozen bn relu dx",
+        x.grad(&g_ours).unwrap(),
+        x.grad(&g_stock).unwrap(),
     );
 }
 

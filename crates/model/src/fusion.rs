@@ -7,7 +7,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, sigmoid};
-use pano_kernels::{Conv2dExt, conv_bn};
+use pano_kernels::{Conv2dExt, conv_bn, conv_bn_relu};
 
 use crate::layers::{batch_norm, conv_flops};
 
@@ -190,7 +190,7 @@ impl Fusion {
         match self {
             Fusion::Cee(m) => {
                 let x = Tensor::cat(vec![equi.clone(), c2e.clone()], 1); // [b, 2C, h, w]
-                let x = relu(conv_bn(&m.res_conv1, &m.res_bn1, x)); // [b, C, h, w]
+                let x = conv_bn_relu(&m.res_conv1, &m.res_bn1, x); // [b, C, h, w]
                 let x = c2e + conv_bn(&m.res_conv2, &m.res_bn2, x); // [b, C, h, w]
                 let x = Tensor::cat(vec![equi, x], 1); // [b, 2C, h, w]
                 let x = match &m.selayer {

@@ -9,8 +9,7 @@ use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
-use pano_kernels::conv_bn;
+use pano_kernels::{add_relu, conv_bn, conv_bn_relu};
 
 use crate::layers::{batch_norm, conv_flops, encoder_conv};
 
@@ -153,12 +152,12 @@ impl Block {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let (y, downsample) = match self {
             Block::Basic(b) => {
-                let y = relu(conv_bn(&b.conv1, &b.bn1, x.clone()));
+                let y = conv_bn_relu(&b.conv1, &b.bn1, x.clone());
                 (conv_bn(&b.conv2, &b.bn2, y), &b.downsample)
             }
             Block::Bottleneck(b) => {
-                let y = relu(conv_bn(&b.conv1, &b.bn1, x.clone()));
-                let y = relu(conv_bn(&b.conv2, &b.bn2, y));
+                let y = conv_bn_relu(&b.conv1, &b.bn1, x.clone());
+                let y = conv_bn_relu(&b.conv2, &b.bn2, y);
                 (conv_bn(&b.conv3, &b.bn3, y), &b.downsample)
             }
         };
@@ -166,7 +165,7 @@ impl Block {
             Some(d) => d.forward(x),
             None => x,
         };
-        relu(y + identity)
+        add_relu(y, identity)
     }
 }
 
@@ -253,7 +252,7 @@ impl ResNet {
     /// - output: strides 2, 4, 8, 16, 32; channels 64, 64·e, 128·e, 256·e, 512·e with
     ///   expansion e (1 for basic blocks, 4 for bottlenecks)
     pub fn forward(&self, x: Tensor<4>) -> [Tensor<4>; 5] {
-        let f0 = relu(conv_bn(&self.conv1, &self.bn1, x)); // [b, 64, h/2, w/2]
+        let f0 = conv_bn_relu(&self.conv1, &self.bn1, x); // [b, 64, h/2, w/2]
         let run = |x: Tensor<4>, layer: &[Block]| layer.iter().fold(x, |x, b| b.forward(x));
         let f1 = run(self.maxpool.forward(f0.clone()), &self.layer1); // [b, 64e, h/4, w/4]
         let f2 = run(f1.clone(), &self.layer2); // [b, 128e, h/8, w/8]
