@@ -1,13 +1,16 @@
 """PyTorch reference modules and the fixture-writing helpers of the golden cases.
 
-Provenance. The modules are written from the prose and formulas of the project's spec of the
-reference (`/work/shared/spec/unifuse.md`: §1 network, §2.2 C2E) and structured like the
-project's own Rust port (`crates/geometry/src/cube.rs`, `crates/model/src/{decoder,fusion,
-net}.rs`), using only torch, numpy and torchvision's `resnet*`, `mobilenet_v2` (`weights=None`),
-`BasicBlock`, `Bottleneck` and `InvertedResidual`. No code of the UniFuse repository
-(github.com/alibaba/UniFuse-Unidirectional-Fusion) is used: it was read only to make sure that
-these modules do not follow it. What the two necessarily share is what the spec fixes: the
-arithmetic, and the state-dict key names (spec §1.7), which the Rust import must read.
+Provenance. The modules follow the paper (Jiang et al., "UniFuse: Unidirectional Fusion for
+360° Panorama Depth Estimation", RA-L 2021) and the behaviour of its reference code
+(github.com/alibaba/UniFuse-Unidirectional-Fusion), written from a description of that
+behaviour in prose and formulas (each section below names the reference file and function it
+matches) and structured like the project's own Rust port (`crates/geometry/src/cube.rs`,
+`crates/model/src/{decoder,fusion,net}.rs`), using only torch, numpy and torchvision's
+`resnet*`, `mobilenet_v2` (`weights=None`), `BasicBlock`, `Bottleneck` and
+`InvertedResidual`. No code of the UniFuse repository is used: it was read only to make sure
+that these modules do not follow it. What the two necessarily share is what the reference's
+behaviour fixes: the arithmetic, and the state-dict key names (as UniFuse
+`trainer.py::Trainer.save_model` writes them), which the Rust import must read.
 
 Every `<case>/export.py` imports this file; run them through `export_all.py`, which puts this
 folder on the module path (see README.md):
@@ -127,8 +130,8 @@ def export_module(export_py, module, seed, inputs):
 
 
 # --------------------------------------------------------------------------------------
-# Decoder pieces: the behaviour of UniFuse `networks/layers.py::{Conv3x3, ConvBlock, upsample}`
-# (spec 1.1); key names `conv.weight` / `conv.conv.weight` as in spec 1.7
+# Decoder pieces: the behaviour of UniFuse `networks/layers.py::{Conv3x3, ConvBlock, upsample}`;
+# key names `conv.weight` / `conv.conv.weight` as in the reference's state dicts
 # --------------------------------------------------------------------------------------
 
 
@@ -161,7 +164,7 @@ def upsample(x):
 
 # --------------------------------------------------------------------------------------
 # Fusion modules: the behaviour of UniFuse `networks/layers.py::{SELayer, CEELayer, Concat,
-# BiProj}` (spec 1.5), structured like crates/model/src/fusion.rs
+# BiProj}`, structured like crates/model/src/fusion.rs
 # --------------------------------------------------------------------------------------
 
 SE_REDUCTION = 16
@@ -224,7 +227,7 @@ class BiProjFusion(nn.Module):
     """The equirect half of BiFuse's bi-projection fusion:
         e = relu(conv3x3_e2c(equi)),  c = relu(conv3x3_c2e(c2e))
         out = equi + c · sigmoid(conv1x1_mask(cat[e, c]))
-    Convolutions with bias; keys `conv_c2e.0`, `conv_e2c.0`, `conv_mask.0` (spec 1.7),
+    Convolutions with bias; keys `conv_c2e.0`, `conv_e2c.0`, `conv_mask.0` (the reference's names),
     registered in that order."""
 
     def __init__(self, channels):
@@ -252,7 +255,7 @@ def fusion_module(kind, channels, squeeze_excite):
 
 
 # --------------------------------------------------------------------------------------
-# C2E: the behaviour of UniFuse `networks/layers.py::Cube2Equirec` (spec 2.2): face ids and
+# C2E: the behaviour of UniFuse `networks/layers.py::Cube2Equirec`: face ids and
 # face coordinates per ERP pixel, then a 5-D grid_sample.
 # The per-pixel loops follow crates/geometry/src/cube.rs::{face_type, face_uv}.
 # --------------------------------------------------------------------------------------
@@ -347,7 +350,7 @@ def strip_to_faces(strip):
 
 
 # --------------------------------------------------------------------------------------
-# Encoders: as UniFuse `networks/{resnet,mobilenet}.py` split them (spec 1.2), from torchvision
+# Encoders: as UniFuse `networks/{resnet,mobilenet}.py` split them, from torchvision
 # --------------------------------------------------------------------------------------
 
 ENCODER_CHANNELS = {
@@ -358,7 +361,8 @@ ENCODER_CHANNELS = {
     "mobilenetv2": (16, 24, 32, 96, 320),
 }
 
-# MobileNetV2 `features` index where each skip feature's stage ends (spec 1.2 table)
+# MobileNetV2 `features` index where each skip feature's stage ends (UniFuse
+# `networks/mobilenet.py`: features 0-1, 2-3, 4-6, 7-13, 14-17)
 MOBILENET_STAGE_ENDS = (2, 4, 7, 14, 18)
 
 
@@ -391,7 +395,7 @@ def skip_features(net, x):
 
 # --------------------------------------------------------------------------------------
 # Decoder and whole networks: the behaviour of UniFuse `networks/equi.py::Equi` and
-# `networks/unifuse.py::UniFuse` (spec 1.3, 1.4), structured like crates/model/src/{decoder,net}.rs
+# `networks/unifuse.py::UniFuse`, structured like crates/model/src/{decoder,net}.rs
 # --------------------------------------------------------------------------------------
 
 DECODER_CHANNELS = (16, 32, 64, 128, 256)
@@ -404,7 +408,7 @@ class Decoder(nn.ModuleList):
     """The `equi_decoder` ModuleList: per level k = 4..0 (skip feature k), its fusion module
     (UniFuse only), `deconv` on cat[x, skip] (k < 4) and `upconv`, then the full-resolution
     `ConvElu(16, 16)` and the `Conv3x3(16, 1)` depth head. Appending in that order gives the
-    reference's indices (spec 1.7)."""
+    reference's `equi_decoder.<i>` indices."""
 
     def __init__(self, enc, fusion=None, squeeze_excite=False):
         super().__init__()

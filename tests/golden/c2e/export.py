@@ -1,4 +1,4 @@
-"""Golden fixture: C2E as the reference does it (spec 2.2): py360convert face-id map, face
+"""Golden fixture: C2E as the reference does it (UniFuse `networks/layers.py::Cube2Equirec`): py360convert face-id map, face
 coordinates, 5-D grid and F.grid_sample(padding_mode="border", align_corners=True) on the cube
 strip read as [B, C, 6, fw, fw].
 
@@ -7,8 +7,11 @@ fw4 and fw8 are the requested ones; fw1 and fw2 are the two tiny levels the whol
 networks hit at 64x128 (levels 5 and 4). Also stored per sub-case: output.face_id_fw<N>
 [2N,4N] (0..5 = F R B L U D, as float) and output.grid_fw<N> [2N,4N,3] (u, v, face/2.5-1).
 
-Sub-case "spec": the 4x24 channel-0 strip of spec section 8 ([1,1,4,24]) -> [1,1,8,16];
-rows 0 and 3 equal the spec's printed vectors (asserted, as are its face-id map and u/v rows).
+Sub-case "spec": channel 0 of the 4x24 strip that the reference's
+`datasets/util.py::Equirec2Cube(8, 16, 4)` makes of the 8x16 image
+img[i, j, c] = (16i + 3j + 50c) mod 256 ([1,1,4,24]) -> [1,1,8,16]; rows 0 and 3 equal those the
+reference's Cube2Equirec(4, 8, 16) gives (asserted, as are its face-id map and u/v rows; the
+values below were read off the reference modules running under PyTorch on CPU).
 """
 import numpy as np
 import torch
@@ -31,7 +34,7 @@ for fw in (1, 2, 4, 8):
     t[f"output.face_id_fw{fw}"] = torch.from_numpy(c2e.face_id.astype(np.float32))
     t[f"output.grid_fw{fw}"] = c2e.grid
 
-# spec section 8, Cube2Equirec(face_w=4, equ_h=8, equ_w=16)
+# the reference Cube2Equirec(face_w=4, equ_h=8, equ_w=16)'s maps and output
 c2e = CubeToErp(4)
 ids = [[4] * 16] * 2 + [[2, 2, 3, 3, 3, 3, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2]] * 4 + [[5] * 16] * 2
 assert np.array_equal(c2e.face_id, np.array(ids))

@@ -1,4 +1,4 @@
-"""Golden fixture: CEE fusion with squeeze-and-excitation (spec 1.5) at C = 32."""
+"""Golden fixture: CEE fusion with squeeze-and-excitation (UniFuse `networks/layers.py::CEELayer`) at C = 32."""
 from pano_ref import FUSION_INPUTS, CeeFusion, export_module
 
 export_module(__file__, CeeFusion(32, squeeze_excite=True), seed=1011, inputs=FUSION_INPUTS)

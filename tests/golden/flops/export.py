@@ -4,8 +4,9 @@ float32, CPU, random inputs), written to flops.json. The counter counts two FLOP
 multiply-add of every convolution and matrix product (the six cube faces included) and
 nothing for BatchNorm, activations, pooling, upsampling or grid_sample.
 
-It also asserts the trainable parameter counts of spec section 1.6 (they do not depend on the
-input size, so those networks are built at 64x128).
+It also asserts the trainable parameter counts of the reference's networks (UniFuse
+`networks/equi.py::Equi`, `networks/unifuse.py::UniFuse`, read off the reference modules under
+PyTorch; they do not depend on the input size, so those networks are built at 64x128).
 """
 import json
 import os
@@ -32,7 +33,7 @@ FLOP_CASES = [
     ("equi", "mobilenetv2", None, None, 256),
 ]
 
-# spec section 1.6: (net, backbone, fusion, squeeze_excite) -> trainable parameters
+# the reference networks' counts: (net, backbone, fusion, squeeze_excite) -> trainable parameters
 SPEC_PARAMS = [
     ("equi", "resnet18", None, None, 14_327_217),
     ("unifuse", "resnet18", "cee", True, 30_263_281),
@@ -57,7 +58,7 @@ def build(net, backbone, fusion, squeeze_excite, height):
 for net, backbone, fusion, se, expected in SPEC_PARAMS:
     got = trainable_params(build(net, backbone, fusion, se, 64))
     assert got == expected, (net, backbone, fusion, se, got, expected)
-print(f"trainable parameters of the {len(SPEC_PARAMS)} networks of spec 1.6 match")
+print(f"trainable parameters of the {len(SPEC_PARAMS)} reference networks match")
 
 rows = []
 gen = torch.Generator().manual_seed(4001)

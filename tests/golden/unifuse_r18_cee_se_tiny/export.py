@@ -1,4 +1,4 @@
-"""Golden fixture: UniFuse R18, CEE fusion with SE (spec 1.4/1.5) at 64x128, batch 1, eval mode,
+"""Golden fixture: UniFuse R18, CEE fusion with SE (UniFuse `networks/unifuse.py::UniFuse`) at 64x128, batch 1, eval mode,
 weights by the README formula."""
 from pano_ref import UniFuseNet, export_network
 
