@@ -166,13 +166,17 @@ fn render_alone() {
 }
 
 fn files(n: usize, workers: usize) {
-    let root = std::env::temp_dir().join(format!("pano-bench-data-{}", std::process::id()));
+    // Removed when it goes out of scope, also when the bench panics.
+    let root = tempfile::Builder::new()
+        .prefix("pano-bench-data-")
+        .tempdir()
+        .unwrap();
     let opts = synthetic_opts(n);
     for (label, h) in [
         ("files 512×1024 (jpg + u16 png)", H),
         ("files 1024×2048 → 512×1024 (bicubic)", 2 * H),
     ] {
-        let dir = root.join(format!("{h}"));
+        let dir = root.path().join(format!("{h}"));
         let list = write_matterport(&dir, n, h);
         let make = || {
             open(
@@ -189,5 +193,4 @@ fn files(n: usize, workers: usize) {
             run(label, &make, workers, cube_strip);
         }
     }
-    std::fs::remove_dir_all(&root).ok();
 }

@@ -16,9 +16,12 @@ use pano_data::synthetic::Scene;
 
 fn main() {
     let threads = rayon::current_num_threads();
-    let root = std::env::temp_dir().join(format!("pano-bench-prepare-{}", std::process::id()));
-    let (raw, out) = (root.join("raw"), root.join("out"));
-    let _ = std::fs::remove_dir_all(&root);
+    // Removed when it goes out of scope, also when the bench panics.
+    let root = tempfile::Builder::new()
+        .prefix("pano-bench-prepare-")
+        .tempdir()
+        .unwrap();
+    let (raw, out) = (root.path().join("raw"), root.path().join("out"));
     let mut scene = Scene::generate(5, 1);
     scene.objects.clear();
     let centre = scene.camera.map(f64::from);
@@ -75,5 +78,4 @@ fn main() {
     if let Some(mib) = common::peak_rss_mib() {
         println!("peak RSS {mib:.0} MiB");
     }
-    let _ = std::fs::remove_dir_all(&root);
 }

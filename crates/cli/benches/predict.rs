@@ -46,7 +46,12 @@ fn predict(ckpt: &Path, inputs: &Path, out: &Path) -> (f64, String) {
 
 fn main() {
     pano_kernels::keep_freed_memory(); // as the `pano` binary does
-    let dir = std::env::temp_dir().join(format!("pano-bench-predict-{}", std::process::id()));
+    // Removed when it goes out of scope, also when the bench panics.
+    let tmp = tempfile::Builder::new()
+        .prefix("pano-bench-predict-")
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
     let (one, many) = (dir.join("one"), dir.join("many"));
     std::fs::create_dir_all(&one).unwrap();
     std::fs::create_dir_all(&many).unwrap();
@@ -70,5 +75,4 @@ fn main() {
         (tn - t1) / (IMAGES - 1) as f64
     );
     println!("  the binary's summary: {summary}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

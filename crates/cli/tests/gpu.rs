@@ -15,7 +15,7 @@
 //! the twin of `tests/benches/compare.py ROW` with `PANO_BENCH_DEVICE=cuda`.
 #![cfg(any(feature = "wgpu", feature = "cuda"))]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use burn::module::{Module, ModuleVisitor, Param};
@@ -379,11 +379,12 @@ fn pano(args: &[&str]) -> Output {
     out
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pano-gpu-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh temporary folder, removed when dropped (also when a test panics).
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pano-gpu-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn s(p: &Path) -> &str {
@@ -436,7 +437,8 @@ fn npy(path: &Path) -> Vec<f32> {
 #[test]
 fn cli_train_eval_predict_and_checkpoints_across_backends() {
     let gpu = backend();
-    let dir = temp_dir("cli");
+    let tmp = temp_dir("cli");
+    let dir = tmp.path();
     let config = dir.join("tiny.json");
     let mut cfg = train_config();
     cfg.data.synthetic = [8, 2, 2];
@@ -504,7 +506,6 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
         rel(&predict(&gpu, "gpu"), &predict("flex", "flex")),
         1e-4,
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 // ---- timings for gpu-check ----
