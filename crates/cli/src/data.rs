@@ -14,8 +14,8 @@ use pano_data::MAX_IMAGE_HEIGHT;
 use pano_data::colormap::{colorize, measured_range};
 use pano_data::io::write_rgb;
 use pano_data::{
-    Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, SyntheticSplits,
-    chw_image, denormalised, open,
+    Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, chw_image,
+    denormalised, open,
 };
 use pano_geometry::Image;
 use pano_geometry::depth::mask_is_valid;
@@ -349,10 +349,7 @@ fn preview(args: PreviewArgs) -> Result<()> {
         }
     };
     let opts = OpenOptions {
-        synthetic: SyntheticSplits {
-            seed: args.seed.unwrap_or(0),
-            ..SyntheticSplits::default()
-        },
+        synthetic_seed: args.seed.unwrap_or(0),
         ..OpenOptions::default()
     };
     let h = args.height;

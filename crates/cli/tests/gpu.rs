@@ -172,7 +172,7 @@ fn forward_matches_flex() {
 fn train_config() -> ExperimentConfig {
     let mut cfg: ExperimentConfig =
         serde_json::from_str(include_str!("../../../configs/synthetic.json")).unwrap();
-    cfg.data.synthetic = [20, 2, 2];
+    cfg.data.synthetic = [20, 2, 2].into();
     cfg.data.workers = 1;
     cfg.batch_size = 2;
     cfg
@@ -441,7 +441,7 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
     let dir = tmp.path();
     let config = dir.join("tiny.json");
     let mut cfg = train_config();
-    cfg.data.synthetic = [8, 2, 2];
+    cfg.data.synthetic = [8, 2, 2].into();
     cfg.epochs = 2;
     cfg.pictures = 1;
     std::fs::write(&config, serde_json::to_vec_pretty(&cfg).unwrap()).unwrap();

@@ -186,12 +186,13 @@ impl SplitSpec {
     }
 }
 
-/// Sizes and seed of the synthetic dataset: train is indices `0..train`, val the next `val`,
-/// test the next `test`, so the three never share a scene.
+/// Sizes of the synthetic dataset's splits: train is indices `0..train`, val the next `val`,
+/// test the next `test`, so the three never share a scene (the scenes themselves are drawn
+/// from [`OpenOptions::synthetic_seed`]). Serialised as `[train, val, test]`, the form configs
+/// store.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "[usize; 3]", into = "[usize; 3]")]
 pub struct SyntheticSplits {
-    /// Scene seed: scene `i` is a function of `(seed, i)` only.
-    pub seed: u64,
     /// Training scenes.
     pub train: usize,
     /// Validation scenes.
@@ -200,22 +201,21 @@ pub struct SyntheticSplits {
     pub test: usize,
 }
 
-impl SyntheticSplits {
-    /// The splits of `seed` with `[train, val, test]` scenes (the form configs store).
-    pub fn from_counts(seed: u64, [train, val, test]: [usize; 3]) -> Self {
-        Self {
-            seed,
-            train,
-            val,
-            test,
-        }
+impl From<[usize; 3]> for SyntheticSplits {
+    fn from([train, val, test]: [usize; 3]) -> Self {
+        Self { train, val, test }
+    }
+}
+
+impl From<SyntheticSplits> for [usize; 3] {
+    fn from(s: SyntheticSplits) -> Self {
+        [s.train, s.val, s.test]
     }
 }
 
 impl Default for SyntheticSplits {
     fn default() -> Self {
         Self {
-            seed: 0,
             train: 2000,
             val: 100,
             test: 200,
@@ -231,6 +231,8 @@ pub struct OpenOptions {
     pub repeat: Option<usize>,
     /// The synthetic dataset's index ranges.
     pub synthetic: SyntheticSplits,
+    /// The synthetic dataset's scene seed: scene `i` is a function of `(seed, i)` only.
+    pub synthetic_seed: u64,
 }
 
 #[derive(Debug)]
@@ -309,7 +311,7 @@ pub fn open(
             Split::Test => (s.train + s.val, s.test),
         };
         Source::Synthetic {
-            seed: s.seed,
+            seed: opts.synthetic_seed,
             first,
             count,
         }

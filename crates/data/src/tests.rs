@@ -473,11 +473,11 @@ fn serde_json_like(quoted: &str) -> &'static str {
 fn synthetic(split: Split, h: usize, train: usize) -> Dataset {
     let opts = OpenOptions {
         synthetic: SyntheticSplits {
-            seed: 1,
             train,
             val: 3,
             test: 3,
         },
+        synthetic_seed: 1,
         ..OpenOptions::default()
     };
     open(

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use pano_data::DatasetKind;
+use pano_data::{DatasetKind, SyntheticSplits};
 use pano_model::{
     FusionKind, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
 };
@@ -96,10 +96,10 @@ pub struct DataConfig {
     /// in the reference, else 1].
     #[serde(default)]
     pub train_repeat: Option<usize>,
-    /// Scenes of the synthetic splits `[train, val, test]`, with the run's seed the
-    /// [`pano_data::SyntheticSplits`] of the run ([`pano_data::SyntheticSplits::from_counts`]).
+    /// Scenes of the synthetic splits, stored as `[train, val, test]`; their scenes are drawn
+    /// from the run's `seed`.
     #[serde(default = "synthetic_sizes")]
-    pub synthetic: [usize; 3],
+    pub synthetic: SyntheticSplits,
 }
 
 fn two() -> usize {
@@ -108,8 +108,12 @@ fn two() -> usize {
 fn yes() -> bool {
     true
 }
-fn synthetic_sizes() -> [usize; 3] {
-    [200, 16, 16]
+fn synthetic_sizes() -> SyntheticSplits {
+    SyntheticSplits {
+        train: 200,
+        val: 16,
+        test: 16,
+    }
 }
 
 /// One line naming a network, e.g. `UniFuse resnet18 (cee fusion, SE), 512×1024`.
@@ -358,6 +362,74 @@ mod tests {
                 "{err}"
             );
         }
+    }
+
+    /// A run's `config.json` as `pano train` wrote it while `data.synthetic` was a bare
+    /// `[usize; 3]` (copied from such a run folder).
+    const OLD_RUN_CONFIG: &str = r#"{
+  "model": {
+    "net": "UniFuse",
+    "backbone": "resnet18",
+    "fusion": "cee",
+    "se": true,
+    "height": 64,
+    "width": 128
+  },
+  "data": {
+    "dataset": "synthetic",
+    "data_path": null,
+    "splits": null,
+    "workers": 2,
+    "yaw": true,
+    "flip": true,
+    "color": true,
+    "skip_bad": false,
+    "train_repeat": null,
+    "synthetic": [
+      240,
+      16,
+      16
+    ]
+  },
+  "optim": {
+    "lr": 0.0003,
+    "beta1": 0.9,
+    "beta2": 0.999,
+    "eps": 1e-8,
+    "weight_decay": 0.0,
+    "schedule": {
+      "kind": "constant"
+    }
+  },
+  "epochs": 6,
+  "batch_size": 4,
+  "seed": 100,
+  "save_every": 1,
+  "keep_checkpoints": 2,
+  "pictures": 4,
+  "pretrained": null,
+  "skip_nonfinite": false
+}"#;
+
+    #[test]
+    fn an_older_run_config_loads_and_writes_back_byte_for_byte() {
+        let cfg = ExperimentConfig::from_json(OLD_RUN_CONFIG, "config.json").unwrap();
+        let sizes = SyntheticSplits {
+            train: 240,
+            val: 16,
+            test: 16,
+        };
+        assert_eq!(cfg.data.synthetic, sizes);
+        // As the run folder's config.json is written (`run::prepare_folder`).
+        let written = serde_json::to_vec_pretty(&cfg).unwrap();
+        assert_eq!(String::from_utf8(written).unwrap(), OLD_RUN_CONFIG);
+        // Still three sizes, no more, no fewer.
+        let two = OLD_RUN_CONFIG.replacen("240,\n      16,\n      16", "240,\n      16", 1);
+        assert_ne!(two, OLD_RUN_CONFIG, "the test's edit missed");
+        let err = ExperimentConfig::from_json(&two, "config.json")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("expected an array of length 3"), "{err}");
     }
 
     #[test]

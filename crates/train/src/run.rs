@@ -14,7 +14,7 @@ use burn::prelude::*;
 use pano_data::io::write_through;
 use pano_data::{
     Augment, Batch, CubeStrip, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split,
-    SplitSpec, SyntheticSplits, open,
+    SplitSpec, open,
 };
 use pano_model::DepthNet;
 use pano_model::weights::{Encoders, load_imagenet, save_net};
@@ -74,7 +74,8 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
         } else {
             None
         },
-        synthetic: SyntheticSplits::from_counts(cfg.seed, data.synthetic),
+        synthetic: data.synthetic,
+        synthetic_seed: cfg.seed,
     };
     let (h, w) = (cfg.model.height, cfg.model.width);
     Ok(open(

@@ -12,7 +12,7 @@ fn tiny_config(epochs: usize) -> ExperimentConfig {
         serde_json::from_str(include_str!("../../../configs/synthetic.json")).unwrap();
     cfg.model.backbone = pano_model::Backbone::MobileNetV2;
     cfg.model.fusion = pano_model::FusionKind::Cat;
-    cfg.data.synthetic = [12, 2, 2];
+    cfg.data.synthetic = [12, 2, 2].into();
     cfg.batch_size = 2;
     cfg.epochs = epochs;
     cfg.pictures = 1;
