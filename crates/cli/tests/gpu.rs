@@ -21,7 +21,7 @@ use std::process::{Command, Output};
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use pano_data::{Batch, CubeStrip, HostBatch, Rng, Split};
+use pano_data::{Batch, CubeStrip, HostBatch, Rng, Split, Targets};
 use pano_geometry::tensor::Resampler;
 use pano_model::{Backbone, DepthNet, FusionKind, NetConfig, NetKind};
 use pano_train::config::ExperimentConfig;
@@ -193,8 +193,10 @@ fn to_device(b: &Batch, device: &Device) -> Batch {
     Batch {
         equi: m(&b.equi),
         cube: m(&b.cube),
-        depth: m(&b.depth),
-        mask: m(&b.mask),
+        targets: b.targets.as_ref().map(|t| Targets {
+            depth: m(&t.depth),
+            mask: m(&t.mask),
+        }),
         indices: b.indices.clone(),
         host: b.host.clone(),
     }
@@ -317,8 +319,10 @@ fn data_parallel_across_gpu_and_flex() {
             let b = Batch {
                 equi: twice(&b.equi),
                 cube: twice(&b.cube),
-                depth: twice(&b.depth),
-                mask: twice(&b.mask),
+                targets: b.targets.as_ref().map(|t| Targets {
+                    depth: twice(&t.depth),
+                    mask: twice(&t.mask),
+                }),
                 indices: [b.indices.clone(), b.indices.clone()].concat(),
                 host: HostBatch {
                     size: b.host.size,
@@ -561,8 +565,10 @@ fn timing() {
             let batch = Batch {
                 equi: normal([b, 3, h, 2 * h], 1, &ad),
                 cube: normal([b, 3, h / 2, 3 * h], 2, &ad),
-                depth: normal([b, 1, h, 2 * h], 3, &ad).abs() + 0.5,
-                mask: Tensor::ones([b, 1, h, 2 * h], &ad),
+                targets: Some(Targets {
+                    depth: normal([b, 1, h, 2 * h], 3, &ad).abs() + 0.5,
+                    mask: Tensor::ones([b, 1, h, 2 * h], &ad),
+                }),
                 indices: (0..b).collect(),
                 // Not read by the step (pictures only).
                 host: HostBatch {

@@ -26,7 +26,7 @@
 //!               &OpenOptions::default())?;
 //! let loader = Loader::new(ds, LoaderConfig::train(4, 42), &Device::flex());
 //! for batch in loader.epoch(0) {
-//!     let batch = batch?;            // rgb, equi, cube, depth, mask
+//!     let batch = batch?;            // equi, cube, targets (depth, mask); host rgb, depth, mask
 //!     let [b, _, h, w] = batch.equi.dims();
 //! #   let _ = (b, h, w);
 //! }
@@ -56,7 +56,7 @@ pub use dataset::{
 pub use error::DataError;
 pub use loader::{
     Batch, CubeStrip, Epoch, HostBatch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig,
-    PreparedSample, apply_chw, chw_image, denormalised, normalised_chw, prepare_sample,
+    PreparedSample, Targets, apply_chw, chw_image, denormalised, normalised_chw, prepare_sample,
 };
 pub use rng::Rng;
 

@@ -13,9 +13,10 @@
 //! batch's device with [`Resampler::network_e2c`], so a GPU run does no CPU resampling. The
 //! caller (the binary, which knows its backend) chooses.
 //!
-//! Only what the network and the loss read goes to the device (`equi`, `cube`, `depth`,
-//! `mask`); the un-jittered RGB, and a host copy of depth and mask for the metrics and
-//! pictures, stay in [`HostBatch`].
+//! Only what the network and the loss read goes to the device: `equi` and `cube`, and, for a
+//! loader that feeds the loss ([`LoaderConfig::upload_targets`], on for training), depth and
+//! mask as [`Targets`]. The un-jittered RGB, and a host copy of depth and mask for the metrics
+//! and pictures, stay in [`HostBatch`].
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -49,16 +50,24 @@ pub struct Batch {
     pub equi: Tensor<4>,
     /// `[b, 3, h/2, 3h]` cube strip F R B L U D of `equi` (normalised, float).
     pub cube: Tensor<4>,
+    /// The loss's targets on the device, with [`LoaderConfig::upload_targets`] (else `None`:
+    /// the metrics read [`HostBatch::depth`] and [`HostBatch::mask`]).
+    pub targets: Option<Targets>,
+    /// The dataset index of each sample.
+    pub indices: Vec<usize>,
+    /// The same samples on the host.
+    pub host: HostBatch,
+}
+
+/// A batch's ground truth on the device, for the loss.
+#[derive(Clone, Debug)]
+pub struct Targets {
     /// `[b, 1, h, w]` depth in metres (clamped values kept, UniFuse `datasets/*.py`,
     /// `__getitem__`).
     pub depth: Tensor<4>,
     /// `[b, 1, h, w]` 1.0 where the depth is valid ([`is_valid_depth`]), else 0.0; read it
     /// with [`pano_geometry::depth::mask_is_valid`].
     pub mask: Tensor<4>,
-    /// The dataset index of each sample.
-    pub indices: Vec<usize>,
-    /// The same samples on the host.
-    pub host: HostBatch,
 }
 
 /// A batch's host values, `b` samples one after the other, each channel-major like the tensors.
@@ -69,9 +78,9 @@ pub struct HostBatch {
     /// `b·3·h·w` un-jittered RGB in `[0, 1]` (after roll and flip), for pictures; never
     /// uploaded.
     pub rgb: Vec<f32>,
-    /// `b·h·w` depth in metres, as [`Batch::depth`].
+    /// `b·h·w` depth in metres, as [`Targets::depth`].
     pub depth: Vec<f32>,
-    /// `b·h·w` validity, as [`Batch::mask`].
+    /// `b·h·w` validity, as [`Targets::mask`].
     pub mask: Vec<f32>,
 }
 
@@ -146,10 +155,14 @@ pub struct LoaderConfig {
     pub skip_bad: bool,
     /// Where the cube strip is computed.
     pub cube_strip: CubeStrip,
+    /// Upload depth and mask to the device ([`Batch::targets`]), for a loss; without it they
+    /// are only on the host ([`Batch::host`]), which is all the metrics read.
+    pub upload_targets: bool,
 }
 
 impl LoaderConfig {
-    /// Training: shuffled, last partial batch dropped, all augmentations, 4 workers.
+    /// Training: shuffled, last partial batch dropped, all augmentations, 4 workers, targets
+    /// uploaded for the loss.
     pub fn train(batch_size: usize, seed: u64) -> Self {
         Self {
             batch_size,
@@ -161,15 +174,17 @@ impl LoaderConfig {
             augment: Augment::ALL,
             skip_bad: false,
             cube_strip: CubeStrip::Workers,
+            upload_targets: true,
         }
     }
 
-    /// Evaluation: in order, every sample, no augmentation.
+    /// Evaluation: in order, every sample, no augmentation, targets on the host only.
     pub fn eval(batch_size: usize) -> Self {
         Self {
             shuffle: false,
             drop_last: false,
             augment: Augment::NONE,
+            upload_targets: false,
             ..Self::train(batch_size, 0)
         }
     }
@@ -539,11 +554,14 @@ impl Epoch {
             depth: cat(&|p| &p.depth),
             mask: cat(&|p| &p.mask),
         };
+        let targets = self.config.upload_targets.then(|| Targets {
+            depth: tensor(host.depth.clone(), [b, 1, h, w]),
+            mask: tensor(host.mask.clone(), [b, 1, h, w]),
+        });
         Batch {
             equi,
             cube,
-            depth: tensor(host.depth.clone(), [b, 1, h, w]),
-            mask: tensor(host.mask.clone(), [b, 1, h, w]),
+            targets,
             indices: items.iter().map(|p| p.index).collect(),
             host,
         }

@@ -567,7 +567,7 @@ fn yaw_roll_moves_rgb_and_depth_together_and_flip_mirrors_both() {
     for b in loader.epoch(3) {
         let b = b.unwrap();
         let s = loader.dataset().load(b.indices[0]).unwrap();
-        let (rgb, depth) = (b.host.rgb.clone(), to_vec(b.depth));
+        let (rgb, depth) = (b.host.rgb.clone(), b.host.depth.clone());
         let k = (0..16)
             .find(|&k| chw(&roll(&s.rgb, k)) == rgb)
             .expect("the RGB is a roll");
@@ -615,14 +615,20 @@ fn jitter_changes_the_input_only() {
 /// A batch read back: indices, then the rgb, equi, cube, depth and mask values.
 type Values = (Vec<usize>, [Vec<f32>; 5]);
 
+/// The batches of `epoch`; the device's targets, where the loader uploads them, are the host's.
 fn batches(loader: &Loader, epoch: usize) -> Vec<Values> {
     loader
         .epoch(epoch)
         .map(|b| {
             let b = b.unwrap();
-            let [equi, cube, depth, mask] = [b.equi, b.cube, b.depth, b.mask].map(to_vec);
-            assert_eq!((&depth, &mask), (&b.host.depth, &b.host.mask));
-            (b.indices, [b.host.rgb, equi, cube, depth, mask])
+            assert_eq!(b.targets.is_some(), loader.config().upload_targets);
+            if let Some(t) = b.targets {
+                let [depth, mask] = [t.depth, t.mask].map(to_vec);
+                assert_eq!((&depth, &mask), (&b.host.depth, &b.host.mask));
+            }
+            let [equi, cube] = [b.equi, b.cube].map(to_vec);
+            let host = b.host;
+            (b.indices, [host.rgb, equi, cube, host.depth, host.mask])
         })
         .collect()
 }
@@ -684,8 +690,12 @@ fn cube_strip_matches_cpu_e2c_and_shapes() {
     );
     assert_eq!(b.equi.dims(), [3, 3, 16, 32]);
     assert_eq!(b.cube.dims(), [3, 3, 8, 48]);
-    assert_eq!(b.depth.dims(), [3, 1, 16, 32]);
-    assert_eq!(b.mask.dims(), [3, 1, 16, 32]);
+    let targets = b
+        .targets
+        .as_ref()
+        .expect("a training loader uploads the targets");
+    assert_eq!(targets.depth.dims(), [3, 1, 16, 32]);
+    assert_eq!(targets.mask.dims(), [3, 1, 16, 32]);
     let w = make(CubeStrip::Workers).epoch(0).next().unwrap().unwrap();
     assert_eq!(to_vec(w.equi.clone()), to_vec(b.equi.clone()));
     let wc = to_vec(w.cube.clone());

@@ -88,9 +88,10 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
     )?)
 }
 
-/// The loader of one split: training shuffles, drops the last partial batch and augments as
-/// configured; validation and test read every sample in order. `cube_strip`: where the cube
-/// strip is computed (the caller knows its backend).
+/// The loader of one split: training shuffles, drops the last partial batch, augments as
+/// configured and uploads the loss's targets; validation and test read every sample in order
+/// and keep depth and mask on the host (the metrics read them there). `cube_strip`: where the
+/// cube strip is computed (the caller knows its backend).
 pub fn loader(
     cfg: &ExperimentConfig,
     split: Split,
@@ -259,9 +260,13 @@ pub struct ShardedLoss {
 impl ShardedLoss {
     /// The forward pass and loss of `batch` (on `devices[0]`, where `net` lives) split over
     /// `devices` (one shard each, at least one sample per device), the devices running in
-    /// parallel; `None` when the batch has no valid depth pixel.
+    /// parallel; `None` when the batch has no valid depth pixel. Panics if the batch has no
+    /// [`Batch::targets`] (its loader did not upload them).
     pub fn new(net: &DepthNet, batch: &Batch, devices: &[Device]) -> Option<Self> {
-        let ranges = shard_ranges(batch.depth.dims()[0], devices.len());
+        let targets = batch.targets.as_ref().expect(
+            "a training batch has its targets on the device (LoaderConfig::upload_targets)",
+        );
+        let ranges = shard_ranges(batch.equi.dims()[0], devices.len());
         let forward = |i: usize| {
             let device = &devices[i];
             let r = ranges[i].clone();
@@ -272,7 +277,7 @@ impl ShardedLoss {
                 net.clone().fork(device)
             };
             let pred = replica.forward(shard(&batch.equi), shard(&batch.cube));
-            let part = BerhuPart::new(pred, shard(&batch.depth), shard(&batch.mask));
+            let part = BerhuPart::new(pred, shard(&targets.depth), shard(&targets.mask));
             (replica, part)
         };
         let (replicas, parts): (Vec<DepthNet>, Vec<BerhuPart>) =

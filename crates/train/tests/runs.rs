@@ -281,11 +281,14 @@ fn two_devices_take_the_steps_of_one() {
                 depth: [b.host.depth.clone(), b.host.depth.clone()].concat(),
                 mask: [b.host.mask.clone(), b.host.mask.clone()].concat(),
             };
+            let targets = b.targets.as_ref().map(|t| pano_data::Targets {
+                depth: twice(&t.depth),
+                mask: twice(&t.mask),
+            });
             pano_data::Batch {
                 equi: twice(&b.equi),
                 cube: twice(&b.cube),
-                depth: twice(&b.depth),
-                mask: twice(&b.mask),
+                targets,
                 indices: [b.indices.clone(), b.indices].concat(),
                 host,
             }
