@@ -10,7 +10,7 @@ use std::path::Path;
 use burn::prelude::*;
 use image::{ImageBuffer, Luma, Rgb, Rgba};
 use pano_data::io::{DepthFormat, write_depth, write_rgb};
-use pano_data::{DatasetKind, OpenOptions, Sample, Split, SplitSpec, open};
+use pano_data::{DatasetKind, OpenOptions, Sample, Split, SplitSpec, describe, open};
 use pano_geometry::Image;
 use pano_geometry::depth::is_valid_depth;
 use pano_model::weights::{load_net, save_net};
@@ -487,11 +487,11 @@ fn every_image_and_depth_reader_against_bad_files() {
         eprintln!(
             "{}: {:?}",
             row.case,
-            result.as_ref().map(|_| ()).map_err(|e| e.to_string())
+            result.as_ref().map(|_| ()).map_err(|e| describe(e))
         );
         let failure = match (&result, &row.expect) {
             (Err(e), Expect::Error(parts)) => {
-                let e = e.to_string();
+                let e = describe(e);
                 std::iter::once(file.as_str())
                     .chain(parts.iter().copied())
                     .find(|p| !e.contains(p))
@@ -532,20 +532,20 @@ fn split_list(path: &Path) -> Result<String, String> {
         &options,
     );
     ds.map(|ds| format!("{} samples", ds.len()))
-        .map_err(|e| e.to_string())
+        .map_err(|e| describe(&e))
 }
 
 fn config(path: &Path) -> Result<String, String> {
     ExperimentConfig::load(path)
         .map(|c| c.summary())
-        .map_err(|e| e.to_string())
+        .map_err(|e| describe(&e))
 }
 
 /// One of our checkpoints or a reference `.pth`, as `eval` and `predict` read them.
 fn checkpoint(path: &Path) -> Result<String, String> {
     load_net(path, &Device::flex())
         .map(|(c, _)| format!("{}×{}", c.height, c.width))
-        .map_err(|e| e.to_string())
+        .map_err(|e| describe(&e))
 }
 
 /// The synthetic recipe with `from` replaced by `to`.

@@ -84,7 +84,7 @@ fn bad_configs_name_the_field() {
     for (k, (text, field)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad{k}.json"));
         std::fs::write(&path, text).unwrap();
-        let err = ExperimentConfig::load(&path).unwrap_err().to_string();
+        let err = pano_data::describe(&ExperimentConfig::load(&path).unwrap_err());
         assert!(err.contains(field) && err.contains("bad"), "{field}: {err}");
     }
     let real = good.replace(

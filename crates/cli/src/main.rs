@@ -1,5 +1,6 @@
 //! The `pano` command line: cubemap conversion, prediction, point-cloud pictures, data checks,
-//! training and evaluation. Errors are printed as one line and give a non-zero exit.
+//! training and evaluation. Errors are printed as one line, with their causes
+//! ([`pano_data::describe`]), and give a non-zero exit.
 
 mod backend;
 mod choice;
@@ -56,7 +57,7 @@ fn main() {
         Command::Data(args) => data::run(args),
     };
     if let Err(err) = result {
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", pano_data::describe(err.as_ref()));
         std::process::exit(1);
     }
 }

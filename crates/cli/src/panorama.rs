@@ -14,7 +14,7 @@
 
 use std::path::Path;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use image::{ImageFormat, ImageReader};
 use pano_data::io::read_rgb;
 use pano_data::synthetic::{EXPOSURE_TARGETS, GAMMA};
@@ -27,7 +27,7 @@ pub const EXPOSURE_TARGET: f32 = ((EXPOSURE_TARGETS.0 + EXPOSURE_TARGETS.1) / 2.
 fn is_exr(path: &Path) -> Result<bool> {
     let reader = ImageReader::open(path)
         .and_then(|r| r.with_guessed_format())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        .with_context(|| path.display().to_string())?;
     Ok(reader.format() == Some(ImageFormat::OpenExr))
 }
 

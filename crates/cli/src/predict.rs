@@ -333,8 +333,9 @@ fn network_stage(
         let (job, input) = match item {
             Ok(loaded) => loaded,
             Err(e) => {
-                eprintln!("error: {e:#}");
-                failed.push(format!("{e:#}"));
+                let message = pano_data::describe(e.as_ref());
+                eprintln!("error: {message}");
+                failed.push(message);
                 continue;
             }
         };

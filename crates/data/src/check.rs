@@ -302,8 +302,8 @@ impl fmt::Display for CheckReport {
             writeln!(f, "  {name}: {}", list.len())?;
             for p in list.iter().take(SHOWN) {
                 let msg = match &p.error {
-                    DataError::Sample { source, .. } => source.to_string(),
-                    e => e.to_string(),
+                    DataError::Sample { source, .. } => crate::describe(source.as_ref()),
+                    e => crate::describe(e),
                 };
                 writeln!(f, "    line {}: {msg}", p.line)?;
             }

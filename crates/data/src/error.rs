@@ -3,31 +3,35 @@
 
 use std::path::PathBuf;
 
-/// What can go wrong reading or writing panorama data.
+/// What can go wrong reading or writing panorama data. The cause, where there is one, is the
+/// error's [`source`](std::error::Error::source); [`describe`] gives the whole chain.
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
     /// The file could not be opened, read or written.
-    #[error("{path}: {cause}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
+        #[source]
         cause: std::io::Error,
     },
     /// The file exists but is not a decodable image.
-    #[error("{path}: cannot decode image: {cause}")]
+    #[error("{path}: cannot decode image")]
     Decode {
         /// The file.
         path: PathBuf,
-        /// The decoder's message.
+        /// The decoder's error.
+        #[source]
         cause: image::ImageError,
     },
     /// The file exists but is not a decodable OpenEXR image.
-    #[error("{path}: cannot decode EXR: {cause}")]
+    #[error("{path}: cannot decode EXR")]
     Exr {
         /// The file.
         path: PathBuf,
-        /// The decoder's message.
+        /// The decoder's error.
+        #[source]
         cause: exr::error::Error,
     },
     /// The file is not in the format expected: an image that decodes but is not in the format
@@ -44,11 +48,12 @@ pub enum DataError {
         found: String,
     },
     /// The image could not be encoded to the requested format.
-    #[error("{path}: cannot write image: {cause}")]
+    #[error("{path}: cannot write image")]
     Encode {
         /// The file.
         path: PathBuf,
-        /// The encoder's message.
+        /// The encoder's error.
+        #[source]
         cause: image::ImageError,
     },
     /// A depth map whose size differs from its RGB image, or an image that is not 2:1.
@@ -87,13 +92,14 @@ pub enum DataError {
         message: String,
     },
     /// A sample of a split list failed: the list, the line, and the file-level error.
-    #[error("{list} line {line}: {source}")]
+    #[error("{list} line {line}")]
     Sample {
         /// The split list.
         list: PathBuf,
         /// 1-based line number.
         line: usize,
         /// What went wrong with that line's files.
+        #[source]
         source: Box<DataError>,
     },
     /// Options that cannot work together (no data path for a file dataset, a bad size, ...).
@@ -107,6 +113,23 @@ pub enum DataError {
         /// The panic's message.
         message: String,
     },
+}
+
+/// An error and its sources as one line, `outer: inner: innermost`: how the binary prints
+/// errors, and the prepare summary's reasons. A source whose message the line already ends with
+/// is not repeated (some errors of other crates print their source in their own message too).
+pub fn describe(err: &dyn std::error::Error) -> String {
+    let mut line = err.to_string();
+    let mut next = err.source();
+    while let Some(e) = next {
+        let message = e.to_string();
+        if !line.ends_with(&message) {
+            line.push_str(": ");
+            line.push_str(&message);
+        }
+        next = e.source();
+    }
+    line
 }
 
 impl DataError {

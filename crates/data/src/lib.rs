@@ -53,7 +53,7 @@ pub use dataset::{
     Clamp, Dataset, DatasetKind, DatasetSpec, OpenOptions, Sample, Split, SplitSpec,
     SyntheticSplits, YawRange, open,
 };
-pub use error::DataError;
+pub use error::{DataError, describe};
 pub use loader::{
     Batch, CubeStrip, Epoch, HostBatch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig,
     PreparedSample, Targets, apply_chw, chw_image, denormalised, normalised_chw, prepare_sample,

@@ -330,7 +330,7 @@ fn bad_inputs_give_errors_naming_file_and_line() {
     let ds = open_list(DatasetKind::Matterport3d, &root, &list, Split::Test, 8);
     assert!(ds.load(0).is_ok());
     let err = |i: usize| ds.load(i).unwrap_err();
-    let text = |e: &DataError| e.to_string();
+    let text = |e: &DataError| crate::describe(e);
     let e = err(1);
     assert!(e.is_missing_file(), "{e}");
     assert!(

@@ -41,27 +41,34 @@ use crate::encoder::Backbone;
 use crate::fusion::FusionKind;
 use crate::net::{ConfigError, DepthNet, NetConfig, NetKind};
 
-/// What can go wrong reading or writing weights. Every variant names the file.
+/// The cause of a [`WeightsError`] that comes from one of several readers (Burn's safetensors,
+/// PyTorch and burnpack readers, serde), or is a message of this crate.
+pub type Cause = Box<dyn std::error::Error + Send + Sync>;
+
+/// What can go wrong reading or writing weights. Every variant names the file; the cause, where
+/// there is one, is the error's [`source`](std::error::Error::source).
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
     /// The file could not be opened or read.
-    #[error("{path}: {cause}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        cause: std::io::Error,
+        #[source]
+        source: std::io::Error,
     },
     /// The file is not a readable checkpoint of the expected format (truncated, corrupt, or
     /// another format).
-    #[error("{path}: cannot read {format} weights: {cause}")]
+    #[error("{path}: cannot read {format} weights")]
     Read {
         /// The file.
         path: PathBuf,
         /// The format it was read as.
         format: &'static str,
-        /// The reader's message.
-        cause: String,
+        /// The reader's error.
+        #[source]
+        source: Cause,
     },
     /// A tensor the network needs is not in the file.
     #[error("{path}: missing tensor `{key}` (expected shape {expected:?})")]
@@ -98,34 +105,51 @@ pub enum WeightsError {
     Apply {
         /// The file.
         path: PathBuf,
-        /// Burn's report.
+        /// Burn's report (its `ApplyResult`: lists of errors and missing tensors, not one error
+        /// that could be the source).
         cause: String,
     },
-    /// A plain value of a reference checkpoint is missing or unusable.
-    #[error("{path}: setting `{key}`: {cause}")]
+    /// A PyTorch file without the plain values of a reference checkpoint.
+    #[error(
+        "{path}: setting `layers, height, width, net, fusion, se_in_fusion`: not a UniFuse \
+         reference checkpoint"
+    )]
+    NotReference {
+        /// The file.
+        path: PathBuf,
+        /// The reader's error.
+        #[source]
+        source: PytorchError,
+    },
+    /// A plain value of a reference checkpoint, or the configuration of one of ours, is missing
+    /// or unusable.
+    #[error("{path}: setting `{key}`")]
     Setting {
         /// The file.
         path: PathBuf,
         /// The setting (`layers`, `net`, ...), or `config` for our checkpoints.
         key: &'static str,
         /// What is wrong with it.
-        cause: String,
+        #[source]
+        source: Cause,
     },
     /// The configuration stored in or given for the file is invalid.
-    #[error("{path}: {cause}")]
+    #[error("{path}")]
     Config {
         /// The file.
         path: PathBuf,
         /// The problem.
-        cause: ConfigError,
+        #[source]
+        source: ConfigError,
     },
     /// Writing a checkpoint failed.
-    #[error("{path}: cannot write the checkpoint: {cause}")]
+    #[error("{path}: cannot write the checkpoint")]
     Write {
         /// The file.
         path: PathBuf,
-        /// The writer's message.
-        cause: String,
+        /// The writer's error.
+        #[source]
+        source: burn_pack::Error,
     },
 }
 
@@ -211,21 +235,21 @@ fn read_tensors(path: &Path, prefix: &str) -> Result<BTreeMap<String, PackTensor
     let safetensors = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("safetensors"));
-    let read_error = |format, cause: String| WeightsError::Read {
+    let read_error = |format, source: Cause| WeightsError::Read {
         path: path.to_path_buf(),
         format,
-        cause,
+        source,
     };
     let tensors = if safetensors {
         SafetensorsStore::from_file(path)
             .get_all_tensors()
-            .map_err(|e| read_error("safetensors", e.to_string()))?
+            .map_err(|e| read_error("safetensors", e.into()))?
             .clone()
     } else {
         PytorchStore::from_file(path)
             .map_indices_contiguous(false)
             .get_all_tensors()
-            .map_err(|e| read_error("PyTorch", e.to_string()))?
+            .map_err(|e| read_error("PyTorch", e.into()))?
             .clone()
     };
     Ok(tensors
@@ -343,27 +367,26 @@ struct ReferenceSettings {
 pub fn read_reference_config(path: &Path) -> Result<NetConfig, WeightsError> {
     let settings: ReferenceSettings =
         PytorchReader::load_config(path, None).map_err(|e| match e {
-            PytorchError::Serde(e) => WeightsError::Setting {
+            PytorchError::Serde(_) => WeightsError::NotReference {
                 path: path.to_path_buf(),
-                key: "layers, height, width, net, fusion, se_in_fusion",
-                cause: format!("not a UniFuse reference checkpoint: {e}"),
+                source: e,
             },
-            PytorchError::Io(cause) if cause.kind() != std::io::ErrorKind::UnexpectedEof => {
+            PytorchError::Io(source) if source.kind() != std::io::ErrorKind::UnexpectedEof => {
                 WeightsError::Io {
                     path: path.to_path_buf(),
-                    cause,
+                    source,
                 }
             }
             e => WeightsError::Read {
                 path: path.to_path_buf(),
                 format: "PyTorch",
-                cause: e.to_string(),
+                source: e.into(),
             },
         })?;
-    let bad = |key, cause: String| WeightsError::Setting {
+    let bad = |key, message: String| WeightsError::Setting {
         path: path.to_path_buf(),
         key,
-        cause,
+        source: message.into(),
     };
     let backbone = Backbone::from_layers(settings.layers).ok_or_else(|| {
         bad(
@@ -378,9 +401,9 @@ pub fn read_reference_config(path: &Path) -> Result<NetConfig, WeightsError> {
         .with_se(settings.se_in_fusion)
         .with_height(settings.height)
         .with_width(settings.width);
-    config.validate().map_err(|cause| WeightsError::Config {
+    config.validate().map_err(|source| WeightsError::Config {
         path: path.to_path_buf(),
-        cause,
+        source,
     })?;
     Ok(config)
 }
@@ -436,10 +459,11 @@ pub fn save_net(net: &DepthNet, config: &NetConfig, path: &Path) -> Result<(), W
         .auto_extension(false)
         .overwrite(true)
         .metadata(CONFIG_KEY, json);
-    net.save_into(&mut store).map_err(|e| WeightsError::Write {
-        path: path.to_path_buf(),
-        cause: e.to_string(),
-    })
+    net.save_into(&mut store)
+        .map_err(|source| WeightsError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
 }
 
 /// Whether `path` starts with the burnpack magic number; an empty file is an error saying so
@@ -447,16 +471,16 @@ pub fn save_net(net: &DepthNet, config: &NetConfig, path: &Path) -> Result<(), W
 fn is_burnpack(path: &Path) -> Result<bool, WeightsError> {
     use std::io::Read;
     let mut magic = [0u8; 4];
-    let io = |cause| WeightsError::Io {
+    let io = |source| WeightsError::Io {
         path: path.to_path_buf(),
-        cause,
+        source,
     };
     let mut file = std::fs::File::open(path).map_err(io)?;
     if file.metadata().map_err(io)?.len() == 0 {
         return Err(WeightsError::Read {
             path: path.to_path_buf(),
             format: "burnpack or PyTorch",
-            cause: "the file is empty".into(),
+            source: "the file is empty".into(),
         });
     }
     Ok(file.read_exact(&mut magic).is_ok() && magic == MAGIC_NUMBER.to_le_bytes())
@@ -465,35 +489,33 @@ fn is_burnpack(path: &Path) -> Result<bool, WeightsError> {
 /// Load a checkpoint and the configuration it carries: one of ours ([`save_net`]) or a
 /// reference `model.pth` ([`read_reference_config`], then [`load_state_dict`]).
 pub fn load_net(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet), WeightsError> {
-    let config_error = |cause| WeightsError::Config {
+    let config_error = |source| WeightsError::Config {
         path: path.to_path_buf(),
-        cause,
+        source,
     };
     if !is_burnpack(path)? {
         let config = read_reference_config(path)?;
         let net = config.init(device).map_err(config_error)?;
         return Ok((config, load_state_dict(net, path)?));
     }
-    let read_error = |cause: String| WeightsError::Read {
+    let read_error = |e: burn_pack::Error| WeightsError::Read {
         path: path.to_path_buf(),
         format: "burnpack",
-        cause,
+        source: e.into(),
     };
-    let reader = burn_pack::Reader::from_file(path).map_err(|e| read_error(e.to_string()))?;
-    let setting = |cause: String| WeightsError::Setting {
+    let reader = burn_pack::Reader::from_file(path).map_err(read_error)?;
+    let setting = |source: Cause| WeightsError::Setting {
         path: path.to_path_buf(),
         key: "config",
-        cause,
+        source,
     };
-    let json = reader
-        .metadata()
-        .get(CONFIG_KEY)
-        .ok_or_else(|| setting(format!("no `{CONFIG_KEY}` metadata: not a pano checkpoint")))?;
-    let config: NetConfig = serde_json::from_str(json).map_err(|e| setting(e.to_string()))?;
+    let json = reader.metadata().get(CONFIG_KEY).ok_or_else(|| {
+        setting(format!("no `{CONFIG_KEY}` metadata: not a pano checkpoint").into())
+    })?;
+    let config: NetConfig = serde_json::from_str(json).map_err(|e| setting(e.into()))?;
     let mut net = config.init(device).map_err(config_error)?;
     let mut store = BurnpackStore::from_file(path).auto_extension(false);
-    net.load_from(&mut store)
-        .map_err(|e| read_error(e.to_string()))?;
+    net.load_from(&mut store).map_err(read_error)?;
     Ok((config, net))
 }
 

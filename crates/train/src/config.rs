@@ -175,10 +175,9 @@ impl ExperimentConfig {
     /// every section, `model` included (Burn's `Config` derive of [`NetConfig`] would ignore
     /// them, so they are checked here against the keys a `NetConfig` has).
     pub fn from_json(text: &str, source_name: &str) -> Result<Self> {
-        let syntax = |e: serde_json::Error| TrainError::Config {
+        let syntax = |source| TrainError::ConfigJson {
             source_name: source_name.into(),
-            field: format!("line {} column {}", e.line(), e.column()),
-            reason: e.to_string(),
+            source,
         };
         let value: serde_json::Value = serde_json::from_str(text).map_err(syntax)?;
         if let Some(model) = value.get("model").and_then(|m| m.as_object()) {
@@ -426,9 +425,8 @@ mod tests {
         // Still three sizes, no more, no fewer.
         let two = OLD_RUN_CONFIG.replacen("240,\n      16,\n      16", "240,\n      16", 1);
         assert_ne!(two, OLD_RUN_CONFIG, "the test's edit missed");
-        let err = ExperimentConfig::from_json(&two, "config.json")
-            .unwrap_err()
-            .to_string();
+        let err =
+            pano_data::describe(&ExperimentConfig::from_json(&two, "config.json").unwrap_err());
         assert!(err.contains("expected an array of length 3"), "{err}");
     }
 

@@ -6,11 +6,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
     /// A file or folder could not be read or written (a full disk ends up here).
-    #[error("{path}: {cause}")]
+    #[error("{path}")]
     Io {
         /// The file or folder.
         path: PathBuf,
         /// The OS error.
+        #[source]
         cause: std::io::Error,
     },
     /// A Burn record (a model or optimizer state of a checkpoint) cannot be written, or is
@@ -92,6 +93,16 @@ pub enum TrainError {
         path: PathBuf,
         /// What is wrong with it.
         reason: String,
+    },
+    /// A config file that is not the JSON of a config (a syntax error, an unknown key, a value
+    /// of the wrong type); the JSON error names the line and column.
+    #[error("{source_name}")]
+    ConfigJson {
+        /// The config file.
+        source_name: String,
+        /// The JSON error.
+        #[source]
+        source: serde_json::Error,
     },
     /// A configuration value is missing or invalid.
     #[error("{source_name}: {field}: {reason}")]

@@ -14,12 +14,11 @@ pub mod matterport3d;
 pub mod stanford2d3d;
 pub mod telea;
 
-use std::error::Error;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use crate::DataError;
+use crate::{DataError, describe};
 
 /// What can go wrong preparing a dataset. Per-panorama errors are wrapped in
 /// [`PrepareError::Panorama`], so the message names the scan, the panorama and the file.
@@ -52,6 +51,17 @@ pub enum PrepareError {
         /// What is wrong.
         message: String,
     },
+    /// A zip archive (or one of its entries) that cannot be read.
+    #[error("{path}: {what}")]
+    Zip {
+        /// The zip (for an entry: the zip's path, then the entry's name).
+        path: PathBuf,
+        /// What could not be read: the zip, an entry name, an entry.
+        what: &'static str,
+        /// The zip reader's error.
+        #[source]
+        source: zip::result::ZipError,
+    },
     /// Something went wrong with one panorama.
     #[error("scan {scan}, panorama {panorama}")]
     Panorama {
@@ -75,17 +85,6 @@ pub enum PrepareError {
     /// Options that cannot work (no scan found, a bad size, ...).
     #[error("{0}")]
     Config(String),
-}
-
-/// An error and its sources as one line, `outer: inner: innermost` (the summary's reasons).
-pub fn describe(err: &dyn Error) -> String {
-    let mut parts = vec![err.to_string()];
-    let mut next = err.source();
-    while let Some(e) = next {
-        parts.push(e.to_string());
-        next = e.source();
-    }
-    parts.join(": ")
 }
 
 /// Options every `prepare` command takes.
@@ -306,6 +305,29 @@ mod tests {
         };
         let err = run_jobs(&jobs, Vec::new(), &strict, &|_| {}).unwrap_err();
         assert_eq!(err.to_string(), "three is bad");
+    }
+
+    #[test]
+    fn describe_does_not_repeat_a_source_the_message_ends_with() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("reader: {0}")]
+        struct Echoes(#[source] std::io::Error);
+        let e = PrepareError::Scan {
+            scan: "s1".into(),
+            source: Box::new(PrepareError::Data(DataError::Sample {
+                list: "list.txt".into(),
+                line: 3,
+                source: Box::new(DataError::Io {
+                    path: "a.png".into(),
+                    cause: std::io::Error::other("bad byte"),
+                }),
+            })),
+        };
+        assert_eq!(describe(&e), "scan s1: list.txt line 3: a.png: bad byte");
+        assert_eq!(
+            describe(&Echoes(std::io::Error::other("bad byte"))),
+            "reader: bad byte"
+        );
     }
 
     #[test]

@@ -515,7 +515,7 @@ mod tests {
             skip_existing: false,
             skip_bad: false,
         };
-        let err = crate::prepare::describe(&run(&jobs, &opts, &|_| {}).unwrap_err());
+        let err = crate::describe(&run(&jobs, &opts, &|_| {}).unwrap_err());
         assert!(
             err.starts_with("scan area_3, panorama camera_b_hall_2_frame_equirectangular_domain: ")
                 && err.ends_with("camera_b_hall_2_frame_equirectangular_domain_depth.png: missing"),

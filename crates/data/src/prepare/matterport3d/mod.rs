@@ -35,12 +35,11 @@ use self::project::{
     DepthView, ErpRays, Placement, RayFactor, Rgb8, crop, matlab_uint16, stitch_depth, stitch_rgb,
 };
 use self::raw::ScanFiles;
-use crate::DataError;
 use crate::io::{decode_bytes, write_atomic};
 use crate::prepare::{
-    Done, Job, Outcome, PrepareError, RunOptions, Summary, describe, encode_jpeg, encode_png,
-    run_jobs,
+    Done, Job, Outcome, PrepareError, RunOptions, Summary, encode_jpeg, encode_png, run_jobs,
 };
+use crate::{DataError, describe};
 
 /// Depth units per metre in Matterport3D's PNGs (input and output).
 pub const PER_METRE: f64 = 4000.0;

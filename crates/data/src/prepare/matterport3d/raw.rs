@@ -52,19 +52,22 @@ impl Store {
         match self {
             Store::Dir(dir) => Ok(Opened::Dir(dir.clone())),
             Store::Zip(path) => {
-                let bad = |message: String| PrepareError::Input {
-                    path: path.clone(),
-                    message,
+                let bad = |what| {
+                    move |source| PrepareError::Zip {
+                        path: path.clone(),
+                        what,
+                        source,
+                    }
                 };
                 let file = File::open(path).map_err(|cause| DataError::Io {
                     path: path.clone(),
                     cause,
                 })?;
                 let archive = zip::ZipArchive::new(BufReader::new(file))
-                    .map_err(|e| bad(format!("cannot read the zip: {e}")))?;
+                    .map_err(bad("cannot read the zip"))?;
                 let mut index = HashMap::new();
                 for (i, name) in archive.file_names().enumerate() {
-                    let name = name.map_err(|e| bad(format!("bad entry name: {e}")))?;
+                    let name = name.map_err(bad("bad entry name"))?;
                     if let Some(base) = name.rsplit('/').next().filter(|b| !b.is_empty()) {
                         index.insert(base.to_string(), i);
                     }
@@ -118,9 +121,10 @@ impl Opened {
                 let &i = index
                     .get(file)
                     .ok_or_else(|| PrepareError::Missing { path: name.clone() })?;
-                let mut entry = archive.by_index(i).map_err(|e| PrepareError::Input {
+                let mut entry = archive.by_index(i).map_err(|source| PrepareError::Zip {
                     path: name.clone(),
-                    message: format!("cannot read the zip entry: {e}"),
+                    what: "cannot read the zip entry",
+                    source,
                 })?;
                 let mut bytes = Vec::with_capacity(entry.size() as usize);
                 entry
