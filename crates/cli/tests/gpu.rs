@@ -15,13 +15,13 @@
 //! the twin of `tests/benches/compare.py ROW` with `PANO_BENCH_DEVICE=cuda`.
 #![cfg(any(feature = "wgpu", feature = "cuda"))]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use pano_data::{Batch, CubeStrip, HostBatch, Rng, Split};
+use pano_data::{Batch, CubeStrip, HostBatch, Rng, Split, Targets};
 use pano_geometry::tensor::Resampler;
 use pano_model::{Backbone, DepthNet, FusionKind, NetConfig, NetKind};
 use pano_train::config::ExperimentConfig;
@@ -172,7 +172,7 @@ fn forward_matches_flex() {
 fn train_config() -> ExperimentConfig {
     let mut cfg: ExperimentConfig =
         serde_json::from_str(include_str!("../../../configs/synthetic.json")).unwrap();
-    cfg.data.synthetic = [20, 2, 2];
+    cfg.data.synthetic = [20, 2, 2].into();
     cfg.data.workers = 1;
     cfg.batch_size = 2;
     cfg
@@ -193,8 +193,10 @@ fn to_device(b: &Batch, device: &Device) -> Batch {
     Batch {
         equi: m(&b.equi),
         cube: m(&b.cube),
-        depth: m(&b.depth),
-        mask: m(&b.mask),
+        targets: b.targets.as_ref().map(|t| Targets {
+            depth: m(&t.depth),
+            mask: m(&t.mask),
+        }),
         indices: b.indices.clone(),
         host: b.host.clone(),
     }
@@ -317,8 +319,10 @@ fn data_parallel_across_gpu_and_flex() {
             let b = Batch {
                 equi: twice(&b.equi),
                 cube: twice(&b.cube),
-                depth: twice(&b.depth),
-                mask: twice(&b.mask),
+                targets: b.targets.as_ref().map(|t| Targets {
+                    depth: twice(&t.depth),
+                    mask: twice(&t.mask),
+                }),
                 indices: [b.indices.clone(), b.indices.clone()].concat(),
                 host: HostBatch {
                     size: b.host.size,
@@ -379,11 +383,12 @@ fn pano(args: &[&str]) -> Output {
     out
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pano-gpu-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh temporary folder, removed when dropped (also when a test panics).
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pano-gpu-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn s(p: &Path) -> &str {
@@ -436,10 +441,11 @@ fn npy(path: &Path) -> Vec<f32> {
 #[test]
 fn cli_train_eval_predict_and_checkpoints_across_backends() {
     let gpu = backend();
-    let dir = temp_dir("cli");
+    let tmp = temp_dir("cli");
+    let dir = tmp.path();
     let config = dir.join("tiny.json");
     let mut cfg = train_config();
-    cfg.data.synthetic = [8, 2, 2];
+    cfg.data.synthetic = [8, 2, 2].into();
     cfg.epochs = 2;
     cfg.pictures = 1;
     std::fs::write(&config, serde_json::to_vec_pretty(&cfg).unwrap()).unwrap();
@@ -504,7 +510,6 @@ fn cli_train_eval_predict_and_checkpoints_across_backends() {
         rel(&predict(&gpu, "gpu"), &predict("flex", "flex")),
         1e-4,
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 // ---- timings for gpu-check ----
@@ -560,8 +565,10 @@ fn timing() {
             let batch = Batch {
                 equi: normal([b, 3, h, 2 * h], 1, &ad),
                 cube: normal([b, 3, h / 2, 3 * h], 2, &ad),
-                depth: normal([b, 1, h, 2 * h], 3, &ad).abs() + 0.5,
-                mask: Tensor::ones([b, 1, h, 2 * h], &ad),
+                targets: Some(Targets {
+                    depth: normal([b, 1, h, 2 * h], 3, &ad).abs() + 0.5,
+                    mask: Tensor::ones([b, 1, h, 2 * h], &ad),
+                }),
                 indices: (0..b).collect(),
                 // Not read by the step (pictures only).
                 host: HostBatch {

@@ -12,7 +12,7 @@ fn tiny_config(epochs: usize) -> ExperimentConfig {
         serde_json::from_str(include_str!("../../../configs/synthetic.json")).unwrap();
     cfg.model.backbone = pano_model::Backbone::MobileNetV2;
     cfg.model.fusion = pano_model::FusionKind::Cat;
-    cfg.data.synthetic = [12, 2, 2];
+    cfg.data.synthetic = [12, 2, 2].into();
     cfg.batch_size = 2;
     cfg.epochs = epochs;
     cfg.pictures = 1;
@@ -281,11 +281,14 @@ fn two_devices_take_the_steps_of_one() {
                 depth: [b.host.depth.clone(), b.host.depth.clone()].concat(),
                 mask: [b.host.mask.clone(), b.host.mask.clone()].concat(),
             };
+            let targets = b.targets.as_ref().map(|t| pano_data::Targets {
+                depth: twice(&t.depth),
+                mask: twice(&t.mask),
+            });
             pano_data::Batch {
                 equi: twice(&b.equi),
                 cube: twice(&b.cube),
-                depth: twice(&b.depth),
-                mask: twice(&b.mask),
+                targets,
                 indices: [b.indices.clone(), b.indices].concat(),
                 host,
             }
