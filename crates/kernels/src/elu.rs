@@ -51,15 +51,7 @@ pub fn forward(x: &[f32]) -> Vec<f32> {
 
 /// The input gradient of [`forward`] from its output `y` and the output gradient `dy`.
 pub fn backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
-    let mut dx = crate::zeroed(y.len());
-    dx.par_chunks_mut(CHUNK)
-        .zip(y.par_chunks(CHUNK).zip(dy.par_chunks(CHUNK)))
-        .for_each(|(dx, (y, dy))| {
-            for ((dx, &y), &g) in dx.iter_mut().zip(y).zip(dy) {
-                *dx = if y > 0.0 { g } else { g * (y + 1.0) };
-            }
-        });
-    dx
+    crate::zip_map(y, dy, |y, g| if y > 0.0 { g } else { g * (y + 1.0) })
 }
 
 #[cfg(test)]

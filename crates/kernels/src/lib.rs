@@ -27,6 +27,27 @@ pub use conv::ConvShape;
 pub use ops::PanoOps;
 pub use raw::keep_freed_memory;
 
+/// `f(a[i], b[i])` for every `i`, in parallel chunks: the elementwise kernels' one loop.
+fn zip_map(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Sync) -> Vec<f32> {
+    use rayon::prelude::*;
+    /// Elements per parallel chunk.
+    const CHUNK: usize = 1 << 14;
+    assert_eq!(
+        a.len(),
+        b.len(),
+        "an elementwise kernel of two tensors of one shape"
+    );
+    let mut out = zeroed(a.len());
+    out.par_chunks_mut(CHUNK)
+        .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
+        .for_each(|(out, (a, b))| {
+            for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
+                *o = f(a, b);
+            }
+        });
+    out
+}
+
 /// Floats from which [`zeroed`] clears a buffer on the whole pool.
 const PARALLEL_ZEROS: usize = 1 << 16;
 

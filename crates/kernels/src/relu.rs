@@ -1,39 +1,19 @@
 //! `relu(a + b)` in one pass (a residual block's output), and its gradient from the output: `dy`
 //! where `y` is not ≤ 0, as Burn's `relu` backward, for both summands.
 
-use rayon::prelude::*;
-
-/// Elements per parallel chunk.
-const CHUNK: usize = 1 << 14;
-
 /// `relu(a + b)` elementwise, in parallel: 0 where the sum is ≤ 0, the sum elsewhere (NaN kept,
 /// as Burn's `relu`).
 pub fn add_forward(a: &[f32], b: &[f32]) -> Vec<f32> {
-    assert_eq!(a.len(), b.len(), "add_relu of two tensors of one shape");
-    let mut y = crate::zeroed(a.len());
-    y.par_chunks_mut(CHUNK)
-        .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
-        .for_each(|(y, (a, b))| {
-            for ((y, &a), &b) in y.iter_mut().zip(a).zip(b) {
-                let s = a + b;
-                *y = if s <= 0.0 { 0.0 } else { s };
-            }
-        });
-    y
+    crate::zip_map(a, b, |a, b| {
+        let s = a + b;
+        if s <= 0.0 { 0.0 } else { s }
+    })
 }
 
 /// The gradient of each summand of [`add_forward`] from its output `y` and the output gradient
 /// `dy`.
 pub fn backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
-    let mut g = crate::zeroed(y.len());
-    g.par_chunks_mut(CHUNK)
-        .zip(y.par_chunks(CHUNK).zip(dy.par_chunks(CHUNK)))
-        .for_each(|(g, (y, dy))| {
-            for ((g, &y), &d) in g.iter_mut().zip(y).zip(dy) {
-                *g = if y <= 0.0 { 0.0 } else { d };
-            }
-        });
-    g
+    crate::zip_map(y, dy, |y, d| if y <= 0.0 { 0.0 } else { d })
 }
 
 #[cfg(test)]
