@@ -1,11 +1,6 @@
 //! ELU (α = 1) in one pass, and its gradient from the output: for `y = elu(x)`,
 //! `dy/dx = 1` where `y > 0` and `y + 1 = eˣ` elsewhere.
 
-use rayon::prelude::*;
-
-/// Elements per parallel chunk.
-const CHUNK: usize = 1 << 14;
-
 /// `eˣ − 1` for `x ≤ 0`, to about 2 ulp, in straight-line code the compiler vectorises: a Taylor
 /// series near zero (no cancellation), `2ⁿ·eʳ − 1` with Cody–Waite reduction elsewhere.
 #[inline(always)]
@@ -37,16 +32,10 @@ fn exp_m1_nonpositive(x: f32) -> f32 {
 
 /// `elu(x)` elementwise, in parallel.
 pub fn forward(x: &[f32]) -> Vec<f32> {
-    let mut y = crate::zeroed(x.len());
-    y.par_chunks_mut(CHUNK)
-        .zip(x.par_chunks(CHUNK))
-        .for_each(|(y, x)| {
-            for (y, &x) in y.iter_mut().zip(x) {
-                let neg = exp_m1_nonpositive(x.min(0.0));
-                *y = if x > 0.0 { x } else { neg };
-            }
-        });
-    y
+    crate::map(x, |x| {
+        let neg = exp_m1_nonpositive(x.min(0.0));
+        if x > 0.0 { x } else { neg }
+    })
 }
 
 /// The input gradient of [`forward`] from its output `y` and the output gradient `dy`.

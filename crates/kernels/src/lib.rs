@@ -27,11 +27,26 @@ pub use conv::ConvShape;
 pub use ops::PanoOps;
 pub use raw::keep_freed_memory;
 
-/// `f(a[i], b[i])` for every `i`, in parallel chunks: the elementwise kernels' one loop.
+/// Elements per parallel chunk of the elementwise kernels.
+const CHUNK: usize = 1 << 14;
+
+/// `f(x[i])` for every `i`, in parallel chunks.
+fn map(x: &[f32], f: impl Fn(f32) -> f32 + Sync) -> Vec<f32> {
+    use rayon::prelude::*;
+    let mut out = zeroed(x.len());
+    out.par_chunks_mut(CHUNK)
+        .zip(x.par_chunks(CHUNK))
+        .for_each(|(out, x)| {
+            for (o, &x) in out.iter_mut().zip(x) {
+                *o = f(x);
+            }
+        });
+    out
+}
+
+/// `f(a[i], b[i])` for every `i`, in parallel chunks.
 fn zip_map(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Sync) -> Vec<f32> {
     use rayon::prelude::*;
-    /// Elements per parallel chunk.
-    const CHUNK: usize = 1 << 14;
     assert_eq!(
         a.len(),
         b.len(),
@@ -147,6 +162,15 @@ pub fn elu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
         return x.clone().clamp_min(0.0) + x.clamp_max(0.0).exp() - 1.0;
     }
     Tensor::from_dispatch(<Dispatch as PanoOps>::pano_elu(x.into_dispatch()))
+}
+
+/// ReLU, as `burn::tensor::activation::relu`, in one parallel pass each way on flex (Burn's flex
+/// operation runs on the calling thread).
+pub fn relu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !(runs_kernels(&x.device()) && x.dtype() == DType::F32) {
+        return activation::relu(x);
+    }
+    Tensor::from_dispatch(<Dispatch as PanoOps>::pano_relu(x.into_dispatch()))
 }
 
 /// `relu(a + b)` (a residual block's output), in one pass each way on flex for two float32
@@ -275,7 +299,7 @@ pub fn conv_bn_relu(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
     if x.device().is_autodiff() && bn.training.is_enabled() {
         return bn.run_relu(conv.run(x));
     }
-    activation::relu(folded_conv_bn(conv, bn, x))
+    relu(folded_conv_bn(conv, bn, x))
 }
 
 /// `bn(conv(x))` with BatchNorm's running statistics folded into the convolution.

@@ -4,6 +4,8 @@
 
 use rayon::prelude::*;
 
+use crate::relu::relu;
+
 /// Elements per block of [`pair_sums`], summed in float32 before joining the float64 total.
 const BLOCK: usize = 256;
 /// Independent float32 partial sums in a block: vector lanes, and no chain of dependent adds.
@@ -66,12 +68,6 @@ fn affine(gamma: &[f32], beta: &[f32], stats: &[f32], epsilon: f64) -> (Vec<f32>
             )
         })
         .unzip()
-}
-
-/// ReLU as Burn's `relu`: 0 where `y ≤ 0`, `y` elsewhere (NaN kept).
-#[inline(always)]
-fn relu(y: f32) -> f32 {
-    if y <= 0.0 { 0.0 } else { y }
 }
 
 /// `y = γ·(x − mean)/√(var + ε) + β` per channel, then `max(y, 0)` with `relu`.

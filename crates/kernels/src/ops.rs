@@ -38,6 +38,9 @@ pub trait PanoOps: Backend {
     /// ELU with α = 1.
     fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self>;
 
+    /// ReLU of a float32 tensor.
+    fn pano_relu(x: FloatTensor<Self>) -> FloatTensor<Self>;
+
     /// `relu(a + b)` of two float32 tensors of one shape.
     fn pano_add_relu(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self>;
 
@@ -149,6 +152,12 @@ fn conv_forward(
         &mut y,
     );
     tensor(y, [g.batch, g.channels_out, g.out[0], g.out[1]])
+}
+
+fn relu_forward(x: &FlexTensor) -> FlexTensor {
+    assert!(x.dtype() == DType::F32, "relu of a float32 tensor");
+    let x = values(x);
+    tensor(relu::forward(slice(&x)), x.shape())
 }
 
 fn add_relu_forward(a: &FlexTensor, b: &FlexTensor) -> FlexTensor {
@@ -331,6 +340,10 @@ impl PanoOps for Flex {
         norm_forward(&x, &gamma, &beta, &stats, epsilon, relu)
     }
 
+    fn pano_relu(x: FlexTensor) -> FlexTensor {
+        relu_forward(&x)
+    }
+
     fn pano_add_relu(a: FlexTensor, b: FlexTensor) -> FlexTensor {
         add_relu_forward(&a, &b)
     }
@@ -409,14 +422,15 @@ fn conv_tracked<C: CheckpointStrategy, const N: usize>(
     }
 }
 
-/// The backward node of [`PanoOps::pano_add_relu`]; its state is the output.
+/// The backward node of [`PanoOps::pano_relu`] (one parent) and [`PanoOps::pano_add_relu`] (two,
+/// which share the gradient); its state is the output.
 #[derive(Debug)]
-struct AddReluBackward;
+struct ReluBackward;
 
-impl Backward<Flex, 2> for AddReluBackward {
+impl<const N: usize> Backward<Flex, N> for ReluBackward {
     type State = FlexTensor;
 
-    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+    fn backward(self, ops: Ops<Self::State, N>, grads: &mut Gradients, _: &mut Checkpointer) {
         let dy = values(&grads.consume::<Flex>(&ops.node));
         let y = ops.state;
         let g = tensor(relu::backward(slice(&y), slice(&dy)), y.shape());
@@ -635,8 +649,22 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
         }
     }
 
+    fn pano_relu(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        match ReluBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let y = relu_forward(x.primitive());
+                prep.finish(y.clone(), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(relu_forward(x.primitive())),
+        }
+    }
+
     fn pano_add_relu(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self> {
-        match AddReluBackward
+        match ReluBackward
             .prepare::<C>([a.node(), b.node()])
             .compute_bound()
             .stateful()

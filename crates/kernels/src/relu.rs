@@ -1,17 +1,25 @@
-//! `relu(a + b)` in one pass (a residual block's output), and its gradient from the output: `dy`
-//! where `y` is not ≤ 0, as Burn's `relu` backward, for both summands.
+//! ReLU, and `relu(a + b)` in one pass (a residual block's output), with their gradient from the
+//! output: `dy` where `y` is not ≤ 0, as Burn's `relu` backward (for both summands).
+
+/// ReLU as Burn's `relu`: 0 where `x ≤ 0`, `x` elsewhere (NaN kept).
+#[inline(always)]
+pub(crate) fn relu(x: f32) -> f32 {
+    if x <= 0.0 { 0.0 } else { x }
+}
+
+/// `relu(x)` elementwise, in parallel.
+pub fn forward(x: &[f32]) -> Vec<f32> {
+    crate::map(x, relu)
+}
 
 /// `relu(a + b)` elementwise, in parallel: 0 where the sum is ≤ 0, the sum elsewhere (NaN kept,
 /// as Burn's `relu`).
 pub fn add_forward(a: &[f32], b: &[f32]) -> Vec<f32> {
-    crate::zip_map(a, b, |a, b| {
-        let s = a + b;
-        if s <= 0.0 { 0.0 } else { s }
-    })
+    crate::zip_map(a, b, |a, b| relu(a + b))
 }
 
-/// The gradient of each summand of [`add_forward`] from its output `y` and the output gradient
-/// `dy`.
+/// The gradient of [`forward`]'s input, or of each summand of [`add_forward`], from the output
+/// `y` and the output gradient `dy`.
 pub fn backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
     crate::zip_map(y, dy, |y, d| if y <= 0.0 { 0.0 } else { d })
 }

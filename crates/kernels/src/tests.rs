@@ -236,6 +236,24 @@ fn conv_module_runs_through_the_kernels() {
 }
 
 #[test]
+fn relu_matches_burn_with_its_gradient() {
+    let device = Device::flex().autodiff();
+    let x =
+        Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.0, 1.0), &device).require_grad();
+    let weights = Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.0, 1.0), &device);
+    let ours = crate::relu(x.clone());
+    let stock = burn::tensor::activation::relu(x.clone());
+    let g_ours = (ours.clone() * weights.clone()).sum().backward();
+    let g_stock = (stock.clone() * weights).sum().backward();
+    assert_close("relu", ours.inner(), stock.inner());
+    assert_close(
+        "relu dx",
+        x.grad(&g_ours).unwrap(),
+        x.grad(&g_stock).unwrap(),
+    );
+}
+
+#[test]
 fn add_relu_matches_burn_relu_of_the_sum_with_both_gradients() {
     let device = Device::flex().autodiff();
     let shape = [3, 5, 4, 7];

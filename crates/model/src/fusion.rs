@@ -6,8 +6,8 @@
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
-use burn::tensor::activation::{relu, sigmoid};
-use pano_kernels::{Conv2dExt, conv_bn, conv_bn_relu};
+use burn::tensor::activation::sigmoid;
+use pano_kernels::{Conv2dExt, conv_bn, conv_bn_relu, relu};
 
 use crate::layers::{batch_norm, conv_flops};
 
