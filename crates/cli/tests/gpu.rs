@@ -235,6 +235,22 @@ fn step_parity(device: &Device, steps: usize) {
         }
         let (before_a, before_b) = (weights(&na), weights(&nb));
         let (ga_host, gb_host) = (gradients(&na, &gra), gradients(&nb, &grb));
+        // Which parameters disagree, for the record: the three worst, in visiting order.
+        let mut errors: Vec<(f64, usize)> = gb_host
+            .iter()
+            .zip(&ga_host)
+            .enumerate()
+            .filter(|(_, (_, y))| y.iter().any(|&v| v != 0.0))
+            .map(|(i, (x, y))| (rel(x, y), i))
+            .collect();
+        errors.sort_by(|a, b| b.0.total_cmp(&a.0));
+        for &(err, i) in errors.iter().take(3) {
+            let scale = ga_host[i].iter().fold(0f32, |m, v| m.max(v.abs()));
+            eprintln!(
+                "gradient of parameter {i} ({} values, flex's largest {scale:.3e}): {err:.2e}",
+                ga_host[i].len()
+            );
+        }
         report("first step loss", rel(&losses.1, &losses.0), 1e-3);
         report(
             "first step gradients (worst parameter)",
