@@ -650,31 +650,13 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
     }
 
     fn pano_relu(x: FloatTensor<Self>) -> FloatTensor<Self> {
-        match ReluBackward
-            .prepare::<C>([x.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let y = relu_forward(x.primitive());
-                prep.finish(y.clone(), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(relu_forward(x.primitive())),
-        }
+        output_tracked::<C, _, 1>(ReluBackward, [&x], || relu_forward(x.primitive()))
     }
 
     fn pano_add_relu(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self> {
-        match ReluBackward
-            .prepare::<C>([a.node(), b.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let y = add_relu_forward(a.primitive(), b.primitive());
-                prep.finish(y.clone(), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(add_relu_forward(a.primitive(), b.primitive())),
-        }
+        output_tracked::<C, _, 2>(ReluBackward, [&a, &b], || {
+            add_relu_forward(a.primitive(), b.primitive())
+        })
     }
 
     fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -684,17 +666,30 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
             let neg = Self::float_exp(Self::float_clamp_max(x, zero));
             return Self::float_sub_scalar(Self::float_add(pos, neg), 1.0.into());
         }
-        match EluBackward
-            .prepare::<C>([x.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let y = elu_forward(x.primitive());
-                prep.finish(y.clone(), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(elu_forward(x.primitive())),
+        output_tracked::<C, _, 1>(EluBackward, [&x], || elu_forward(x.primitive()))
+    }
+}
+
+/// Record an elementwise op whose backward node `op` needs only the output (kept as its state)
+/// on the tape, when any input is tracked, and run `forward`.
+fn output_tracked<C: CheckpointStrategy, B, const N: usize>(
+    op: B,
+    inputs: [&FloatTensor<Autodiff<Flex, C>>; N],
+    forward: impl FnOnce() -> FlexTensor,
+) -> FloatTensor<Autodiff<Flex, C>>
+where
+    B: Backward<Flex, N, State = FlexTensor>,
+{
+    match op
+        .prepare::<C>(inputs.map(|t| t.node()))
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => {
+            let y = forward();
+            prep.finish(y.clone(), y)
         }
+        OpsKind::UnTracked(prep) => prep.finish(forward()),
     }
 }
 
