@@ -62,11 +62,7 @@ fn rel(a: &[f32], b: &[f32]) -> f64 {
 }
 
 fn report(what: &str, err: f64, limit: f64) {
-    eprintln!(
-        "parity {what} ({}): {err:.2e} (limit {limit:.0e})",
-        backend()
-    );
-    assert!(err <= limit, "{what}: relative error {err:.3e} > {limit:e}");
+    report_all(&[(what.to_string(), err)], limit);
 }
 
 /// A uniform source on the host (the weights of every test network).
@@ -103,7 +99,7 @@ fn weights(net: &DepthNet) -> Vec<Vec<f32>> {
 }
 
 /// Every float parameter's gradient (empty where it has none), in visiting order.
-fn gradients(net: &DepthNet, grads: &GradientsParams) -> Vec<Vec<f32>> {
+fn gradients<M: Module>(net: &M, grads: &GradientsParams) -> Vec<Vec<f32>> {
     struct Grads<'a>(&'a GradientsParams, Vec<Vec<f32>>);
     impl ModuleVisitor for Grads<'_> {
         fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
@@ -259,16 +255,20 @@ fn step_parity(device: &Device, steps: usize) {
         );
         na = oa.step(lr, na, gra);
         nb = ob.step(lr, nb, grb);
-        // Adam's first update is ±lr where the gradient is well above ε, so compare it where
-        // flex's gradient is above 1e-3 of the parameter's largest (elsewhere its sign is
-        // rounding noise on either backend).
+        // Adam's first update is lr·g/(|g| + ε): its relative change is ε/(|g| + ε) times the
+        // gradient's own, so near ε it passes on a gradient's rounding whole (at |g| = ε, half of
+        // it). Compare it where it is ±lr to within 1e-3 of lr, |g| ≥ 1e3·ε, and where flex's
+        // gradient is above 1e-3 of the parameter's largest (below, its sign is rounding noise
+        // on either backend).
+        let eps = cfg.optim.eps;
         let update = |after: Vec<Vec<f32>>, before: &[Vec<f32>], grads: &[Vec<f32>]| {
             after
                 .iter()
                 .zip(before)
                 .zip(grads)
                 .map(|((w1, w0), g)| {
-                    let big = g.iter().fold(0f32, |m, x| m.max(x.abs())) * 1e-3;
+                    let largest = g.iter().fold(0f32, |m, x| m.max(x.abs()));
+                    let big = (largest * 1e-3).max(1e3 * eps);
                     w1.iter()
                         .zip(w0)
                         .zip(g.iter().chain(std::iter::repeat(&0.0)))
@@ -318,6 +318,171 @@ fn c2e_resampler_forward_and_backward() {
     let ((ya, da), (yb, db)) = (run(&Device::flex()), run(&gpu()));
     report("C2E forward", rel(&yb, &ya), 1e-5);
     report("C2E backward (input gradient)", rel(&db, &da), 1e-5);
+}
+
+/// Print every figure, then check them all against `limit`.
+fn report_all(figures: &[(String, f64)], limit: f64) {
+    for (what, err) in figures {
+        eprintln!(
+            "parity {what} ({}): {err:.2e} (limit {limit:.0e})",
+            backend()
+        );
+    }
+    let failed: Vec<&str> = figures
+        .iter()
+        .filter(|(_, err)| err.is_nan() || *err > limit)
+        .map(|(what, _)| what.as_str())
+        .collect();
+    assert!(failed.is_empty(), "over {limit:e}: {failed:?}");
+}
+
+/// Every leaf parameter is materialised (Burn initialises lazily), so that `fork` moves these
+/// values rather than drawing new ones on the other device.
+fn materialise<M: Module>(module: &M) {
+    struct Touch;
+    impl ModuleVisitor for Touch {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let _ = param.val();
+        }
+    }
+    module.visit(&mut Touch);
+}
+
+/// Sums of 16 rows of 65 024 to 70 000 values, as the bias gradient of a convolution at
+/// batch 2 × 128 × 256 reduces (Burn sums `N·H·W` values per channel), against f64 sums on the
+/// host. On lavapipe the rows of 65 536 and more are off by 3–20 %.
+#[test]
+fn long_row_sums_match_the_host() {
+    let device = gpu();
+    let figures: Vec<(String, f64)> = [65_024usize, 65_536, 70_000]
+        .into_iter()
+        .map(|len| {
+            let t = normal([1, 1, 16, len], 50, &device);
+            let want: Vec<f32> = host(&t)
+                .chunks(len)
+                .map(|row| row.iter().map(|&v| v as f64).sum::<f64>() as f32)
+                .collect();
+            let got = host(&t.sum_dim(3).reshape([1, 1, 1, 16]));
+            (format!("sums of 16 rows of {len}"), rel(&got, &want))
+        })
+        .collect();
+    report_all(&figures, 1e-5);
+}
+
+/// Both gradients of the decoder's full-resolution 3×3 convolutions (16 → 16 and 16 → 1) at
+/// batch 2 × 64 × 128 and × 128 × 256 against flex. On lavapipe the weight gradient at
+/// 128 × 256 (where Burn's wgpu autotuner picks its fallback, a direct convolution of the input
+/// by the output gradient) is 50–90 % off; the input gradient agrees.
+#[test]
+fn wide_convolution_gradients_match_flex() {
+    use burn::tensor::module::conv2d;
+    use burn::tensor::ops::ConvOptions;
+    let mut figures = Vec::new();
+    for (k, (h, co)) in [(64usize, 16usize), (128, 16), (128, 1)]
+        .into_iter()
+        .enumerate()
+    {
+        let run = |device: &Device| {
+            let device = device.clone().autodiff();
+            let seed = 10 * k as u64;
+            let x = normal([2, 16, h, 2 * h], seed + 1, &device).require_grad();
+            let w = (normal([co, 16, 3, 3], seed + 2, &device) * 0.1).require_grad();
+            let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+            let y = conv2d(x.clone(), w.clone(), None, options);
+            let r = normal(y.dims(), seed + 3, &device);
+            let grads = (y * r).sum().backward();
+            (
+                host(&x.grad(&grads).unwrap()),
+                host(&w.grad(&grads).unwrap()),
+            )
+        };
+        let (a, b) = (run(&Device::flex()), run(&gpu()));
+        let what = format!("3×3 conv 16→{co} on 2×16×{h}×{}", 2 * h);
+        figures.push((format!("{what}, input gradient"), rel(&b.0, &a.0)));
+        figures.push((format!("{what}, weight gradient"), rel(&b.1, &a.1)));
+    }
+    report_all(&figures, 1e-4);
+}
+
+/// The decoder's output and every gradient (its parameters' and its five inputs') against flex,
+/// from the same weights and inputs, with the forward and the backward queued together: nothing
+/// is read between them, as in a plain `loss.backward()` (pano's training step reads the loss
+/// first). On lavapipe, with Burn's wgpu kernel fusion (on by default), everything but the first
+/// few output values is wrong; without fusion, or with the output read before `backward`, all
+/// agree to 4e-6.
+#[test]
+fn decoder_forward_and_backward_queued_together_match_flex() {
+    use pano_model::decoder::DecoderConfig;
+    let channels = [64usize, 64, 128, 256, 512];
+    let flex = Device::flex().autodiff();
+    let decoder = DecoderConfig::new(channels).init(&flex);
+    materialise(&decoder);
+    let run = |device: &Device| {
+        let decoder = decoder.clone().fork(device);
+        let features: [Tensor<4>; 5] = std::array::from_fn(|k| {
+            normal([2, channels[k], 32 >> k, 64 >> k], 80 + k as u64, device).require_grad()
+        });
+        let y = decoder.forward(features.clone());
+        let r = normal(y.dims(), 90, device);
+        let grads = (y.clone() * r).sum().backward();
+        let inputs: Vec<Vec<f32>> = features
+            .iter()
+            .map(|f| host(&f.grad(&grads).unwrap()))
+            .collect();
+        let params = GradientsParams::from_grads(grads, &decoder);
+        (host(&y), inputs, gradients(&decoder, &params))
+    };
+    let (a, b) = (run(&flex), run(&gpu().autodiff()));
+    report_all(
+        &[
+            ("decoder output".into(), rel(&b.0, &a.0)),
+            ("decoder, input gradients (worst)".into(), worst(&b.1, &a.1)),
+            (
+                "decoder, parameter gradients (worst)".into(),
+                worst(&b.2, &a.2),
+            ),
+        ],
+        1e-4,
+    );
+}
+
+/// Every parameter gradient of a ResNet-18 encoder (no fusion, no decoder: a loss on its five
+/// features) against flex: the cube branch's at 64 × 128 (12 faces of 32 × 32) and the
+/// equirectangular branch's. On lavapipe the features agree to 1e-5 while the parameter
+/// gradients are 1e-3 to 5e-2 off, differently from run to run (ndarray agrees with flex to
+/// 6e-6 on the same encoder): this is the difference `training_steps_match_flex` shows.
+#[test]
+fn encoder_gradients_match_flex() {
+    use pano_model::encoder::EncoderConfig;
+    let flex = Device::flex().autodiff();
+    let encoder = EncoderConfig::new(Backbone::ResNet18).init(&flex);
+    materialise(&encoder);
+    let mut figures = Vec::new();
+    for [b, h, w] in [[12usize, 32, 32], [2, 64, 128]] {
+        let run = |device: &Device| {
+            let encoder = encoder.clone().fork(device);
+            let features = encoder.forward(normal([b, 3, h, w], 8, device));
+            let values: Vec<Vec<f32>> = features.iter().map(host).collect();
+            let loss = features
+                .into_iter()
+                .enumerate()
+                .map(|(k, f)| (f.clone() * normal(f.dims(), 30 + k as u64, device)).sum())
+                .reduce(|a, b| a + b)
+                .expect("five features");
+            let params = GradientsParams::from_grads(loss.backward(), &encoder);
+            (values, gradients(&encoder, &params))
+        };
+        let (x, y) = (run(&flex), run(&gpu().autodiff()));
+        figures.push((
+            format!("encoder features at {b}×3×{h}×{w} (worst)"),
+            worst(&y.0, &x.0),
+        ));
+        figures.push((
+            format!("encoder parameter gradients at {b}×3×{h}×{w} (worst)"),
+            worst(&y.1, &x.1),
+        ));
+    }
+    report_all(&figures, 1e-4);
 }
 
 /// Data parallelism across two devices, the GPU and flex, against the GPU alone: five steps on
