@@ -1,7 +1,8 @@
 """PyTorch side of `cargo xtask bench compare`: the twin of `compare.rs`, with the same interface.
 
     python compare.py ROW    time one row; print one JSON line
-    python compare.py ops    print the per-op rows of UniFuse R18 at 512x1024 as a JSON list
+    python compare.py ops    print the per-op rows of UniFuse R18 at 1x3x512x1024 as a JSON list
+    python compare.py ops:BxH    the same at batch B and height H (e.g. ops:2x256, a training row)
 
 The networks are the project's own PyTorch definition, `tests/golden/pano_ref.py` (never the
 reference repository's code). The thread count is `OMP_NUM_THREADS` (set by xtask for both
@@ -171,11 +172,10 @@ def run_row(row):
     raise ValueError(f"unknown row {row!r}")
 
 
-def ops_rows():
-    """Every distinct convolution of UniFuse R18 CEE+SE at 1x3x512x1024 as it occurs (batch 1
-    in the ERP branch, 6 in the cube branch), in order of first use, with where it is first used
-    and how often; then BatchNorm and ELU at their largest input."""
-    height = 512
+def ops_rows(batch, height):
+    """Every distinct convolution of UniFuse R18 CEE+SE at batch x 3 x height x 2·height as it
+    occurs (batch in the ERP branch, 6·batch in the cube branch), in order of first use, with
+    where it is first used and how often; then BatchNorm and ELU at their largest input."""
     net = network("unifuse", height).eval()
     # pano_ref's Conv3x3 pads with F.pad and then convolves with padding 0; pano's convolves
     # with padding 1: record those as a padding-1 convolution of the unpadded input.
@@ -211,7 +211,7 @@ def ops_rows():
         elif isinstance(m, pano_ref.ConvElu):
             m.register_forward_hook(on_largest("elu", name))  # the ELU's input = its output's shape
     with torch.no_grad():
-        net(*random_inputs(1, height))
+        net(*random_inputs(batch, height))
     rows = list(convs.values())
     for kind in ("bn", "elu"):
         name, x = largest[kind]
@@ -226,8 +226,9 @@ def main():
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(False)
     torch.backends.cudnn.benchmark = True  # PyTorch's own autotuning, as Burn's autotune on GPUs
-    if sys.argv[1] == "ops":
-        print(json.dumps(ops_rows()))
+    if sys.argv[1] == "ops" or sys.argv[1].startswith("ops:"):
+        batch, height = (int(v) for v in (sys.argv[1][4:] or "1x512").split("x"))
+        print(json.dumps(ops_rows(batch, height)))
         return
     row = sys.argv[1]
     secs = run_row(row)

@@ -5,7 +5,8 @@
 //! (the project's own PyTorch networks, `tests/golden/pano_ref.py`). Both take a row name and
 //! print one JSON line; the two sides alternate row by row (and which goes first alternates too),
 //! so drift on the machine hits both. The per-op rows are the convolutions of UniFuse R18 at
-//! 512×1024 as they occur in the network, listed by `compare.py ops` from hooks on its modules.
+//! 1×3×512×1024 (or `--ops BxH`) as they occur in the network, listed by `compare.py ops` from
+//! hooks on its modules.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -47,10 +48,12 @@ const TORCH_INDEX: &str = "https://download.pytorch.org/whl/cpu";
 
 pub const HELP: &str = "usage: cargo xtask bench compare [--quick] [--only TEXT] [--threads N]
   times pano and its PyTorch twin (tests/benches/compare.{rs,py}) on the same rows and prints
-  a markdown table: the six network rows, then every convolution of UniFuse R18 at 512×1024
+  a markdown table: the six network rows, then every convolution of UniFuse R18 at 1×3×512×1024
   (forward, input gradient, weight gradient), BatchNorm and ELU; ~15 min on 2 cores
   --quick      only the two 256×512 network rows
   --only TEXT  only the rows whose name contains TEXT (e.g. `conv:6,` or `train`)
+  --ops BxH    the per-op rows at batch B and height H instead of 1x512 (e.g. 2x256: the shapes
+               of the 2x256 training row)
   --threads N  threads on both sides (default 2: RAYON_NUM_THREADS, torch.set_num_threads)
   PyTorch runs in ~/.cache/pano-bench-venv, created on first use (python3 -m venv, pip install
   CPU torch, torchvision, numpy, safetensors), or in the interpreter PANO_BENCH_PYTHON names";
@@ -59,6 +62,8 @@ struct Options {
     quick: bool,
     only: Option<String>,
     threads: usize,
+    /// The network input of the per-op rows, `BxH`.
+    ops: String,
 }
 
 fn parse(args: &[&str]) -> Result<Options> {
@@ -66,6 +71,7 @@ fn parse(args: &[&str]) -> Result<Options> {
         quick: false,
         only: None,
         threads: 2,
+        ops: "1x512".into(),
     };
     let mut args = args.iter();
     while let Some(&arg) = args.next() {
@@ -73,6 +79,16 @@ fn parse(args: &[&str]) -> Result<Options> {
             "--quick" => options.quick = true,
             "--only" => {
                 options.only = Some(args.next().context("--only needs a value")?.to_string())
+            }
+            "--ops" => {
+                let size = args.next().context("--ops needs a value such as 2x256")?;
+                let valid = size
+                    .split_once('x')
+                    .is_some_and(|(b, h)| b.parse::<usize>().is_ok() && h.parse::<usize>().is_ok());
+                if !valid {
+                    bail!("--ops takes BxH, e.g. 2x256, not `{size}`");
+                }
+                options.ops = size.to_string();
             }
             "--threads" => {
                 let n = args.next().context("--threads needs a value")?;
@@ -125,7 +141,9 @@ pub fn run(args: &[&str], cargo_features: &[&str]) -> Result<()> {
         cmd
     };
 
-    let rows = select_rows(&options, || output_json(python_row("ops")))?;
+    let rows = select_rows(&options, || {
+        output_json(python_row(&format!("ops:{}", options.ops)))
+    })?;
     let load_start = load_average();
     let total = rows.len();
     let mut results = Vec::with_capacity(total);
@@ -168,7 +186,10 @@ fn select_rows(
         })
         .collect();
     if !options.quick {
-        eprintln!("listing the ops of UniFuse R18 at 512×1024 (compare.py ops)");
+        eprintln!(
+            "listing the ops of UniFuse R18 at {} (compare.py ops:{0})",
+            options.ops
+        );
         rows.extend(op_rows(&list_ops().map_err(anyhow::Error::msg)?)?);
     }
     if let Some(only) = &options.only {
@@ -468,8 +489,9 @@ fn net_table(rows: &[&Timed]) -> String {
 
 /// Forward, input gradient and weight gradient of every conv, and their sums weighted by uses.
 fn conv_table(rows: &[&Timed]) -> String {
-    let mut out = "\nConvolutions of UniFuse R18 at 512×1024 (batch 6 = the cube faces; uses = \
-                   how often the shape occurs in one forward):\n\n\
+    let mut out = "\nConvolutions of UniFuse R18 as they occur in its forward (input: the \
+                   op's; the cube branch has 6 faces per sample; uses = how often the shape \
+                   occurs in one forward):\n\n\
                    | conv | input | first use (uses) | forward pano | PyTorch | ratio \
                    | input grad pano | PyTorch | ratio | weight grad pano | PyTorch | ratio |\n\
                    |---|---|---|---|---|---|---|---|---|---|---|---|\n"

@@ -7,6 +7,7 @@
 //! operations, so library code stays backend-agnostic.
 
 mod adam;
+mod cat;
 mod conv;
 mod elu;
 mod norm;
@@ -184,6 +185,24 @@ pub fn add_relu<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> Tensor<D> {
         return activation::relu(a + b);
     }
     Tensor::from_dispatch(<Dispatch as PanoOps>::pano_add_relu(
+        a.into_dispatch(),
+        b.into_dispatch(),
+    ))
+}
+
+/// `Tensor::cat(vec![a, b], 1)`: on flex, for two float32 `[batch, ·, h, w]` tensors of one
+/// batch, height and width, one parallel copy each way (Burn's flex `cat`, and the slices of
+/// its backward pass, copy on the calling thread); Burn's `cat` elsewhere.
+pub fn cat_channels(a: Tensor<4>, b: Tensor<4>) -> Tensor<4> {
+    let ([na, _, ha, wa], [nb, _, hb, wb]) = (a.dims(), b.dims());
+    let fused = runs_kernels(&a.device())
+        && [na, ha, wa] == [nb, hb, wb]
+        && a.dtype() == DType::F32
+        && b.dtype() == DType::F32;
+    if !fused {
+        return Tensor::cat(vec![a, b], 1);
+    }
+    Tensor::from_dispatch(<Dispatch as PanoOps>::pano_cat_channels(
         a.into_dispatch(),
         b.into_dispatch(),
     ))

@@ -15,7 +15,7 @@ use burn::tensor::{DType, TensorData};
 
 use crate::adam::{self, AdamStep};
 use crate::conv::{self, ConvShape};
-use crate::{elu, norm, relu, resample};
+use crate::{cat, elu, norm, relu, resample};
 
 /// The operations this crate implements for flex.
 #[backend_extension(Flex, Autodiff)]
@@ -43,6 +43,9 @@ pub trait PanoOps: Backend {
 
     /// `relu(a + b)` of two float32 tensors of one shape.
     fn pano_add_relu(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self>;
+
+    /// `cat([a, b], 1)` of two float32 `[batch, ·, h, w]` tensors of one batch, height and width.
+    fn pano_cat_channels(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self>;
 
     /// The sparse resampling of [`crate::resample`]: `x` `[b, c, h, w]` to `[b, c, dst]`, each
     /// output pixel `Σₜ weight[p, t] · x[index[p, t]]`.
@@ -167,6 +170,20 @@ fn add_relu_forward(a: &FlexTensor, b: &FlexTensor) -> FlexTensor {
     );
     let (a, b) = (values(a), values(b));
     tensor(relu::add_forward(slice(&a), slice(&b)), a.shape())
+}
+
+fn cat_forward(a: &FlexTensor, b: &FlexTensor) -> FlexTensor {
+    let [batch, ca, h, w] = a.shape().dims();
+    let [batch_b, cb, h_b, w_b] = b.shape().dims();
+    assert!(
+        a.dtype() == DType::F32 && b.dtype() == DType::F32 && [batch, h, w] == [batch_b, h_b, w_b],
+        "cat of two float32 [batch, ·, h, w] tensors of one batch, height and width"
+    );
+    let (a, b) = (values(a), values(b));
+    tensor(
+        cat::forward(slice(&a), slice(&b), batch),
+        [batch, ca + cb, h, w],
+    )
 }
 
 fn elu_forward(x: &FlexTensor) -> FlexTensor {
@@ -348,6 +365,10 @@ impl PanoOps for Flex {
         add_relu_forward(&a, &b)
     }
 
+    fn pano_cat_channels(a: FlexTensor, b: FlexTensor) -> FlexTensor {
+        cat_forward(&a, &b)
+    }
+
     fn pano_elu(x: FlexTensor) -> FlexTensor {
         match x.dtype() {
             DType::F32 => elu_forward(&x),
@@ -436,6 +457,28 @@ impl<const N: usize> Backward<Flex, N> for ReluBackward {
         let g = tensor(relu::backward(slice(&y), slice(&dy)), y.shape());
         for node in ops.parents.into_iter().flatten() {
             grads.register::<Flex>(node.id, g.clone());
+        }
+    }
+}
+
+/// The backward node of [`PanoOps::pano_cat_channels`]; its state is `a`'s channel count.
+#[derive(Debug)]
+struct CatBackward;
+
+impl Backward<Flex, 2> for CatBackward {
+    type State = usize;
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let [batch, c, h, w] = dy.shape().dims();
+        let ca = ops.state;
+        let (da, db) = cat::backward(slice(&dy), batch, ca * h * w);
+        let [node_a, node_b] = ops.parents;
+        if let Some(node) = node_a {
+            grads.register::<Flex>(node.id, tensor(da, [batch, ca, h, w]));
+        }
+        if let Some(node) = node_b {
+            grads.register::<Flex>(node.id, tensor(db, [batch, c - ca, h, w]));
         }
     }
 }
@@ -657,6 +700,18 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
         output_tracked::<C, _, 2>(ReluBackward, [&a, &b], || {
             add_relu_forward(a.primitive(), b.primitive())
         })
+    }
+
+    fn pano_cat_channels(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self> {
+        let ca = a.primitive().shape().dims::<4>()[1];
+        match CatBackward
+            .prepare::<C>([a.node(), b.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(ca, cat_forward(a.primitive(), b.primitive())),
+            OpsKind::UnTracked(prep) => prep.finish(cat_forward(a.primitive(), b.primitive())),
+        }
     }
 
     fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self> {

@@ -287,6 +287,42 @@ fn elu_matches_burn_and_its_gradient() {
 }
 
 #[test]
+fn cat_channels_matches_burn_and_its_gradients() {
+    let device = Device::flex().autodiff();
+    let normal =
+        |shape: [usize; 4]| Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+    // Batch 3, odd sizes, and a second input that alone is tracked.
+    for a_tracked in [true, false] {
+        let a = normal([3, 2, 5, 7]);
+        let a = if a_tracked { a.require_grad() } else { a };
+        let b = normal([3, 5, 5, 7]).require_grad();
+        let r = normal([3, 7, 5, 7]);
+        let ours = crate::cat_channels(a.clone(), b.clone());
+        let stock = Tensor::cat(vec![a.clone(), b.clone()], 1);
+        let g_ours = (ours.clone() * r.clone()).sum().backward();
+        let g_stock = (stock.clone() * r).sum().backward();
+        assert_close("cat", ours.inner(), stock.inner());
+        assert_close(
+            "cat db",
+            b.grad(&g_ours).unwrap(),
+            b.grad(&g_stock).unwrap(),
+        );
+        if a_tracked {
+            assert_close(
+                "cat da",
+                a.grad(&g_ours).unwrap(),
+                a.grad(&g_stock).unwrap(),
+            );
+        } else {
+            assert!(
+                a.grad(&g_ours).is_none(),
+                "an untracked input has no gradient"
+            );
+        }
+    }
+}
+
+#[test]
 fn elu_gradient_stays_finite_for_large_activations() {
     let device = Device::flex().autodiff();
     let x = Tensor::<1>::from_floats([100.0, -100.0, 0.5], &device).require_grad();

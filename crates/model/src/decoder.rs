@@ -5,6 +5,7 @@ use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
 
 use pano_geometry::depth::MAX_DEPTH;
+use pano_kernels::cat_channels;
 
 use crate::layers::{Conv3x3, Conv3x3Config, ConvBlock, ConvBlockConfig, upsample};
 
@@ -76,7 +77,7 @@ impl Decoder {
         let [f0, f1, f2, f3, f4] = features;
         let mut x = upsample(self.upconv[4].forward(f4)); // [b, 256, h/16, w/16]
         for (k, skip) in [(3, f3), (2, f2), (1, f1), (0, f0)] {
-            let y = self.deconv[k].forward(Tensor::cat(vec![x, skip], 1)); // [b, dec[k+1], ..]
+            let y = self.deconv[k].forward(cat_channels(x, skip)); // [b, dec[k+1], ..]
             x = upsample(self.upconv[k].forward(y)); // [b, dec[k], h/2^k, w/2^k]
         }
         let x = self.deconv_0.forward(x); // [b, 16, h, w]

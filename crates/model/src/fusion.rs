@@ -7,7 +7,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
-use pano_kernels::{Conv2dExt, conv_bn, conv_bn_relu, relu};
+use pano_kernels::{Conv2dExt, cat_channels, conv_bn, conv_bn_relu, relu};
 
 use crate::layers::{batch_norm, conv_flops};
 
@@ -189,21 +189,21 @@ impl Fusion {
     pub fn forward(&self, equi: Tensor<4>, c2e: Tensor<4>) -> Tensor<4> {
         match self {
             Fusion::Cee(m) => {
-                let x = Tensor::cat(vec![equi.clone(), c2e.clone()], 1); // [b, 2C, h, w]
+                let x = cat_channels(equi.clone(), c2e.clone()); // [b, 2C, h, w]
                 let x = conv_bn_relu(&m.res_conv1, &m.res_bn1, x); // [b, C, h, w]
                 let x = c2e + conv_bn(&m.res_conv2, &m.res_bn2, x); // [b, C, h, w]
-                let x = Tensor::cat(vec![equi, x], 1); // [b, 2C, h, w]
+                let x = cat_channels(equi, x); // [b, 2C, h, w]
                 let x = match &m.selayer {
                     Some(se) => se.forward(x),
                     None => x,
                 };
                 relu(m.conv.run(x))
             }
-            Fusion::Cat(m) => relu(m.conv.run(Tensor::cat(vec![equi, c2e], 1))),
+            Fusion::Cat(m) => relu(m.conv.run(cat_channels(equi, c2e))),
             Fusion::BiProj(m) => {
                 let e = relu(m.conv_e2c.run(equi.clone())); // [b, C, h, w]
                 let c = relu(m.conv_c2e.run(c2e)); // [b, C, h, w]
-                let mask = sigmoid(m.conv_mask.run(Tensor::cat(vec![e, c.clone()], 1))); // [b, 1, h, w]
+                let mask = sigmoid(m.conv_mask.run(cat_channels(e, c.clone()))); // [b, 1, h, w]
                 equi + c * mask
             }
         }
