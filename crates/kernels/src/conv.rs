@@ -685,7 +685,7 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
     if let Some(tap) = g.single_tap() {
         // The taps that read padding have no gradient.
         let kk = g.kernel[0] * g.kernel[1];
-        let mut dw = vec![0.0; g.channels_out * g.taps()];
+        let mut dw = crate::zeroed(g.channels_out * g.taps());
         for (taps, v) in dw
             .chunks_exact_mut(kk)
             .zip(backward_weight(&g.pointwise(), x, dy))
@@ -743,7 +743,7 @@ pub fn backward_weight(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32> {
             },
         )
         .reduce_with(add_partials)
-        .unwrap_or_else(|| vec![0.0; o * k]);
+        .unwrap_or_else(|| crate::zeroed(o * k));
     transpose(&dw_t, k, o, o)
 }
 
@@ -782,7 +782,7 @@ fn accumulate_dw_t(dw_t: &mut [f32], grad_t: &[f32], channels_out: usize, taps_t
 /// whose rows are `stride` apart.
 fn transpose(m: &[f32], rows: usize, cols: usize, stride: usize) -> Vec<f32> {
     const BLOCK: usize = 16;
-    let mut t = vec![0.0; rows * cols];
+    let mut t = crate::zeroed(rows * cols);
     for r0 in (0..rows).step_by(BLOCK) {
         for c0 in (0..cols).step_by(BLOCK) {
             for r in r0..(r0 + BLOCK).min(rows) {
@@ -822,7 +822,7 @@ fn backward_weight_whole_batch(g: &ConvShape, x: &[f32], dy: &[f32]) -> Vec<f32>
     // would be as large as their weights) splits the output rows instead.
     let threads = rayon::current_num_threads();
     if all < threads * MIN_TILE_PIXELS {
-        let mut dw = vec![0.0; o * k];
+        let mut dw = crate::zeroed(o * k);
         matmul_by_rows(&mut dw, grad, col_t);
         return dw;
     }
