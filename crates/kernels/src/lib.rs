@@ -256,6 +256,12 @@ impl BatchNormExt for BatchNorm {
     }
 }
 
+/// Whether `bn` normalises with the batch's own statistics on `device` (training, as
+/// `burn::nn::BatchNorm` decides), rather than its running ones.
+fn uses_batch_stats(bn: &BatchNorm, device: &Device) -> bool {
+    device.is_autodiff() && bn.training.is_enabled()
+}
+
 /// [`BatchNormExt::run`], followed by ReLU with `relu`.
 fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
     let device = x.device();
@@ -264,7 +270,7 @@ fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
         return if relu { activation::relu(y) } else { y };
     }
     let channels = bn.gamma.dims()[0];
-    let train = device.is_autodiff() && bn.training.is_enabled();
+    let train = uses_batch_stats(bn, &device);
     let stats = if train {
         let stats: Tensor<1> = Tensor::from_dispatch(<Dispatch as PanoOps>::pano_channel_stats(
             x.clone().into_dispatch(),
@@ -307,7 +313,7 @@ fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
 /// is an affine map per output channel, folded into the convolution's weights and bias, so the
 /// pair is one convolution and no pass over its output.
 pub fn conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
-    if x.device().is_autodiff() && bn.training.is_enabled() {
+    if uses_batch_stats(bn, &x.device()) {
         return bn.run(conv.run(x));
     }
     folded_conv_bn(conv, bn, x)
@@ -315,7 +321,7 @@ pub fn conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
 
 /// `relu(bn(conv(x)))`: [`conv_bn`], with the ReLU in BatchNorm's pass while it trains.
 pub fn conv_bn_relu(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
-    if x.device().is_autodiff() && bn.training.is_enabled() {
+    if uses_batch_stats(bn, &x.device()) {
         return bn.run_relu(conv.run(x));
     }
     relu(folded_conv_bn(conv, bn, x))

@@ -704,13 +704,14 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
 
     fn pano_cat_channels(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self> {
         let ca = a.primitive().shape().dims::<4>()[1];
+        let y = cat_forward(a.primitive(), b.primitive());
         match CatBackward
             .prepare::<C>([a.node(), b.node()])
             .compute_bound()
             .stateful()
         {
-            OpsKind::Tracked(prep) => prep.finish(ca, cat_forward(a.primitive(), b.primitive())),
-            OpsKind::UnTracked(prep) => prep.finish(cat_forward(a.primitive(), b.primitive())),
+            OpsKind::Tracked(prep) => prep.finish(ca, y),
+            OpsKind::UnTracked(prep) => prep.finish(y),
         }
     }
 

@@ -235,38 +235,61 @@ fn conv_module_runs_through_the_kernels() {
     assert_close("Conv2d::run", conv.run(x.clone()), conv.forward(x));
 }
 
+/// `ours(inputs)` against `stock(inputs)`: the values, and each input's gradient of `Σ r·f`
+/// for a normal `r` (`None` on both sides for an untracked input).
+fn assert_same_with_gradients(
+    what: &str,
+    inputs: &[Tensor<4>],
+    ours: impl Fn(Vec<Tensor<4>>) -> Tensor<4>,
+    stock: impl Fn(Vec<Tensor<4>>) -> Tensor<4>,
+) {
+    let (y_ours, y_stock) = (ours(inputs.to_vec()), stock(inputs.to_vec()));
+    let r = Tensor::<4>::random(
+        y_ours.dims(),
+        Distribution::Normal(0.0, 1.0),
+        &y_ours.device(),
+    );
+    let g_ours = (y_ours.clone() * r.clone()).sum().backward();
+    let g_stock = (y_stock.clone() * r).sum().backward();
+    assert_close(what, y_ours.inner(), y_stock.inner());
+    for (i, x) in inputs.iter().enumerate() {
+        match (x.grad(&g_ours), x.grad(&g_stock)) {
+            (Some(a), Some(b)) => assert_close(&format!("{what} d(input {i})"), a, b),
+            (None, None) => {}
+            (a, b) => panic!(
+                "{what}: input {i} has a gradient on one side only (ours {}, stock {})",
+                a.is_some(),
+                b.is_some()
+            ),
+        }
+    }
+}
+
 #[test]
 fn relu_matches_burn_with_its_gradient() {
     let device = Device::flex().autodiff();
     let x =
         Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.0, 1.0), &device).require_grad();
-    let weights = Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.0, 1.0), &device);
-    let ours = crate::relu(x.clone());
-    let stock = burn::tensor::activation::relu(x.clone());
-    let g_ours = (ours.clone() * weights.clone()).sum().backward();
-    let g_stock = (stock.clone() * weights).sum().backward();
-    assert_close("relu", ours.inner(), stock.inner());
-    assert_close(
-        "relu dx",
-        x.grad(&g_ours).unwrap(),
-        x.grad(&g_stock).unwrap(),
+    assert_same_with_gradients(
+        "relu",
+        &[x],
+        |v| crate::relu(v[0].clone()),
+        |v| burn::tensor::activation::relu(v[0].clone()),
     );
 }
 
 #[test]
 fn add_relu_matches_burn_relu_of_the_sum_with_both_gradients() {
     let device = Device::flex().autodiff();
-    let shape = [3, 5, 4, 7];
-    let a = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device).require_grad();
-    let b = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device).require_grad();
-    let weights = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
-    let ours = crate::add_relu(a.clone(), b.clone());
-    let stock = burn::tensor::activation::relu(a.clone() + b.clone());
-    let g_ours = (ours.clone() * weights.clone()).sum().backward();
-    let g_stock = (stock.clone() * weights).sum().backward();
-    assert_close("add_relu", ours.inner(), stock.inner());
-    assert_close("da", a.grad(&g_ours).unwrap(), a.grad(&g_stock).unwrap());
-    assert_close("db", b.grad(&g_ours).unwrap(), b.grad(&g_stock).unwrap());
+    let normal = || {
+        Tensor::<4>::random([3, 5, 4, 7], Distribution::Normal(0.0, 1.0), &device).require_grad()
+    };
+    assert_same_with_gradients(
+        "add_relu",
+        &[normal(), normal()],
+        |v| crate::add_relu(v[0].clone(), v[1].clone()),
+        |v| burn::tensor::activation::relu(v[0].clone() + v[1].clone()),
+    );
 }
 
 #[test]
@@ -295,30 +318,12 @@ fn cat_channels_matches_burn_and_its_gradients() {
     for a_tracked in [true, false] {
         let a = normal([3, 2, 5, 7]);
         let a = if a_tracked { a.require_grad() } else { a };
-        let b = normal([3, 5, 5, 7]).require_grad();
-        let r = normal([3, 7, 5, 7]);
-        let ours = crate::cat_channels(a.clone(), b.clone());
-        let stock = Tensor::cat(vec![a.clone(), b.clone()], 1);
-        let g_ours = (ours.clone() * r.clone()).sum().backward();
-        let g_stock = (stock.clone() * r).sum().backward();
-        assert_close("cat", ours.inner(), stock.inner());
-        assert_close(
-            "cat db",
-            b.grad(&g_ours).unwrap(),
-            b.grad(&g_stock).unwrap(),
+        assert_same_with_gradients(
+            "cat",
+            &[a, normal([3, 5, 5, 7]).require_grad()],
+            |v| crate::cat_channels(v[0].clone(), v[1].clone()),
+            |v| Tensor::cat(v, 1),
         );
-        if a_tracked {
-            assert_close(
-                "cat da",
-                a.grad(&g_ours).unwrap(),
-                a.grad(&g_stock).unwrap(),
-            );
-        } else {
-            assert!(
-                a.grad(&g_ours).is_none(),
-                "an untracked input has no gradient"
-            );
-        }
     }
 }
 
@@ -461,20 +466,11 @@ fn resample_matches_the_gather_with_its_gradient() {
         &device,
     )
     .require_grad();
-    let ours = crate::resample(x.clone(), index.clone(), weight.clone(), dst);
-    let stock = crate::resample_gather(x.clone(), index, weight, dst);
-    let r = Tensor::<4>::random(
-        [2, 3, dst[0], dst[1]],
-        Distribution::Normal(0.0, 1.0),
-        &device,
-    );
-    let g_ours = (ours.clone() * r.clone()).sum().backward();
-    let g_stock = (stock.clone() * r).sum().backward();
-    assert_close("resample", ours.inner(), stock.inner());
-    assert_close(
-        "resample dx",
-        x.grad(&g_ours).unwrap(),
-        x.grad(&g_stock).unwrap(),
+    assert_same_with_gradients(
+        "resample",
+        &[x],
+        |v| crate::resample(v[0].clone(), index.clone(), weight.clone(), dst),
+        |v| crate::resample_gather(v[0].clone(), index.clone(), weight.clone(), dst),
     );
 }
 
