@@ -17,7 +17,10 @@ fn exp_m1_nonpositive(x: f32) -> f32 {
                                     + x * (1.0 / 40320.0 + x * (1.0 / 362_880.0)))))))));
     // Far: x = n·ln2 + r with |r| ≤ ln2/2; eʳ by its series to r⁷ (error below 2e-8).
     let xc = x.max(-87.0);
-    let n = (xc * std::f32::consts::LOG2_E).round();
+    // Round to nearest by adding and removing 1.5·2²³ (exact for |t| < 2²²): two adds the
+    // compiler vectorises, where `round` is a call per element without SSE4.1.
+    const SHIFTER: f32 = 12_582_912.0;
+    let n = (xc * std::f32::consts::LOG2_E + SHIFTER) - SHIFTER;
     let r = (xc - n * 0.693_145_75) - n * 1.428_606_8e-6;
     let er = 1.0
         + r * (1.0
