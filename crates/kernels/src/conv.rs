@@ -307,11 +307,48 @@ fn tap_weights(g: &ConvShape, w: &[f32], tap: usize) -> Vec<f32> {
     w.chunks_exact(kk).map(|taps| taps[tap]).collect()
 }
 
-/// `y = conv(x, w) + bias`. `x`: `[batch, channels_in, h, w]`, `w`: `[channels_out, channels_in,
-/// kh, kw]`, `y`: `[batch, channels_out, out[0], out[1]]`, all contiguous.
-pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+/// The map from a convolution's sums to its output, per output channel `oc`:
+/// `y = scale[oc]·(w ∗ x) + bias[oc]`, a missing scale being 1 and a missing bias 0. A scale is
+/// BatchNorm with running statistics folded into the convolution: applied to each tile of the
+/// output while it is in cache, instead of to every weight before each call (a serial pass over
+/// the whole encoder's weights per forward pass, ~9 % of UniFuse's at 256×512).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Affine<'a> {
+    /// Per output channel factors.
+    pub scale: Option<&'a [f32]>,
+    /// Per output channel terms.
+    pub bias: Option<&'a [f32]>,
+}
+
+impl Affine<'_> {
+    /// The bias to write before the product accumulates onto it, when there is no scale.
+    fn prefill(&self) -> Option<&[f32]> {
+        self.bias.filter(|_| self.scale.is_none())
+    }
+
+    /// Scale and shift output channel `oc`'s `row` of sums, where there is a scale.
+    fn finish(&self, oc: usize, row: &mut [f32]) {
+        if let Some(scale) = self.scale {
+            let (a, b) = (scale[oc], self.bias.map_or(0.0, |b| b[oc]));
+            row.iter_mut().for_each(|v| *v = *v * a + b);
+        }
+    }
+
+    /// `(scale, bias)` of output channel `oc`.
+    fn channel(&self, oc: usize) -> (f32, f32) {
+        (
+            self.scale.map_or(1.0, |s| s[oc]),
+            self.bias.map_or(0.0, |b| b[oc]),
+        )
+    }
+}
+
+/// `y = affine(conv(x, w))` ([`Affine`]). `x`: `[batch, channels_in, h, w]`, `w`:
+/// `[channels_out, channels_in, kh, kw]`, `y`: `[batch, channels_out, out[0], out[1]]`, all
+/// contiguous.
+pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], affine: Affine<'_>, y: &mut [f32]) {
     if let Some(tap) = g.single_tap() {
-        return forward(&g.pointwise(), x, &tap_weights(g, w, tap), bias, y);
+        return forward(&g.pointwise(), x, &tap_weights(g, w, tap), affine, y);
     }
     let (k, p, o) = (g.taps(), g.pixels_out(), g.channels_out);
     let weights = Mat {
@@ -323,8 +360,9 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
     };
     let per = g.images_per_product();
     if per > 1 {
-        return forward_by_groups(g, x, weights, bias, y, per);
+        return forward_by_groups(g, x, weights, affine, y, per);
     }
+    let bias = affine.prefill();
     if g.is_pointwise() {
         // y[n][oc] = w[oc] · x[n]: blocks of output channels, written in place.
         let blocks = channel_blocks(o, g.batch);
@@ -360,13 +398,16 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
                 },
                 threaded,
             );
+            for (oc, row) in rows.zip(out.chunks_exact_mut(p)) {
+                affine.finish(oc, row);
+            }
         });
         return;
     }
     let tiles = g.tiles();
     if !enough_pieces(g.batch * tiles.len()) {
         // Too few tiles to keep the threads busy: the products split by rows instead.
-        return forward_by_groups(g, x, weights, bias, y, g.batch);
+        return forward_by_groups(g, x, weights, affine, y, g.batch);
     }
     let ow = g.out[1];
     let columns: Vec<Range<usize>> = tiles.iter().map(|t| t.start * ow..t.end * ow).collect();
@@ -404,6 +445,7 @@ pub fn forward(g: &ConvShape, x: &[f32], w: &[f32], bias: Option<&[f32]>, y: &mu
                 },
                 false,
             );
+            (0..o).for_each(|oc| affine.finish(oc, out.row(oc)));
         });
     });
 }
@@ -442,7 +484,7 @@ fn forward_by_groups(
     g: &ConvShape,
     x: &[f32],
     weights: Mat<'_>,
-    bias: Option<&[f32]>,
+    affine: Affine<'_>,
     y: &mut [f32],
     per: usize,
 ) {
@@ -466,9 +508,9 @@ fn forward_by_groups(
         );
         for (n, yn) in ys.chunks_exact_mut(o * p).enumerate() {
             for (oc, row) in yn.chunks_exact_mut(p).enumerate() {
-                let shift = bias.map_or(0.0, |b| b[oc]);
+                let (scale, shift) = affine.channel(oc);
                 for (v, &s) in row.iter_mut().zip(&out[oc * all + n * p..][..p]) {
-                    *v = s + shift;
+                    *v = s * scale + shift;
                 }
             }
         }
@@ -565,7 +607,7 @@ pub fn backward_input(g: &ConvShape, w: &[f32], dy: &[f32], dx: &mut [f32]) {
         return backward_input(&g.pointwise(), &tap_weights(g, w, tap), dy, dx);
     }
     if let Some(full) = g.input_gradient_as_forward() {
-        return forward(&full, dy, &rotated_weights(g, w), None, dx);
+        return forward(&full, dy, &rotated_weights(g, w), Affine::default(), dx);
     }
     let per = g.images_per_product();
     if per > 1 {
@@ -896,7 +938,11 @@ mod tests {
         };
         let x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
         let mut y = [0.0; 6];
-        forward(&g, &x, &[1.0; 9], Some(&[0.5]), &mut y);
+        let bias = Affine {
+            scale: None,
+            bias: Some(&[0.5]),
+        };
+        forward(&g, &x, &[1.0; 9], bias, &mut y);
         assert_eq!(y, [12.5, 21.5, 16.5, 12.5, 21.5, 16.5]);
         // stride 2: output (1, 2) samples the centres (0, 0) and (0, 2)
         let g2 = ConvShape {
@@ -905,8 +951,15 @@ mod tests {
             ..g
         };
         let mut y2 = [0.0; 2];
-        forward(&g2, &x, &[1.0; 9], None, &mut y2);
+        forward(&g2, &x, &[1.0; 9], Affine::default(), &mut y2);
         assert_eq!(y2, [12.0, 16.0]);
+        // scaled by 2 and shifted by −1
+        let affine = Affine {
+            scale: Some(&[2.0]),
+            bias: Some(&[-1.0]),
+        };
+        forward(&g2, &x, &[1.0; 9], affine, &mut y2);
+        assert_eq!(y2, [23.0, 31.0]);
         // the weight gradient of a 1×1 output-gradient at (0, 0) is the padded 3×3 patch there
         let mut dy = [0.0; 6];
         dy[0] = 1.0;

@@ -336,10 +336,20 @@ fn folded_conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
         Some(b) => b.val() - mean,
         None => -mean,
     };
-    let channels = scale.dims()[0];
-    let weight = conv.weight.val() * scale.clone().reshape([channels, 1, 1, 1]);
-    let bias = shift * scale + bn.beta.val();
-    conv2d(x, weight, Some(bias), conv_options(conv))
+    let bias = shift * scale.clone() + bn.beta.val();
+    let (weight, options) = (conv.weight.val(), conv_options(conv));
+    if !runs_kernels(&device) {
+        let channels = scale.dims()[0];
+        let weight = weight * scale.reshape([channels, 1, 1, 1]);
+        return burn::tensor::module::conv2d(x, weight, Some(bias), options);
+    }
+    Tensor::from_dispatch(<Dispatch as PanoOps>::pano_conv2d_scaled(
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        scale.into_dispatch(),
+        bias.into_dispatch(),
+        options,
+    ))
 }
 
 /// Burn's `Conv2d` options. `Same` padding, which depends on the input size, is not used by

@@ -35,6 +35,17 @@ pub trait PanoOps: Backend {
         options: ConvOptions<2>,
     ) -> FloatTensor<Self>;
 
+    /// `conv2d(x, weight · scale, Some(bias), options)` with one factor of `scale` per output
+    /// channel (BatchNorm with running statistics folded in), never differentiated on flex:
+    /// the factors apply to the output as it is written ([`conv::Affine`]).
+    fn pano_conv2d_scaled(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self>;
+
     /// ELU with α = 1.
     fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self>;
 
@@ -143,17 +154,17 @@ fn conv_forward(
     g: &ConvShape,
     x: &FlexTensor,
     weight: &FlexTensor,
+    scale: Option<&FlexTensor>,
     bias: Option<&FlexTensor>,
 ) -> FlexTensor {
-    let (x, weight, bias) = (values(x), values(weight), bias.map(values));
+    let (x, weight) = (values(x), values(weight));
+    let (scale, bias) = (scale.map(values), bias.map(values));
     let mut y = crate::zeroed(g.batch * g.channels_out * g.out[0] * g.out[1]);
-    conv::forward(
-        g,
-        slice(&x),
-        slice(&weight),
-        bias.as_ref().map(slice),
-        &mut y,
-    );
+    let affine = conv::Affine {
+        scale: scale.as_ref().map(slice),
+        bias: bias.as_ref().map(slice),
+    };
+    conv::forward(g, slice(&x), slice(&weight), affine, &mut y);
     tensor(y, [g.batch, g.channels_out, g.out[0], g.out[1]])
 }
 
@@ -269,7 +280,7 @@ fn flex_conv(
     options: ConvOptions<2>,
 ) -> FlexTensor {
     match conv_shape(&x, &weight, &options) {
-        Some(g) => conv_forward(&g, &x, &weight, bias.as_ref()),
+        Some(g) => conv_forward(&g, &x, &weight, None, bias.as_ref()),
         None => Flex::conv2d(x, weight, bias, options),
     }
 }
@@ -322,6 +333,23 @@ impl PanoOps for Flex {
         options: ConvOptions<2>,
     ) -> FlexTensor {
         flex_conv(x, weight, Some(bias), options)
+    }
+
+    fn pano_conv2d_scaled(
+        x: FlexTensor,
+        weight: FlexTensor,
+        scale: FlexTensor,
+        bias: FlexTensor,
+        options: ConvOptions<2>,
+    ) -> FlexTensor {
+        match conv_shape(&x, &weight, &options) {
+            Some(g) => conv_forward(&g, &x, &weight, Some(&scale), Some(&bias)),
+            None => {
+                let channels = scale.shape()[0];
+                let scale = Flex::float_reshape(scale, [channels, 1, 1, 1].into());
+                Flex::conv2d(x, Flex::float_mul(weight, scale), Some(bias), options)
+            }
+        }
     }
 
     fn pano_resample(
@@ -431,6 +459,7 @@ fn conv_tracked<C: CheckpointStrategy, const N: usize>(
             &g,
             inputs[0].primitive(),
             inputs[1].primitive(),
+            None,
             inputs.get(2).map(|b| b.primitive()),
         )
     };
@@ -620,6 +649,19 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
             Some(g) => conv_tracked::<C, 3>(g, [x, weight, bias]),
             None => <Self as ModuleOps<Self>>::conv2d(x, weight, Some(bias), options),
         }
+    }
+
+    fn pano_conv2d_scaled(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        // Differentiable here: the factors fold into the weights with Burn's operations.
+        let channels = scale.primitive().shape()[0];
+        let scale = Self::float_reshape(scale, [channels, 1, 1, 1].into());
+        Self::pano_conv2d_bias(x, Self::float_mul(weight, scale), bias, options)
     }
 
     fn pano_resample(

@@ -443,6 +443,77 @@ fn batch_norm_inference_uses_the_running_stats() {
 }
 
 #[test]
+fn conv_bn_with_running_stats_matches_burn_on_every_convolution_path() {
+    // BatchNorm's scale applied to the convolution's output as it is written, against Burn's
+    // conv then BatchNorm: one image per tile (3×3 at 24×40), a 1×1 convolution, small images
+    // side by side (64 output channels on 2×2), and the one-tap 1×1 image.
+    let train = Device::flex().autodiff();
+    for (ci, co, size, kernel, bias) in [
+        (5, 5, [24, 40], 3, true),
+        (7, 5, [6, 9], 1, false),
+        (9, 64, [2, 2], 3, false),
+        (6, 5, [1, 1], 3, true),
+    ] {
+        let conv = burn::nn::conv::Conv2dConfig::new([ci, co], [kernel, kernel])
+            .with_padding(PaddingConfig2d::Explicit(
+                kernel / 2,
+                kernel / 2,
+                kernel / 2,
+                kernel / 2,
+            ))
+            .with_bias(bias)
+            .init(&train);
+        let bn = burn::nn::BatchNormConfig::new(co).init(&train);
+        // one training step moves the running statistics away from (0, 1)
+        let x = Tensor::<4>::random(
+            [3, ci, size[0], size[1]],
+            Distribution::Normal(1.0, 3.0),
+            &train,
+        );
+        let _ = bn.forward(conv.forward(x.clone()));
+        let (conv, bn) = (conv.valid(), bn.valid());
+        let x = x.inner();
+        let stock = bn.forward(conv.forward(x.clone()));
+        assert_close(
+            "conv_bn",
+            crate::conv_bn(&conv, &bn, x.clone()),
+            stock.clone(),
+        );
+        let stock = burn::tensor::activation::relu(stock);
+        assert_close("conv_bn_relu", crate::conv_bn_relu(&conv, &bn, x), stock);
+    }
+}
+
+#[test]
+fn frozen_conv_bn_passes_gradients_to_the_input_and_the_weights() {
+    let device = Device::flex().autodiff();
+    let conv = burn::nn::conv::Conv2dConfig::new([4, 6], [3, 3])
+        .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+        .init(&device);
+    let bn = burn::nn::BatchNormConfig::new(6).init(&device);
+    let x = Tensor::<4>::random([2, 4, 8, 10], Distribution::Normal(1.0, 3.0), &device);
+    let _ = bn.forward(conv.forward(x.clone()));
+    // BatchNorm frozen on an autodiff device: running statistics, gradients still flow
+    let bn = burn::module::Module::no_grad(bn.valid().to_device(&device));
+    let x = x.require_grad();
+    let ours = crate::conv_bn(&conv, &bn, x.clone());
+    let stock = bn.forward(conv.forward(x.clone()));
+    let g_ours = ours.clone().sum().backward();
+    let g_stock = stock.clone().sum().backward();
+    assert_close("frozen conv_bn", ours.inner(), stock.inner());
+    assert_close(
+        "frozen conv_bn dx",
+        x.grad(&g_ours).unwrap(),
+        x.grad(&g_stock).unwrap(),
+    );
+    assert_close(
+        "frozen conv_bn dw",
+        conv.weight.grad(&g_ours).unwrap(),
+        conv.weight.grad(&g_stock).unwrap(),
+    );
+}
+
+#[test]
 fn resample_matches_the_gather_with_its_gradient() {
     let device = Device::flex().autodiff();
     let (src, dst, taps) = ([5usize, 7usize], [4usize, 6usize], 4usize);
