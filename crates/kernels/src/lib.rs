@@ -33,35 +33,25 @@ const CHUNK: usize = 1 << 14;
 
 /// `f(x[i])` for every `i`, in parallel chunks.
 fn map(x: &[f32], f: impl Fn(f32) -> f32 + Sync) -> Vec<f32> {
-    use rayon::prelude::*;
-    let mut out = zeroed(x.len());
-    out.par_chunks_mut(CHUNK)
-        .zip(x.par_chunks(CHUNK))
-        .for_each(|(out, x)| {
-            for (o, &x) in out.iter_mut().zip(x) {
-                *o = f(x);
-            }
-        });
-    out
+    raw::filled(x.len(), CHUNK, |start, out| {
+        for (o, &x) in out.iter_mut().zip(&x[start..]) {
+            *o = f(x);
+        }
+    })
 }
 
 /// `f(a[i], b[i])` for every `i`, in parallel chunks.
 fn zip_map(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Sync) -> Vec<f32> {
-    use rayon::prelude::*;
     assert_eq!(
         a.len(),
         b.len(),
         "an elementwise kernel of two tensors of one shape"
     );
-    let mut out = zeroed(a.len());
-    out.par_chunks_mut(CHUNK)
-        .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
-        .for_each(|(out, (a, b))| {
-            for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
-                *o = f(a, b);
-            }
-        });
-    out
+    raw::filled(a.len(), CHUNK, |start, out| {
+        for ((o, &a), &b) in out.iter_mut().zip(&a[start..]).zip(&b[start..]) {
+            *o = f(a, b);
+        }
+    })
 }
 
 /// Floats from which [`zeroed`] clears a buffer on the whole pool.

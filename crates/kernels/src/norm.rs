@@ -83,19 +83,15 @@ pub fn forward(
     let channels = gamma.len();
     let (a, b) = affine(gamma, beta, stats, epsilon);
     let pixels = (x.len() / (batch * channels).max(1)).max(1);
-    let mut y = crate::zeroed(x.len());
-    y.par_chunks_mut(pixels)
-        .zip(x.par_chunks(pixels))
-        .enumerate()
-        .for_each(|(i, (y, x))| {
-            let (a, b) = (a[i % channels], b[i % channels]);
-            if relu_after {
-                y.iter_mut().zip(x).for_each(|(y, &x)| *y = relu(a * x + b));
-            } else {
-                y.iter_mut().zip(x).for_each(|(y, &x)| *y = a * x + b);
-            }
-        });
-    y
+    crate::raw::filled(x.len(), pixels, |start, y| {
+        let (i, x) = (start / pixels, &x[start..]);
+        let (a, b) = (a[i % channels], b[i % channels]);
+        if relu_after {
+            y.iter_mut().zip(x).for_each(|(y, &x)| *y = relu(a * x + b));
+        } else {
+            y.iter_mut().zip(x).for_each(|(y, &x)| *y = a * x + b);
+        }
+    })
 }
 
 /// Gradients of [`forward`]: `(dx, dγ, dβ)`. With `batch_stats` the statistics are those of `x`
@@ -144,27 +140,27 @@ pub fn backward(
             })
         })
         .collect();
-    let mut dx = crate::zeroed(x.len());
-    dx.par_chunks_mut(pixels)
-        .zip(x.par_chunks(pixels).zip(dy.par_chunks(pixels)))
-        .enumerate()
-        .for_each(|(i, (dx, (x, dy)))| {
-            let (c, ab) = (i % channels, gate(i % channels));
-            let scale = (f64::from(gamma[c]) * inv_std[c]) as f32;
-            if !batch_stats {
-                for ((d, &x), &g) in dx.iter_mut().zip(x).zip(dy) {
-                    *d = scale * gated(ab, x, g);
-                }
-                return;
-            }
-            let (mean, inv) = (stats[c], inv_std[c] as f32);
-            let mean_dy = (sums[c].0 / count) as f32;
-            let mean_dy_xhat = (sums[c].1 / count) as f32;
+    let dx = crate::raw::filled(x.len(), pixels, |start, dx| {
+        let (x, dy) = (&x[start..][..dx.len()], &dy[start..][..dx.len()]);
+        let (c, ab) = (
+            (start / pixels) % channels,
+            gate((start / pixels) % channels),
+        );
+        let scale = (f64::from(gamma[c]) * inv_std[c]) as f32;
+        if !batch_stats {
             for ((d, &x), &g) in dx.iter_mut().zip(x).zip(dy) {
-                let xhat = (x - mean) * inv;
-                *d = scale * (gated(ab, x, g) - mean_dy - xhat * mean_dy_xhat);
+                *d = scale * gated(ab, x, g);
             }
-        });
+            return;
+        }
+        let (mean, inv) = (stats[c], inv_std[c] as f32);
+        let mean_dy = (sums[c].0 / count) as f32;
+        let mean_dy_xhat = (sums[c].1 / count) as f32;
+        for ((d, &x), &g) in dx.iter_mut().zip(x).zip(dy) {
+            let xhat = (x - mean) * inv;
+            *d = scale * (gated(ab, x, g) - mean_dy - xhat * mean_dy_xhat);
+        }
+    });
     let dgamma = sums.iter().map(|&(_, t)| t as f32).collect();
     let dbeta = sums.iter().map(|&(s, _)| s as f32).collect();
     (dx, dgamma, dbeta)
