@@ -12,6 +12,7 @@ mod conv;
 mod elu;
 mod norm;
 mod ops;
+mod pool;
 mod raw;
 mod relu;
 mod resample;
@@ -178,6 +179,27 @@ pub fn add_relu<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> Tensor<D> {
         a.into_dispatch(),
         b.into_dispatch(),
     ))
+}
+
+/// The ResNet stem's max-pooling: 3×3 windows at stride 2 with padding 1, as `MaxPool2d` so
+/// configured. On flex without autodiff (inference), for float32, this crate's kernel (Burn's
+/// flex version tracks the winning index of each window, needed only for a gradient);
+/// Burn's `max_pool2d` elsewhere.
+pub fn max_pool_3x3_stride_2(x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    if !(runs_kernels(&device) && x.dtype() == DType::F32) || device.is_autodiff() {
+        return burn::tensor::module::max_pool2d(x, stem_pool());
+    }
+    Tensor::from_dispatch(<Dispatch as PanoOps>::pano_max_pool_3x3_stride_2(
+        x.into_dispatch(),
+    ))
+}
+
+/// [`max_pool_3x3_stride_2`]'s options for Burn.
+fn stem_pool() -> burn::tensor::ops::MaxPoolOptions<2> {
+    burn::tensor::ops::MaxPoolOptions::new([3, 3])
+        .with_stride([2, 2])
+        .with_padding([1, 1])
 }
 
 /// `Tensor::cat(vec![a, b], 1)`: on flex, for two float32 `[batch, ·, h, w]` tensors of one

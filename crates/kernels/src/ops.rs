@@ -15,7 +15,7 @@ use burn::tensor::{DType, TensorData};
 
 use crate::adam::{self, AdamStep};
 use crate::conv::{self, ConvShape};
-use crate::{cat, elu, norm, relu, resample};
+use crate::{cat, elu, norm, pool, relu, resample};
 
 /// The operations this crate implements for flex.
 #[backend_extension(Flex, Autodiff)]
@@ -57,6 +57,9 @@ pub trait PanoOps: Backend {
 
     /// `cat([a, b], 1)` of two float32 `[batch, ·, h, w]` tensors of one batch, height and width.
     fn pano_cat_channels(a: FloatTensor<Self>, b: FloatTensor<Self>) -> FloatTensor<Self>;
+
+    /// [`crate::max_pool_3x3_stride_2`] of a float32 `[batch, channels, h, w]` tensor.
+    fn pano_max_pool_3x3_stride_2(x: FloatTensor<Self>) -> FloatTensor<Self>;
 
     /// The sparse resampling of [`crate::resample`]: `x` `[b, c, h, w]` to `[b, c, dst]`, each
     /// output pixel `Σₜ weight[p, t] · x[index[p, t]]`.
@@ -395,6 +398,14 @@ impl PanoOps for Flex {
 
     fn pano_cat_channels(a: FlexTensor, b: FlexTensor) -> FlexTensor {
         cat_forward(&a, &b)
+    }
+
+    fn pano_max_pool_3x3_stride_2(x: FlexTensor) -> FlexTensor {
+        let [b, c, h, w] = x.shape().dims();
+        assert!(x.dtype() == DType::F32, "max-pooling of a float32 tensor");
+        let x = values(&x);
+        let y = pool::forward(slice(&x), h, w);
+        tensor(y, [b, c, pool::out_size(h), pool::out_size(w)])
     }
 
     fn pano_elu(x: FlexTensor) -> FlexTensor {
@@ -755,6 +766,11 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
             OpsKind::Tracked(prep) => prep.finish(ca, y),
             OpsKind::UnTracked(prep) => prep.finish(y),
         }
+    }
+
+    fn pano_max_pool_3x3_stride_2(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        // Burn's, which records the winning indices for the gradient.
+        <Self as ModuleOps<Self>>::max_pool2d(x, [3, 3], [2, 2], [1, 1], [1, 1], false)
     }
 
     fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self> {

@@ -266,6 +266,25 @@ fn assert_same_with_gradients(
 }
 
 #[test]
+fn max_pool_matches_burn_in_inference() {
+    let device = Device::flex();
+    // odd and even sizes, a 1×1 plane, and a ReLU's ties at zero
+    for shape in [[2, 3, 9, 12], [1, 2, 8, 7], [3, 1, 1, 1]] {
+        let x = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+        for x in [x.clone(), burn::tensor::activation::relu(x)] {
+            let options = burn::tensor::ops::MaxPoolOptions::new([3, 3])
+                .with_stride([2, 2])
+                .with_padding([1, 1]);
+            let stock = module::max_pool2d(x.clone(), options);
+            let ours = crate::max_pool_3x3_stride_2(x);
+            assert_eq!(ours.dims(), stock.dims());
+            // a maximum is one of the inputs: exact
+            assert_eq!(ours.into_data(), stock.into_data(), "max_pool {shape:?}");
+        }
+    }
+}
+
+#[test]
 fn relu_matches_burn_with_its_gradient() {
     let device = Device::flex().autodiff();
     let x =

@@ -5,11 +5,9 @@
 //! (`conv1`, `bn1`, `layer1.0.conv2`, ...) except `downsample.{0,1}` (see `weights.rs`).
 
 use burn::nn::BatchNorm;
-use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
-use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::prelude::*;
-use pano_kernels::{add_relu, conv_bn, conv_bn_relu};
+use pano_kernels::{add_relu, conv_bn, conv_bn_relu, max_pool_3x3_stride_2};
 
 use crate::layers::{batch_norm, conv_flops, encoder_conv};
 
@@ -175,7 +173,6 @@ impl Block {
 pub struct ResNet {
     conv1: Conv2d,
     bn1: BatchNorm,
-    maxpool: MaxPool2d,
     layer1: Vec<Block>,
     layer2: Vec<Block>,
     layer3: Vec<Block>,
@@ -214,10 +211,6 @@ impl ResNetConfig {
         ResNet {
             conv1: encoder_conv([3, 64], 7, 2, 1, device),
             bn1: batch_norm(64, device),
-            maxpool: MaxPool2dConfig::new([3, 3])
-                .with_strides([2, 2])
-                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
-                .init(),
             layer1: stage(0),
             layer2: stage(1),
             layer3: stage(2),
@@ -254,7 +247,7 @@ impl ResNet {
     pub fn forward(&self, x: Tensor<4>) -> [Tensor<4>; 5] {
         let f0 = conv_bn_relu(&self.conv1, &self.bn1, x); // [b, 64, h/2, w/2]
         let run = |x: Tensor<4>, layer: &[Block]| layer.iter().fold(x, |x, b| b.forward(x));
-        let f1 = run(self.maxpool.forward(f0.clone()), &self.layer1); // [b, 64e, h/4, w/4]
+        let f1 = run(max_pool_3x3_stride_2(f0.clone()), &self.layer1); // [b, 64e, h/4, w/4]
         let f2 = run(f1.clone(), &self.layer2); // [b, 128e, h/8, w/8]
         let f3 = run(f2.clone(), &self.layer3); // [b, 256e, h/16, w/16]
         let f4 = run(f3.clone(), &self.layer4); // [b, 512e, h/32, w/32]
