@@ -8,13 +8,16 @@ use rayon::prelude::*;
 /// floats (the last one shorter), in parallel: each piece is cleared to zero just before its
 /// `write`, by the same thread, so the clearing happens in cache rather than as a pass of its own
 /// over the whole buffer (that pass, [`crate::zeroed`], cost about a twentieth of a forward pass
-/// in `perf`).
+/// in `perf`). `write` runs under `pulp`'s run-time choice of instruction set (AVX-512 where the
+/// CPU has it), so the compiler may vectorise its loops wider than the baseline x86-64 build
+/// (the BatchNorm row of `cargo xtask bench compare` went from 39–41 to 36.5–38.5 ms).
 pub(crate) fn filled(
     len: usize,
     chunk: usize,
     write: impl Fn(usize, &mut [f32]) + Sync,
 ) -> Vec<f32> {
     assert!(chunk > 0, "pieces of at least one float");
+    let arch = pulp::Arch::new();
     let mut v: Vec<f32> = Vec::with_capacity(len);
     v.spare_capacity_mut()[..len]
         .par_chunks_mut(chunk)
@@ -24,7 +27,7 @@ pub(crate) fn filled(
             // SAFETY: every element of `piece` was initialised on the line above, and
             // `MaybeUninit<f32>` has the layout of `f32`.
             let piece = unsafe { &mut *(piece as *mut [MaybeUninit<f32>] as *mut [f32]) };
-            write(i * chunk, piece);
+            arch.dispatch(|| write(i * chunk, piece));
         });
     // SAFETY: the pieces cover `0..len` and each was initialised above; the capacity is `len`.
     unsafe { v.set_len(len) };
