@@ -1,6 +1,7 @@
 //! CPU kernels for pano's networks on Burn's flex backend: convolution (groups 1), BatchNorm, ELU,
-//! ReLU, channel concatenation and the C2E resampler with hand-written backward passes, and a
-//! one-pass Adam step, plugged in through Burn's backend-extension API.
+//! ReLU, channel concatenation and the C2E resampler with hand-written backward passes, the
+//! ResNet stem's max-pooling for inference, and a one-pass Adam step, plugged in through Burn's
+//! backend-extension API.
 //!
 //! The functions here take and return ordinary `Tensor`s and run on any device: on flex (with
 //! or without autodiff) they use this crate's kernels, elsewhere (wgpu, ndarray, …) Burn's own
