@@ -328,8 +328,8 @@ impl Affine<'_> {
 
     /// Scale and shift output channel `oc`'s `row` of sums, where there is a scale.
     fn finish(&self, oc: usize, row: &mut [f32]) {
-        if let Some(scale) = self.scale {
-            let (a, b) = (scale[oc], self.bias.map_or(0.0, |b| b[oc]));
+        if self.scale.is_some() {
+            let (a, b) = self.channel(oc);
             row.iter_mut().for_each(|v| *v = *v * a + b);
         }
     }

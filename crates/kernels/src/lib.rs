@@ -198,9 +198,9 @@ pub fn max_pool_3x3_stride_2(x: Tensor<4>) -> Tensor<4> {
 
 /// [`max_pool_3x3_stride_2`]'s options for Burn.
 fn stem_pool() -> burn::tensor::ops::MaxPoolOptions<2> {
-    burn::tensor::ops::MaxPoolOptions::new([3, 3])
-        .with_stride([2, 2])
-        .with_padding([1, 1])
+    burn::tensor::ops::MaxPoolOptions::new([pool::KERNEL; 2])
+        .with_stride([pool::STRIDE; 2])
+        .with_padding([pool::PADDING; 2])
 }
 
 /// `Tensor::cat(vec![a, b], 1)`: on flex, for two float32 `[batch, ·, h, w]` tensors of one

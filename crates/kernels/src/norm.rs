@@ -142,10 +142,8 @@ pub fn backward(
         .collect();
     let dx = crate::raw::filled(x.len(), pixels, |start, dx| {
         let (x, dy) = (&x[start..][..dx.len()], &dy[start..][..dx.len()]);
-        let (c, ab) = (
-            (start / pixels) % channels,
-            gate((start / pixels) % channels),
-        );
+        let c = (start / pixels) % channels;
+        let ab = gate(c);
         let scale = (f64::from(gamma[c]) * inv_std[c]) as f32;
         if !batch_stats {
             for ((d, &x), &g) in dx.iter_mut().zip(x).zip(dy) {

@@ -288,6 +288,13 @@ fn flex_conv(
     }
 }
 
+/// `weight` `[channels_out, …]` with output channel `o`'s weights times `scale[o]`, in Burn's
+/// operations (where the convolution is not this crate's, or must be differentiated).
+fn scaled_weights<B: Backend>(weight: FloatTensor<B>, scale: FloatTensor<B>) -> FloatTensor<B> {
+    let channels = scale.shape()[0];
+    B::float_mul(weight, B::float_reshape(scale, [channels, 1, 1, 1].into()))
+}
+
 /// [`PanoOps::pano_adam`] on flex tensors: in place where memory is unshared, copied otherwise.
 fn adam_update(
     param: FlexTensor,
@@ -347,11 +354,12 @@ impl PanoOps for Flex {
     ) -> FlexTensor {
         match conv_shape(&x, &weight, &options) {
             Some(g) => conv_forward(&g, &x, &weight, Some(&scale), Some(&bias)),
-            None => {
-                let channels = scale.shape()[0];
-                let scale = Flex::float_reshape(scale, [channels, 1, 1, 1].into());
-                Flex::conv2d(x, Flex::float_mul(weight, scale), Some(bias), options)
-            }
+            None => Flex::conv2d(
+                x,
+                scaled_weights::<Flex>(weight, scale),
+                Some(bias),
+                options,
+            ),
         }
     }
 
@@ -670,9 +678,7 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
         // Differentiable here: the factors fold into the weights with Burn's operations.
-        let channels = scale.primitive().shape()[0];
-        let scale = Self::float_reshape(scale, [channels, 1, 1, 1].into());
-        Self::pano_conv2d_bias(x, Self::float_mul(weight, scale), bias, options)
+        Self::pano_conv2d_bias(x, scaled_weights::<Self>(weight, scale), bias, options)
     }
 
     fn pano_resample(
@@ -770,7 +776,8 @@ impl<C: CheckpointStrategy> PanoOps for Autodiff<Flex, C> {
 
     fn pano_max_pool_3x3_stride_2(x: FloatTensor<Self>) -> FloatTensor<Self> {
         // Burn's, which records the winning indices for the gradient.
-        <Self as ModuleOps<Self>>::max_pool2d(x, [3, 3], [2, 2], [1, 1], [1, 1], false)
+        let (k, s, p) = ([pool::KERNEL; 2], [pool::STRIDE; 2], [pool::PADDING; 2]);
+        <Self as ModuleOps<Self>>::max_pool2d(x, k, s, p, [1, 1], false)
     }
 
     fn pano_elu(x: FloatTensor<Self>) -> FloatTensor<Self> {

@@ -3,48 +3,56 @@
 //! maximum of three neighbours of that. Burn's flex version tracks the winning index of every
 //! window even when no gradient is wanted.
 
-use rayon::prelude::*;
-
 /// `a` unless `b` is larger or NaN: NaN spreads, as in PyTorch's and Burn's max-pooling.
 #[inline(always)]
 fn larger(a: f32, b: f32) -> f32 {
     if b > a || b.is_nan() { b } else { a }
 }
 
-/// The output size of one axis of `n` inputs: `⌊(n + 2 − 3) / 2⌋ + 1`.
+/// The window's side, its stride and the padding on each side (the stem's `MaxPool2d`).
+pub const KERNEL: usize = 3;
+/// See [`KERNEL`].
+pub const STRIDE: usize = 2;
+/// See [`KERNEL`].
+pub const PADDING: usize = 1;
+
+/// The output size of one axis of `n` inputs: `⌊(n + 2·PADDING − KERNEL) / STRIDE⌋ + 1`.
 pub fn out_size(n: usize) -> usize {
-    (n - 1) / 2 + 1
+    (n + 2 * PADDING - KERNEL) / STRIDE + 1
 }
 
 /// Each `[h, w]` plane of `x` max-pooled to `[out_size(h), out_size(w)]`; padding never wins.
 pub fn forward(x: &[f32], h: usize, w: usize) -> Vec<f32> {
     let (oh, ow) = (out_size(h), out_size(w));
     let planes = x.len() / (h * w);
-    let mut y = crate::zeroed(planes * oh * ow);
-    y.par_chunks_mut(oh * ow)
-        .zip(x.par_chunks(h * w))
-        .for_each(|(out, plane)| {
-            let mut column = vec![0.0f32; w];
-            for (r, out) in out.chunks_exact_mut(ow).enumerate() {
-                // input rows 2r − 1, 2r, 2r + 1, those inside the plane
-                let rows = (2 * r).saturating_sub(1)..(2 * r + 2).min(h);
-                column.copy_from_slice(&plane[rows.start * w..][..w]);
-                for row in rows.skip(1) {
-                    for (m, &v) in column.iter_mut().zip(&plane[row * w..][..w]) {
-                        *m = larger(*m, v);
-                    }
-                }
-                for (q, o) in out.iter_mut().enumerate() {
-                    let cols = (2 * q).saturating_sub(1)..(2 * q + 2).min(w);
-                    *o = column[cols]
-                        .iter()
-                        .copied()
-                        .reduce(larger)
-                        .expect("a column");
+    crate::raw::filled(planes * oh * ow, oh * ow, |start, out| {
+        let plane = &x[start / (oh * ow) * h * w..][..h * w];
+        let mut column = vec![0.0f32; w];
+        for (r, out) in out.chunks_exact_mut(ow).enumerate() {
+            // input rows 2r − 1, 2r, 2r + 1, those inside the plane
+            let rows = window(r, h);
+            column.copy_from_slice(&plane[rows.start * w..][..w]);
+            for row in rows.skip(1) {
+                for (m, &v) in column.iter_mut().zip(&plane[row * w..][..w]) {
+                    *m = larger(*m, v);
                 }
             }
-        });
-    y
+            for (q, o) in out.iter_mut().enumerate() {
+                *o = column[window(q, w)]
+                    .iter()
+                    .copied()
+                    .reduce(larger)
+                    .expect("a column");
+            }
+        }
+    })
+}
+
+/// The inputs of output `i` along an axis of `n`: `STRIDE·i − PADDING ..` for `KERNEL`, cut to
+/// the axis.
+fn window(i: usize, n: usize) -> std::ops::Range<usize> {
+    let start = STRIDE * i;
+    start.saturating_sub(PADDING)..(start + KERNEL - PADDING).min(n)
 }
 
 #[cfg(test)]
