@@ -563,7 +563,7 @@ fn bpk(config: NetConfig) -> Vec<u8> {
         .with_size(64)
         .init(&device)
         .unwrap();
-    written("m.bpk", |p| save_net(&net, &config, p).unwrap())
+    written("m.bpk", |p| save_net(&net, &config, None, p).unwrap())
 }
 
 /// The golden miniature reference checkpoint `legacy_pth/zip.pth` with the opcode of its

@@ -237,3 +237,34 @@ fn data_check_reports_missing_and_corrupt_files_with_lines() {
     assert!(text.contains(depth2) && text.contains(rgb4), "{text}");
     assert!(text.contains("PROBLEMS FOUND"), "{text}");
 }
+
+/// `data synthesize` renders line k of each list from (seed, the list's name, k): the train and
+/// test lists of a stand-in copy share no room, and one list gives the same rooms anywhere.
+#[test]
+fn synthesized_lists_of_other_names_share_no_room() {
+    let tmp = tempfile::Builder::new()
+        .prefix("pano-synth-lists-")
+        .tempdir()
+        .unwrap();
+    let depth_of = |folder: &str, list_name: &str| {
+        let root = tmp.path().join(folder);
+        std::fs::create_dir_all(&root).unwrap();
+        let list = root.join(list_name);
+        let lines = "s/a/pano_skybox_color/0.jpg s/a/pano_depth/0.png\n\
+                     s/a/pano_skybox_color/1.jpg s/a/pano_depth/1.png\n";
+        std::fs::write(&list, lines).unwrap();
+        write_synthetic_copy(DatasetKind::Matterport3d, &root, &list, 16, 0, false).unwrap();
+        [0, 1].map(|k| std::fs::read(root.join(format!("s/a/pano_depth/{k}.png"))).unwrap())
+    };
+    let train = depth_of("train", "m_train.txt");
+    let test = depth_of("test", "m_test.txt");
+    let again = depth_of("again", "m_train.txt");
+    for k in 0..2 {
+        assert_ne!(train[k], test[k], "line {k} is the same room in both lists");
+        assert_eq!(
+            train[k], again[k],
+            "line {k} of one list differs between copies"
+        );
+    }
+    assert_ne!(train[0], train[1]);
+}

@@ -57,7 +57,7 @@ fn main() {
     std::fs::create_dir_all(&many).unwrap();
     let config = NetConfig::unifuse_resnet18().with_size(HEIGHT);
     let ckpt = dir.join("unifuse_r18.bpk");
-    save_net(&config.init(&Device::flex()).unwrap(), &config, &ckpt).unwrap();
+    save_net(&config.init(&Device::flex()).unwrap(), &config, None, &ckpt).unwrap();
     for i in 0..IMAGES {
         let (rgb, _) = Scene::generate(1, i as u64).render(HEIGHT, 2 * HEIGHT);
         write_rgb(&many.join(format!("room{i}.png")), &rgb).unwrap();

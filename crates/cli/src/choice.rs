@@ -4,6 +4,7 @@
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use pano_data::{DatasetKind, Split};
+use pano_model::NetKind;
 
 /// `--dataset`: one of [`DatasetKind::ALL`] by name.
 pub fn dataset() -> impl TypedValueParser<Value = DatasetKind> {
@@ -23,4 +24,10 @@ pub fn split() -> impl TypedValueParser<Value = Split> {
             .find(|s| s.name() == name)
             .expect("clap checked the name")
     })
+}
+
+/// `--net`: `unifuse` or `equi` (the network names, matched ignoring case).
+pub fn net() -> impl TypedValueParser<Value = NetKind> {
+    PossibleValuesParser::new(["unifuse", "equi"])
+        .map(|name| name.parse().expect("clap checked the name"))
 }

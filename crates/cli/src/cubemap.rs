@@ -8,6 +8,8 @@ use pano_data::MAX_IMAGE_HEIGHT;
 use pano_data::io::{read_rgb, write_rgb, write_through};
 use pano_geometry::{Face, Image, Interp, SampleMap, dice_to_strip, strip_to_dice};
 
+use crate::output::{create_folder, create_parent};
+
 /// How the cube faces are laid out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
 pub enum Layout {
@@ -25,7 +27,8 @@ pub enum Layout {
 pub struct E2cArgs {
     /// Equirectangular panorama (PNG, JPEG or EXR; width 2 × height expected).
     input: PathBuf,
-    /// Output image (`.png`, `.jpg` or `.exr`), or a folder with `--layout faces`.
+    /// Output image (`.png`, `.jpg` or `.exr`), or a folder with `--layout faces` (created if
+    /// missing).
     output: PathBuf,
     /// Face size in pixels [default: height / 2].
     #[arg(long)]
@@ -40,7 +43,8 @@ pub struct E2cArgs {
 pub struct C2eArgs {
     /// Cubemap: a strip (`n × 6n`, faces F R B L U D) or a dice cross (`3n × 4n`).
     input: PathBuf,
-    /// Output equirectangular image (`.png`, `.jpg` or `.exr`).
+    /// Output equirectangular image (`.png`, `.jpg` or `.exr`; its folder is created if
+    /// missing).
     output: PathBuf,
     /// Output height; the width is twice that [default: 2 × face size].
     #[arg(long)]
@@ -49,29 +53,7 @@ pub struct C2eArgs {
 
 const FACE_NAMES: [&str; 6] = ["F", "R", "B", "L", "U", "D"];
 
-/// Fail early, before any work, if the folder that will hold `path` does not exist.
-fn check_parent(path: &Path) -> Result<()> {
-    let parent = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    ensure!(
-        parent.is_dir(),
-        "output folder {} does not exist",
-        parent.display()
-    );
-    Ok(())
-}
-
 pub fn e2c(args: E2cArgs) -> Result<()> {
-    match args.layout {
-        Layout::Faces => ensure!(
-            args.output.is_dir(),
-            "output folder {} does not exist (with --layout faces, OUT is a folder)",
-            args.output.display()
-        ),
-        _ => check_parent(&args.output)?,
-    }
     let erp = read_rgb(&args.input)?;
     if erp.width != 2 * erp.height {
         eprintln!(
@@ -89,9 +71,16 @@ pub fn e2c(args: E2cArgs) -> Result<()> {
     );
     let strip = SampleMap::e2c(erp.height, erp.width, n, Interp::Bilinear).apply(&erp);
     match args.layout {
-        Layout::Strip => write_through(&args.output, |t| write_rgb(t, &strip))?,
-        Layout::Dice => write_through(&args.output, |t| write_rgb(t, &strip_to_dice(&strip)))?,
+        Layout::Strip => {
+            create_parent(&args.output)?;
+            write_through(&args.output, |t| write_rgb(t, &strip))?
+        }
+        Layout::Dice => {
+            create_parent(&args.output)?;
+            write_through(&args.output, |t| write_rgb(t, &strip_to_dice(&strip)))?
+        }
         Layout::Faces => {
+            create_folder(&args.output)?;
             for face in Face::ALL {
                 let path = args
                     .output
@@ -102,6 +91,11 @@ pub fn e2c(args: E2cArgs) -> Result<()> {
             }
         }
     }
+    let what = match args.layout {
+        Layout::Faces => format!("{}/{{F,R,B,L,U,D}}.png", args.output.display()),
+        _ => args.output.display().to_string(),
+    };
+    eprintln!("wrote {what}: cube faces of {n}×{n}");
     Ok(())
 }
 
@@ -122,7 +116,6 @@ fn as_strip(cube: Image, path: &Path) -> Result<Image> {
 }
 
 pub fn c2e(args: C2eArgs) -> Result<()> {
-    check_parent(&args.output)?;
     let strip = as_strip(read_rgb(&args.input)?, &args.input)?;
     let n = strip.height;
     let h = args.height.unwrap_or(2 * n);
@@ -131,5 +124,8 @@ pub fn c2e(args: C2eArgs) -> Result<()> {
         "--height must be an even number from 2 to {MAX_IMAGE_HEIGHT}, got {h}"
     );
     let erp = SampleMap::c2e(n, h, 2 * h, Interp::Bilinear).apply(&strip);
-    Ok(write_through(&args.output, |t| write_rgb(t, &erp))?)
+    create_parent(&args.output)?;
+    write_through(&args.output, |t| write_rgb(t, &erp))?;
+    eprintln!("wrote {}: {h}×{} panorama", args.output.display(), 2 * h);
+    Ok(())
 }

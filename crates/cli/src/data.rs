@@ -11,7 +11,6 @@ use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
 use clap::{Args, Subcommand};
 use pano_data::MAX_IMAGE_HEIGHT;
-use pano_data::colormap::{colorize, measured_range};
 use pano_data::io::write_rgb;
 use pano_data::{
     Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, chw_image,
@@ -19,10 +18,12 @@ use pano_data::{
 };
 use pano_geometry::Image;
 use pano_geometry::depth::mask_is_valid;
+use pano_train::picture::{DepthScale, depth_picture};
 use pano_train::progress::Progress;
-use pano_train::samples::{DEPTH_RANGE, masked};
+use pano_train::samples::masked;
 
 use crate::choice;
+use crate::output::create_folder;
 
 /// Arguments of `pano data`.
 #[derive(Args, Debug)]
@@ -104,7 +105,7 @@ struct MatterportArgs {
     #[arg(long)]
     raw: PathBuf,
     /// Output root (`--data-path` of training).
-    #[arg(long)]
+    #[arg(short, long, value_name = "DIR")]
     out: PathBuf,
     /// Only these scans (comma-separated), e.g. the 90 of the reference's split lists.
     #[arg(long, value_delimiter = ',')]
@@ -130,7 +131,7 @@ struct StanfordArgs {
     #[arg(long)]
     raw: PathBuf,
     /// Output root, getting `area_N/rgb_/` and `area_N/depth/` (default: in place, `--raw`).
-    #[arg(long)]
+    #[arg(short, long, value_name = "DIR")]
     out: Option<PathBuf>,
     #[command(flatten)]
     run: RunArgs,
@@ -142,9 +143,9 @@ struct SynthesizeArgs {
     /// Dataset whose formats and layout to write.
     #[arg(long, value_parser = choice::dataset())]
     dataset: DatasetKind,
-    /// Split list naming the files to write.
-    #[arg(long)]
-    split: PathBuf,
+    /// Split list naming the files to write (`<rgb> <depth>` per line).
+    #[arg(long, value_name = "FILE")]
+    list: PathBuf,
     /// Root to write them under.
     #[arg(long)]
     data_path: PathBuf,
@@ -170,8 +171,8 @@ struct CheckArgs {
     #[arg(long)]
     data_path: PathBuf,
     /// Split list (`<rgb> <depth>` per line), e.g. matterport3d_test.txt.
-    #[arg(long)]
-    split: PathBuf,
+    #[arg(long, value_name = "FILE")]
+    list: PathBuf,
 }
 
 /// Arguments of `pano data preview`.
@@ -183,12 +184,12 @@ struct PreviewArgs {
     /// Dataset root (file datasets).
     #[arg(long)]
     data_path: Option<PathBuf>,
-    /// Split list (file datasets).
-    #[arg(long)]
-    split: Option<PathBuf>,
+    /// Split list (file datasets; `<rgb> <depth>` per line).
+    #[arg(long, value_name = "FILE")]
+    list: Option<PathBuf>,
     /// Which split (for synthetic: which index range; for files: train enables the repeat).
     #[arg(long, value_parser = choice::split(), default_value = "val")]
-    split_name: Split,
+    split: Split,
     /// Samples to write.
     #[arg(short = 'n', long, default_value_t = 4)]
     count: usize,
@@ -202,8 +203,8 @@ struct PreviewArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Output folder (created if missing).
-    #[arg(short, long)]
-    output: PathBuf,
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
 }
 
 /// Run `pano data ...`.
@@ -221,7 +222,7 @@ pub fn run(args: DataArgs) -> Result<()> {
             let n = pano_data::mock::write_synthetic_copy(
                 a.dataset,
                 &a.data_path,
-                &a.split,
+                &a.list,
                 a.height,
                 a.seed,
                 a.force,
@@ -299,14 +300,14 @@ fn check(args: CheckArgs) -> Result<()> {
         "data path {} is not a folder",
         args.data_path.display()
     );
-    let lines = std::fs::read_to_string(&args.split)
-        .with_context(|| format!("reading {}", args.split.display()))?
+    let lines = std::fs::read_to_string(&args.list)
+        .with_context(|| format!("reading the split list {}", args.list.display()))?
         .lines()
         .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
         .count();
     let progress = Mutex::new(Progress::new("check", lines as u64));
     let read = || progress.lock().expect("progress lock").inc("samples read");
-    let report = pano_data::check::check(args.dataset, &args.data_path, &args.split, &read)?;
+    let report = pano_data::check::check(args.dataset, &args.data_path, &args.list, &read)?;
     progress
         .into_inner()
         .expect("progress lock")
@@ -320,7 +321,7 @@ fn check(args: CheckArgs) -> Result<()> {
             "{} of {} samples of {} have problems (listed above)",
             report.lines - report.ok,
             report.lines,
-            args.split.display()
+            args.list.display()
         );
     }
     Ok(())
@@ -337,15 +338,18 @@ fn network_input_image(t: Tensor<4>) -> Result<Image> {
 }
 
 fn preview(args: PreviewArgs) -> Result<()> {
-    std::fs::create_dir_all(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
     let split = match args.dataset {
-        DatasetKind::Synthetic => SplitSpec::synthetic(args.split_name),
+        DatasetKind::Synthetic => SplitSpec::synthetic(args.split),
         _ => {
-            let Some(list) = args.split.clone() else {
-                bail!("--dataset {} needs --split <LIST>", args.dataset)
+            let Some(list) = args.list.clone() else {
+                bail!(
+                    "--dataset {} needs --list FILE, its split list (e.g. {}_{}.txt)",
+                    args.dataset,
+                    args.dataset.name(),
+                    args.split.name()
+                )
             };
-            SplitSpec::list(args.split_name, list)
+            SplitSpec::list(args.split, list)
         }
     };
     let opts = OpenOptions {
@@ -378,26 +382,34 @@ fn preview(args: PreviewArgs) -> Result<()> {
     };
     let device = Device::flex();
     let loader = Loader::new(dataset, config, &device);
+    create_folder(&args.out)?;
     let mut out = std::io::stderr().lock();
+    let mut written = 0;
     for (k, batch) in loader.epoch(0).take(args.count).enumerate() {
         let batch = batch?;
-        let stem = |name: &str| args.output.join(format!("{k:03}_{name}.png"));
+        let stem = |name: &str| args.out.join(format!("{k:03}_{name}.png"));
         write_rgb(&stem("rgb"), &batch.host.rgb_image(0))?;
         write_rgb(&stem("input"), &network_input_image(batch.equi)?)?;
         write_rgb(&stem("cube"), &network_input_image(batch.cube)?)?;
         let (depth, mask) = (batch.host.depth_image(0), batch.host.mask_image(0));
         let shown = masked(&depth, &mask);
-        let (lo, hi) = measured_range(&shown).unwrap_or(DEPTH_RANGE);
-        write_rgb(&stem("depth"), &colorize(&shown, lo, hi))?;
+        let ((lo, hi), how) = DepthScale::Auto.range(&shown.data);
+        write_rgb(&stem("depth"), &depth_picture(&shown, (lo, hi), &how))?;
         let valid =
             mask.data.iter().filter(|&&m| mask_is_valid(m)).count() as f32 / mask.data.len() as f32;
         writeln!(
             out,
-            "{}: sample {} depth {lo:.2}..{hi:.2} m (blue..red), {:.1}% valid",
+            "{}: sample {} depth {lo:.2}..{hi:.2} m (blue..red, {how}), {:.1}% valid",
             stem("*").display(),
             batch.indices[0],
             100.0 * valid
         )?;
+        written += 1;
     }
+    writeln!(
+        out,
+        "wrote {written} samples to {} (NNN_rgb, _input, _depth, _cube.png)",
+        args.out.display()
+    )?;
     Ok(())
 }

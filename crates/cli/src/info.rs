@@ -10,6 +10,7 @@ use pano_model::weights::load_net;
 use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
 
 use crate::backend::Backend;
+use crate::choice;
 
 /// Arguments of `pano info`.
 #[derive(Args, Debug)]
@@ -17,8 +18,8 @@ pub struct InfoArgs {
     /// Describe this checkpoint (ours or a reference `model.pth`) instead of the flags.
     #[arg(long, conflicts_with_all = ["net", "backbone", "fusion", "no_se", "height"])]
     checkpoint: Option<PathBuf>,
-    /// Network: unifuse or equi.
-    #[arg(long, default_value = "unifuse")]
+    /// Network.
+    #[arg(long, default_value = "unifuse", value_parser = choice::net())]
     net: NetKind,
     /// Encoder: resnet18, resnet34, resnet50, resnet101, resnet152, mobilenetv2.
     #[arg(long, default_value = "resnet18")]
@@ -32,9 +33,13 @@ pub struct InfoArgs {
     /// Input height (the width is twice that).
     #[arg(long, default_value_t = 512)]
     height: usize,
-    /// Also run one forward pass of a random panorama and report its time and the peak memory.
+    /// Also time the forward pass of a random panorama (one warm-up call, then the median of
+    /// --runs calls) and report the peak memory.
     #[arg(long)]
     measure: bool,
+    /// Timed forward passes of --measure, after the warm-up.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    runs: u32,
     /// Backend for `--measure`.
     #[arg(long, value_enum, default_value_t)]
     backend: Backend,
@@ -106,32 +111,65 @@ pub fn run(args: InfoArgs) -> Result<()> {
         "forward: {:.1} GFLOP per sample (PyTorch flop_counter convention); weights {weights_mib:.0} MiB in f32",
         net.flops() / 1e9
     );
-    println!("config: {}", serde_json::to_string(&config)?);
+    println!("config: {}", config_json(&config)?);
     if args.measure {
-        let device = args.backend.device()?;
-        let net = config.init(&device)?;
-        let x = Tensor::<4>::random(
+        measure(&config, args.backend, args.runs)?;
+    }
+    Ok(())
+}
+
+/// The configuration as JSON with only the fields the network has (Equi has no fusion or SE).
+fn config_json(config: &NetConfig) -> Result<String> {
+    let mut json = serde_json::to_value(config)?;
+    if let (NetKind::Equi, Some(fields)) = (config.net, json.as_object_mut()) {
+        fields.remove("fusion");
+        fields.remove("se");
+    }
+    Ok(json.to_string())
+}
+
+/// The median of `secs` (the upper middle value for an even count).
+fn median(mut secs: Vec<f64>) -> f64 {
+    secs.sort_by(f64::total_cmp);
+    secs[secs.len() / 2]
+}
+
+/// Time the forward pass of a random panorama on `backend`: one warm-up call, then `runs`
+/// timed ones; print their median and range, and the peak memory.
+#[allow(clippy::print_stdout)] // part of the command's output
+fn measure(config: &NetConfig, backend: Backend, runs: u32) -> Result<()> {
+    let device = backend.device()?;
+    let net = config.init(&device)?;
+    let input = || {
+        Tensor::<4>::random(
             [1, 3, config.height, config.width],
             Distribution::Normal(0.0, 1.0),
             &device,
-        );
-        let before = peak_rss_mib();
+        )
+    };
+    let before = peak_rss_mib();
+    let time = || {
+        let x = input();
         let start = std::time::Instant::now();
-        let depth = net.forward_equi(x).into_data();
-        let secs = start.elapsed().as_secs_f64();
-        drop(depth);
-        let peak = peak_rss_mib().map_or("unknown".into(), |p| {
-            format!(
-                "{p:.0} MiB (before the pass {:.0} MiB)",
-                before.unwrap_or(0.0)
-            )
-        });
-        println!(
-            "measured on {:?}: one forward {secs:.2} s ({:.1} GFLOP/s, first call), peak RSS {peak}",
-            args.backend,
-            net.flops() / 1e9 / secs
-        );
-    }
+        drop(net.forward_equi(x).into_data());
+        start.elapsed().as_secs_f64()
+    };
+    let warm_up = time();
+    let secs: Vec<f64> = (0..runs).map(|_| time()).collect();
+    let (lo, hi) = secs.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &s| {
+        (lo.min(s), hi.max(s))
+    });
+    let mid = median(secs);
+    let peak = peak_rss_mib().map_or("unknown".into(), |p| {
+        format!(
+            "{p:.0} MiB (before the passes {:.0} MiB)",
+            before.unwrap_or(0.0)
+        )
+    });
+    println!(
+        "measured on {backend:?}: forward median {mid:.3} s of {runs} runs (range {lo:.3}–{hi:.3}          s; {:.1} GFLOP/s) after a warm-up call of {warm_up:.3} s; peak RSS {peak}",
+        net.flops() / 1e9 / mid
+    );
     Ok(())
 }
 
@@ -151,5 +189,18 @@ mod tests {
         );
         let config = NetConfig::equi(Backbone::MobileNetV2);
         assert_eq!(describe(&config), "Equi mobilenetv2, 512×1024");
+        let json = config_json(&config).unwrap();
+        assert!(
+            !json.contains("fusion") && !json.contains("\"se\""),
+            "{json}"
+        );
+        assert!(json.contains("\"backbone\""), "{json}");
+        let unifuse = config_json(&NetConfig::unifuse(Backbone::ResNet18)).unwrap();
+        assert!(
+            unifuse.contains("fusion") && unifuse.contains("\"se\""),
+            "{unifuse}"
+        );
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 3.0, 2.0]), 3.0);
     }
 }

@@ -7,6 +7,7 @@ mod choice;
 mod cubemap;
 mod data;
 mod info;
+mod output;
 mod panorama;
 mod predict;
 mod render;
@@ -24,22 +25,23 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Convert an equirectangular panorama to a cubemap (strip F R B L U D, dice, or six faces).
-    E2c(cubemap::E2cArgs),
-    /// Convert a cubemap (strip or dice) back to an equirectangular panorama.
-    C2e(cubemap::C2eArgs),
-    /// Dataset tools: check a copy of a dataset, preview what the loader produces.
-    Data(data::DataArgs),
-    /// Describe a network: its architecture and trainable-parameter count (as the paper counts).
-    Info(info::InfoArgs),
-    /// Predict depth of panoramas with a checkpoint (ours or a reference `model.pth`).
-    Predict(predict::PredictArgs),
-    /// Render a PLY point cloud to a PNG picture, seen from outside (a dollhouse view).
-    Render(render::RenderArgs),
     /// Train a network (default: UniFuse R18 on the embedded synthetic rooms, CPU, minutes).
     Train(Box<train::TrainArgs>),
     /// Evaluate a checkpoint or run: the nine metrics, per image, as the reference's evaluate.py.
     Eval(Box<train::EvalArgs>),
+    /// Predict depth of panoramas with a checkpoint (ours or a reference `model.pth`).
+    Predict(predict::PredictArgs),
+    /// Render a PLY point cloud to a PNG picture, seen from outside (a dollhouse view).
+    Render(render::RenderArgs),
+    /// Describe a network: its architecture and trainable-parameter count (as the paper counts).
+    Info(info::InfoArgs),
+    /// Dataset tools: check a copy of a dataset, preview what the loader produces, synthesize
+    /// stand-in copies, prepare the official downloads.
+    Data(data::DataArgs),
+    /// Convert an equirectangular panorama to a cubemap (strip F R B L U D, dice, or six faces).
+    E2c(cubemap::E2cArgs),
+    /// Convert a cubemap (strip or dice) back to an equirectangular panorama.
+    C2e(cubemap::C2eArgs),
 }
 
 fn main() {

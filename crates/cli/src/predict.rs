@@ -10,6 +10,7 @@
 //! previous one are written meanwhile; the model is loaded once.
 
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::time::Instant;
 
@@ -18,13 +19,13 @@ use burn::prelude::*;
 use clap::{Args, ValueEnum};
 use pano_data::io::{DepthFormat, write_depth, write_rgb, write_through};
 use pano_data::resize::{Filter, resize};
-use pano_data::{apply_chw, colorize, normalised_chw};
-use pano_geometry::depth::MAX_DEPTH;
+use pano_data::{DatasetKind, apply_chw, normalised_chw};
 use pano_geometry::{Erp, Image, SampleMap};
 use pano_model::DepthNet;
-use pano_model::weights::load_net;
+use pano_model::weights::{load_net, trained_on};
 use pano_train::checkpoint::write_atomic;
 use pano_train::config::net_summary;
+use pano_train::picture::{DepthScale, depth_picture};
 use pano_train::ply::{PointCloud, write_ply};
 use pano_train::progress::Progress;
 use pano_train::run::checkpoint_path;
@@ -49,7 +50,8 @@ pub enum Format {
     Npy,
     /// `<stem>_depth_mm.png`: 16-bit grey, millimetres.
     Png16,
-    /// `<stem>_depth_0-<max>m.png`: colour picture (Turbo, 0 to --max-depth).
+    /// `<stem>_depth_colour.png`: colour picture (Turbo over --max-depth) with a colour bar in
+    /// metres.
     Colour,
     /// `<stem>.ply`: coloured point cloud, binary little-endian PLY, metres.
     Ply,
@@ -66,20 +68,27 @@ pub struct PredictArgs {
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
     /// Output folder (created if needed).
-    #[arg(short, long)]
+    #[arg(short, long = "out", value_name = "DIR")]
     output: PathBuf,
     /// Size of the written depth and point cloud.
     #[arg(long, value_enum, default_value_t)]
     size: OutputSize,
     /// Outputs, comma-separated.
-    #[arg(long, value_enum, value_delimiter = ',', default_values = ["npy", "png16", "colour"])]
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "npy,png16,colour"
+    )]
     format: Vec<Format>,
     /// Also write the point cloud (the same as adding `ply` to --format).
     #[arg(long)]
     ply: bool,
-    /// Metres at the red end of the colour picture (the blue end is 0).
-    #[arg(long, default_value_t = MAX_DEPTH, allow_negative_numbers = true, value_parser = parse_max_depth)]
-    max_depth: f32,
+    /// Colour range of the colour picture: `auto` (each image from its 2nd to its 98th
+    /// percentile of depth), or the metres at the red end of a fixed scale from 0 (e.g. 10, so
+    /// pictures of different images compare).
+    #[arg(long, default_value = "auto", allow_negative_numbers = true, value_parser = DepthScale::from_str)]
+    max_depth: DepthScale,
     /// Leave out the rows within this many degrees of each pole (depth 0 in the maps, no
     /// points): e.g. 23 for the ~13% of rows at each pole where Matterport3D has no depth, so
     /// the network's guesses there do not end up in the point cloud. Off by default.
@@ -88,15 +97,6 @@ pub struct PredictArgs {
     /// Compute backend.
     #[arg(long, value_enum, default_value_t)]
     backend: Backend,
-}
-
-fn parse_max_depth(s: &str) -> std::result::Result<f32, String> {
-    match s.parse::<f32>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!(
-            "`{s}` is not a positive number of metres (e.g. 10)"
-        )),
-    }
 }
 
 fn parse_pole_degrees(s: &str) -> std::result::Result<f64, String> {
@@ -108,20 +108,30 @@ fn parse_pole_degrees(s: &str) -> std::result::Result<f64, String> {
     }
 }
 
+/// What predict says, once, about a model trained on the synthetic rooms; the README section
+/// it names lists the paper's checkpoints.
+const SYNTHETIC_WARNING: &str = "warning: this model was trained on pano's synthetic rooms \
+(box rooms with ceiling lights): a real panorama is out of its domain, and its depth comes out \
+as a rough bowl. For real rooms use the paper's released checkpoints, listed in README.md, \
+section \"Depth from your own panoramas\".";
+
 const IMAGE_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "exr"];
 
 /// Millimetres per metre in the 16-bit PNG.
 const MM_PER_METRE: f32 = 1000.0;
 
+/// The colour picture of `<stem>`.
+const COLOUR_SUFFIX: &str = "_depth_colour.png";
+
+/// The 16-bit PNG of `<stem>`.
+const MM_SUFFIX: &str = "_depth_mm.png";
+
 /// Whether `path` is named as one of this command's picture outputs (`NAME_depth_mm.png`,
-/// `NAME_depth_0-Xm.png`, both 2:1): a folder's images leave them out, so predicting into the
-/// input folder twice does not take the first run's outputs as panoramas.
+/// `NAME_depth_colour.png`): a folder's images leave them out, so predicting into the input
+/// folder twice does not take the first run's outputs as panoramas.
 fn is_own_output(path: &Path) -> bool {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-    name.ends_with("_depth_mm.png")
-        || name
-            .rsplit_once("_depth_0-")
-            .is_some_and(|(_, tail)| tail.ends_with("m.png"))
+    name.ends_with(MM_SUFFIX) || name.ends_with(COLOUR_SUFFIX)
 }
 
 /// The inputs with folders replaced by their images (sorted by name), leaving out this
@@ -196,8 +206,8 @@ pub struct Plan {
     pub size: OutputSize,
     /// What to write.
     pub formats: Vec<Format>,
-    /// The colour picture's range, metres.
-    pub max_depth: f32,
+    /// The colour picture's range.
+    pub max_depth: DepthScale,
     /// Degrees left out at each pole.
     pub mask_poles: Option<f64>,
     /// Output folder.
@@ -282,15 +292,16 @@ fn write_outputs(plan: &Plan, job: &Job, depth: Image) -> Result<()> {
                 let mm = DepthFormat::U16Png {
                     per_metre: MM_PER_METRE,
                 };
-                write_through(&dir.join(format!("{stem}_depth_mm.png")), |tmp| {
+                write_through(&dir.join(format!("{stem}{MM_SUFFIX}")), |tmp| {
                     write_depth(tmp, &depth, mm)
                 })?
             }
-            // One fixed range for every picture, so colours compare; stated in the name.
-            Format::Colour => write_through(
-                &dir.join(format!("{stem}_depth_0-{}m.png", plan.max_depth)),
-                |tmp| write_rgb(tmp, &colorize(&depth, 0.0, plan.max_depth)),
-            )?,
+            Format::Colour => {
+                let (range, how) = plan.max_depth.range(&depth.data);
+                write_through(&dir.join(format!("{stem}{COLOUR_SUFFIX}")), |tmp| {
+                    write_rgb(tmp, &depth_picture(&depth, range, &how))
+                })?
+            }
             Format::Ply => write_ply(
                 &dir.join(format!("{stem}.ply")),
                 &PointCloud::from_depth(&depth, &job.rgb),
@@ -442,7 +453,14 @@ pub fn run(args: PredictArgs) -> Result<()> {
     }
     let device = args.backend.device()?;
     let (config, net) = load_net(&ckpt, &device)?;
-    eprintln!("{}: {}", ckpt.display(), net_summary(&config));
+    let trained_on = trained_on(&ckpt)?;
+    let on = trained_on
+        .as_deref()
+        .map_or(String::new(), |d| format!(", trained on {d}"));
+    eprintln!("{}: {}{on}", ckpt.display(), net_summary(&config));
+    if trained_on.as_deref() == Some(DatasetKind::Synthetic.name()) {
+        eprintln!("{SYNTHETIC_WARNING}");
+    }
     let net_size = net.input_size();
     let mut formats = args.format.clone();
     if args.ply && !formats.contains(&Format::Ply) {
@@ -518,11 +536,7 @@ mod tests {
         let files = expand_inputs(&[dir.join("b")]).unwrap();
         assert_eq!(files, [dir.join("b/hall.png"), dir.join("b/room.jpg")]);
         // A second run into the input folder: the first run's pictures are not inputs.
-        for name in [
-            "room_depth_mm.png",
-            "room_depth_0-10m.png",
-            "room_depth_0-6.5m.png",
-        ] {
+        for name in ["room_depth_mm.png", "room_depth_colour.png"] {
             std::fs::write(dir.join("b").join(name), b"").unwrap();
         }
         let again = expand_inputs(&[dir.join("b")]).unwrap();
@@ -555,7 +569,7 @@ mod tests {
             cube_map: Some(SampleMap::network_e2c(net_size[0], net_size[1])),
             size,
             formats: vec![Format::Npy, Format::Png16, Format::Colour, Format::Ply],
-            max_depth: 4.0,
+            max_depth: DepthScale::UpTo(4.0),
             mask_poles: poles,
             output: dir.join("out"),
         }
@@ -598,7 +612,11 @@ mod tests {
                 .fold(f32::INFINITY, f32::min);
             assert!(to_wall < 1e-3, "point {q:?} is {to_wall} m from every wall");
         }
-        for name in ["room_depth.npy", "room_depth_mm.png", "room_depth_0-4m.png"] {
+        for name in [
+            "room_depth.npy",
+            "room_depth_mm.png",
+            "room_depth_colour.png",
+        ] {
             assert!(plan.output.join(name).exists(), "{name}");
         }
     }

@@ -20,12 +20,14 @@ use pano_data::io::write_rgb;
 use pano_geometry::Image;
 use pano_train::ply::{PointCloud, read_ply};
 
+use crate::output::create_parent;
+
 /// Arguments of `pano render`.
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     /// The point cloud (binary little-endian PLY).
     input: PathBuf,
-    /// The picture to write (PNG).
+    /// The picture to write (PNG; its folder is created if missing).
     output: PathBuf,
     /// Picture width in pixels.
     #[arg(long, default_value_t = 960, value_parser = parse_pixels)]
@@ -204,7 +206,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
         point_size: args.point_size,
         cull: !args.all_points,
     };
-    write_rgb(&args.output, &render(&cloud, &view))?;
+    let picture = render(&cloud, &view);
+    create_parent(&args.output)?;
+    write_rgb(&args.output, &picture)?;
     eprintln!(
         "{}: {} points seen from yaw {}°, pitch {}° → {}",
         args.input.display(),

@@ -13,7 +13,7 @@ use pano_train::checkpoint::write_atomic;
 use pano_train::config::ExperimentConfig;
 use pano_train::metrics::DepthMetrics;
 use pano_train::run::{checkpoint_path, evaluate, loader, run_of, train_with};
-use pano_train::samples::save_sample;
+use pano_train::samples::{SAMPLE_FILES, save_sample};
 
 use crate::backend::Backend;
 use crate::choice;
@@ -79,7 +79,7 @@ pub struct DataArgs {
     /// Samples per batch (`--batch_size`).
     #[arg(long)]
     batch_size: Option<usize>,
-    /// Skip unreadable samples (reported per epoch) instead of stopping at the first.
+    /// Skip unreadable samples instead of stopping at the first, and say how many were skipped.
     #[arg(long)]
     skip_bad: bool,
     /// Compute backend.
@@ -129,7 +129,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     devices: u16,
     /// Network (`--net`).
-    #[arg(long)]
+    #[arg(long, value_parser = choice::net())]
     net: Option<NetKind>,
     /// Encoder (`--num_layers`: resnet18, resnet34, resnet50, resnet101, resnet152, mobilenetv2).
     #[arg(long)]
@@ -250,7 +250,11 @@ fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
     cfg.data.flip &= !args.no_flip;
     cfg.data.yaw &= !args.no_yaw;
     cfg.skip_nonfinite |= args.skip_nonfinite;
-    cfg.validate("command line and config")?;
+    let source = match &args.config {
+        Some(file) => format!("the flags and {}", file.display()),
+        None => "the flags and the recipe".into(),
+    };
+    cfg.validate(&source)?;
     Ok(cfg)
 }
 
@@ -294,12 +298,13 @@ pub struct EvalArgs {
     /// Scale each prediction by median(gt)/median(pred) first (`--median_align`).
     #[arg(long)]
     median_align: bool,
-    /// Write RGB, ground truth and prediction pictures and PLY point clouds (`--save_samples`).
+    /// Write each image's picture (RGB, ground truth, prediction and absolute error with colour
+    /// bars and its AbsRel) and PLY point clouds, a folder per image (`--save_samples`).
     #[arg(long)]
     save_samples: bool,
-    /// Output folder for metrics.json and samples [default: <run>/eval-<split>, or next to the
-    /// checkpoint].
-    #[arg(long)]
+    /// Output folder for metrics.json and samples [default: <run>/eval-<split> for a run or a
+    /// checkpoint inside one, else runs/eval-<dataset>-<split>].
+    #[arg(short, long, value_name = "DIR")]
     out: Option<PathBuf>,
 }
 
@@ -310,10 +315,20 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_run_dir(args.data.dataset.unwrap_or(DatasetKind::Synthetic)));
     if !given.exists() {
-        bail!(
-            "{} does not exist (train first: `cargo xtask train`, or pass --checkpoint)",
-            given.display()
-        );
+        let dataset = args.data.dataset.unwrap_or(DatasetKind::Synthetic);
+        let train = match dataset {
+            DatasetKind::Synthetic => "`cargo xtask train`".to_string(),
+            kind => format!("`pano train --dataset {kind} --data-path DIR`"),
+        };
+        match &args.checkpoint {
+            Some(_) => bail!("checkpoint {} does not exist", given.display()),
+            None => bail!(
+                "{} does not exist: train first ({train}), or pass --checkpoint FILE (a run's \
+                 best/model.bpk, or the paper's model.pth: README.md, section \"Depth from your \
+                 own panoramas\")",
+                given.display()
+            ),
+        }
     }
     let ckpt = checkpoint_path(&given);
     let (net_cfg, net) = load_net(&ckpt, &device)?;
@@ -332,22 +347,28 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     cfg.model = net_cfg;
     cfg.batch_size = 8; // the reference's evaluate.py default
     args.data.apply(&mut cfg);
-    cfg.validate("command line and config")?;
+    cfg.validate("the flags and the run's config or the recipe")?;
+    // A run's evaluation goes into the run; a checkpoint from elsewhere (a download, maybe
+    // read-only) is never written beside.
     let out = args.out.clone().unwrap_or_else(|| {
-        let base = if given.is_dir() {
-            given.clone()
-        } else {
-            ckpt.parent().unwrap_or(Path::new(".")).to_path_buf()
-        };
-        base.join(format!("eval-{}", args.split.name()))
+        let split = args.split.name();
+        match run_of(&given) {
+            Some(_) if given.is_dir() => given.join(format!("eval-{split}")),
+            Some(_) => ckpt
+                .parent()
+                .unwrap_or(Path::new("."))
+                .join(format!("eval-{split}")),
+            None => Path::new("runs").join(format!("eval-{}-{split}", cfg.data.dataset.name())),
+        }
     });
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let loader = loader(&cfg, args.split, &device, args.data.backend.cube_strip())?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut index = 0;
     let mean = evaluate(&net, &loader, args.median_align, |_, batch, pred| {
         if args.save_samples {
             for i in 0..batch.host.len() {
-                save_sample(&out.join(format!("{index:04}")), batch, pred, i)?;
+                let title = format!("{} image {index}", args.split.name());
+                save_sample(&out.join(format!("{index:04}")), &title, batch, pred, i)?;
                 index += 1;
             }
         }
@@ -367,6 +388,13 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )?;
     eprintln!("wrote {}", path.display());
+    if args.save_samples && index > 0 {
+        eprintln!(
+            "wrote {index} samples to {}/0000 … {:04} (each: {SAMPLE_FILES})",
+            out.display(),
+            index - 1
+        );
+    }
     Ok(())
 }
 

@@ -42,7 +42,7 @@ fn checkpoint_and_room(dir: &Path) -> (PathBuf, PathBuf) {
     device.seed(3);
     let net = config.init(&device).unwrap();
     let ckpt = dir.join("equi.bpk");
-    save_net(&net, &config, &ckpt).unwrap();
+    save_net(&net, &config, None, &ckpt).unwrap();
     let (rgb, _) = Scene::empty_room([4.0, 2.8, 5.0], [1.5, 1.4, 2.0]).render(128, 256);
     let room = dir.join("room.png");
     write_rgb(&room, &rgb).unwrap();
@@ -79,11 +79,19 @@ fn predict_writes_every_format_and_a_masked_point_cloud_at_the_input_size() {
     for name in [
         "room_depth.npy",
         "room_depth_mm.png",
-        "room_depth_0-6m.png",
+        "room_depth_colour.png",
         "room.ply",
     ] {
         assert!(out.join(name).exists(), "{name} missing");
     }
+    // The colour picture: the 128×256 depth shown twice as large, with the colour bar under it.
+    let colour = image::open(out.join("room_depth_colour.png")).unwrap();
+    assert_eq!(colour.width(), 512);
+    assert!(
+        colour.height() > 256 + 40,
+        "no colour bar: {}",
+        colour.height()
+    );
     // 128 rows at the input size; |lat| < 45° keeps rows 32..96: 64 rows of 256 points (the
     // network's depth, 10·sigmoid, is positive everywhere).
     let cloud = read_ply(&out.join("room.ply")).unwrap();
@@ -93,8 +101,8 @@ fn predict_writes_every_format_and_a_masked_point_cloud_at_the_input_size() {
         // A point at latitude ≤ 45° has |Y| ≤ r·sin 45°.
         assert!(p[1].abs() <= r * 0.7072 && r > 0.0 && r < 10.0, "{p:?}");
     }
-    // The picture of it.
-    let picture = dir.join("view.png");
+    // The picture of it, in a folder that render creates.
+    let picture = dir.join("pictures/view.png");
     let run = pano(&[
         "render",
         s(&out.join("room.ply")),
@@ -109,6 +117,58 @@ fn predict_writes_every_format_and_a_masked_point_cloud_at_the_input_size() {
     assert!(run.status.success(), "{}", stderr(&run));
     let img = image::open(&picture).unwrap();
     assert_eq!((img.width(), img.height()), (80, 60));
+}
+
+/// The README's heading that predict's warning about synthetic-room models points to.
+const CHECKPOINTS_SECTION: &str = "Depth from your own panoramas";
+
+#[test]
+fn predict_with_a_synthetic_room_model_warns_once_and_names_the_checkpoints_section() {
+    let tmp = temp_dir("domain");
+    let dir = tmp.path().to_path_buf();
+    let (plain, room) = checkpoint_and_room(&dir);
+    let config = NetConfig::equi(Backbone::ResNet18).with_size(64);
+    let net = config.init(&Device::flex()).unwrap();
+    let synthetic = dir.join("synthetic.bpk");
+    save_net(&net, &config, Some("synthetic"), &synthetic).unwrap();
+    let real = dir.join("real.bpk");
+    save_net(&net, &config, Some("matterport3d"), &real).unwrap();
+    let predict = |ckpt: &Path| {
+        let copy = dir.join("copy.png");
+        std::fs::copy(&room, &copy).unwrap();
+        let run = pano(&[
+            "predict",
+            "--checkpoint",
+            s(ckpt),
+            s(&room),
+            s(&copy),
+            "-o",
+            s(&dir.join("out")),
+        ]);
+        assert!(run.status.success(), "{}", stderr(&run));
+        stderr(&run)
+    };
+    let err = predict(&synthetic);
+    assert_eq!(err.matches("out of its domain").count(), 1, "{err}");
+    assert!(err.contains("trained on synthetic"), "{err}");
+    assert!(err.contains(CHECKPOINTS_SECTION), "{err}");
+    let err = predict(&real);
+    assert!(
+        err.contains("trained on matterport3d") && !err.contains("out of its domain"),
+        "{err}"
+    );
+    // A checkpoint that does not record its data (older ones) loads and says nothing about it.
+    let err = predict(&plain);
+    assert!(
+        !err.contains("trained on") && !err.contains("out of its domain"),
+        "{err}"
+    );
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+    assert!(
+        readme.contains(&format!("\n## {CHECKPOINTS_SECTION}\n")),
+        "the README has no section `{CHECKPOINTS_SECTION}`"
+    );
 }
 
 #[test]
@@ -214,7 +274,10 @@ fn bad_option_values_are_refused_with_what_was_expected() {
     for v in ["0", "-1", "nan", "inf", "ten"] {
         refused(
             &with(&["--max-depth", v]),
-            &["--max-depth", "not a positive number of metres"],
+            &[
+                "--max-depth",
+                "neither `auto` nor a positive number of metres",
+            ],
         );
     }
     for v in ["0", "90", "-5", "x"] {
@@ -390,7 +453,7 @@ fn predict_reports_every_bad_input_writes_the_good_ones_and_fails_with_a_count()
         [
             "room.png",
             "room_depth.npy",
-            "room_depth_0-10m.png",
+            "room_depth_colour.png",
             "room_depth_mm.png"
         ]
     );
@@ -489,7 +552,7 @@ fn synthesize_and_check_a_copy_with_bad_lines_and_files() {
                 "synthesize",
                 "--dataset",
                 "matterport3d",
-                "--split",
+                "--list",
                 s(&list),
                 "--data-path",
                 s(&root),
@@ -546,7 +609,7 @@ fn synthesize_and_check_a_copy_with_bad_lines_and_files() {
         "matterport3d",
         "--data-path",
         s(&root),
-        "--split",
+        "--list",
         s(&list),
     ]);
     let report = String::from_utf8_lossy(&run.stdout).into_owned() + &stderr(&run);
@@ -714,4 +777,159 @@ fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
     for (k, (x, y)) in a.iter().zip(&b).enumerate() {
         assert!(x == y, "tensor {k} of best/ differs");
     }
+}
+
+/// The README's command table lists every command of `pano --help`, in its order, and no other.
+#[test]
+fn the_readme_command_table_matches_the_cli() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+    let table = readme
+        .split("\n## Commands\n")
+        .nth(1)
+        .expect("the README has a `## Commands` section");
+    let mut documented: Vec<String> = Vec::new();
+    for row in table.lines().skip_while(|l| !l.starts_with('|')) {
+        if !row.starts_with('|') {
+            break;
+        }
+        if let Some(rest) = row.strip_prefix("| `pano ") {
+            let name = rest.split([' ', '`']).next().unwrap().to_string();
+            if !documented.contains(&name) {
+                documented.push(name);
+            }
+        }
+    }
+    let help = pano(&["--help"]);
+    assert!(help.status.success());
+    let help = String::from_utf8_lossy(&help.stdout).into_owned();
+    let commands: Vec<String> = help
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| !l.trim().is_empty())
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|name| name != "help")
+        .collect();
+    assert!(commands.len() >= 8, "{help}");
+    assert_eq!(
+        documented, commands,
+        "README command table vs `pano --help`"
+    );
+}
+
+/// One vocabulary of flags: `--split NAME`, `--list FILE`, `--splits DIR`, `-o/--out DIR`; the
+/// old spellings are refused with clap's hint at the new one.
+#[test]
+fn old_flag_spellings_point_to_the_new_ones() {
+    refused(
+        &["predict", "--checkpoint", "c.bpk", "a.png", "--output", "o"],
+        &["'--output'", "--out"],
+    );
+    refused(
+        &["data", "preview", "--split-name", "val", "-o", "o"],
+        &["'--split-name'", "--split"],
+    );
+    refused(
+        &["data", "preview", "--output", "o"],
+        &["'--output'", "--out"],
+    );
+}
+
+/// e2c, c2e and render create the folder of their output and say what they wrote.
+#[test]
+fn converters_create_their_output_folders_and_say_what_they_wrote() {
+    let tmp = temp_dir("folders");
+    let dir = tmp.path().to_path_buf();
+    let (rgb, _) = Scene::empty_room([4.0, 2.8, 5.0], [1.5, 1.4, 2.0]).render(32, 64);
+    let room = dir.join("room.png");
+    write_rgb(&room, &rgb).unwrap();
+    let strip = dir.join("new/a/strip.png");
+    let run = pano(&["e2c", s(&room), s(&strip)]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(strip.exists() && stderr(&run).contains(&format!("wrote {}", strip.display())));
+    let faces = dir.join("new/faces");
+    let run = pano(&["e2c", s(&room), s(&faces), "--layout", "faces"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(faces.join("U.png").exists() && stderr(&run).contains("wrote"));
+    let back = dir.join("new/b/back.png");
+    let run = pano(&["c2e", s(&strip), s(&back)]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(back.exists() && stderr(&run).contains(&format!("wrote {}", back.display())));
+    // A bad input creates nothing.
+    let never = dir.join("never/x.png");
+    assert!(!pano(&["c2e", s(&room), s(&never)]).status.success());
+    assert!(!dir.join("never").exists());
+}
+
+/// Run `pano` with `args` in the folder `dir`.
+fn pano_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pano"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the pano binary runs")
+}
+
+/// The likeliest first errors of `eval` name their cause and what to do, and write nothing; a
+/// checkpoint from outside a run is evaluated into `runs/`, not beside the file.
+#[test]
+fn eval_errors_say_what_to_do_and_a_loose_checkpoint_is_evaluated_into_runs() {
+    let tmp = temp_dir("eval-errors");
+    let dir = tmp.path().to_path_buf();
+    let (ckpt, _) = checkpoint_and_room(&dir);
+    let data = dir.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    let eval = |extra: &[&str]| {
+        let args = [
+            &[
+                "eval",
+                "--checkpoint",
+                s(&ckpt),
+                "--dataset",
+                "matterport3d",
+            ],
+            extra,
+        ]
+        .concat();
+        let run = pano_in(&dir, &args);
+        assert!(!run.status.success(), "{args:?} was accepted");
+        stderr(&run)
+    };
+    let err = eval(&["--data-path", s(&data)]);
+    for e in [
+        "matterport3d_test.txt not found",
+        "--splits DIR",
+        "datasets/README.md",
+    ] {
+        assert!(err.contains(e), "`{e}` not in: {err}");
+    }
+    let err = eval(&["--data-path", s(&dir.join("nowhere"))]);
+    assert!(
+        err.contains("--data-path") && err.contains("nowhere is not a folder"),
+        "{err}"
+    );
+    let run = pano_in(&dir, &["eval", "--dataset", "matterport3d"]);
+    let err = stderr(&run);
+    assert!(!run.status.success());
+    for e in [
+        "does not exist",
+        "pano train --dataset matterport3d",
+        "Depth from your own panoramas",
+    ] {
+        assert!(err.contains(e), "`{e}` not in: {err}");
+    }
+    assert!(!dir.join("runs").exists(), "an error wrote runs/");
+    // The random Equi on the synthetic test split: metrics under runs/, nothing beside equi.bpk.
+    let run = pano_in(
+        &dir,
+        &["eval", "--checkpoint", s(&ckpt), "--dataset", "synthetic"],
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(
+        dir.join("runs/eval-synthetic-test/metrics.json").exists(),
+        "{}",
+        stderr(&run)
+    );
+    assert!(!dir.join("eval-test").exists());
 }

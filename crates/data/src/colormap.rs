@@ -72,17 +72,39 @@ pub fn colorize(depth: &Image, min: f32, max: f32) -> Image {
     Image::new(depth.height, depth.width, 3, data)
 }
 
-/// The smallest and largest measured values of a depth image, or `None` if it has none (or
-/// all are equal), e.g. for [`colorize`]`(d, lo, hi)` with a per-image range.
-pub fn measured_range(depth: &Image) -> Option<(f32, f32)> {
-    let (lo, hi) = depth
-        .data
-        .iter()
-        .filter(|&&d| is_measured(d))
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &d| {
-            (lo.min(d), hi.max(d))
-        });
-    (hi > lo).then_some((lo, hi))
+/// The percentiles of a robust range: the 2 % nearest and the 2 % farthest pixels are left out,
+/// so a few stray values (a lamp, a window to the sky, a pole artefact) do not squeeze the rest
+/// of the room into one colour.
+pub const ROBUST_PERCENTILES: (f64, f64) = (0.02, 0.98);
+
+/// The narrowest robust range, metres: a flat image gets this span around its value.
+const MIN_SPAN: f32 = 0.1;
+
+/// The value at quantile `q` in `[0, 1]` of sorted values (the nearest rank, `round(q·(n−1))`).
+fn quantile(sorted: &[f32], q: f64) -> f32 {
+    let k = (q * (sorted.len() - 1) as f64).round() as usize;
+    sorted[k.min(sorted.len() - 1)]
+}
+
+/// The [`ROBUST_PERCENTILES`] of the measured values of `values` (metres), widened to at least
+/// `MIN_SPAN` (0.1 m) around their middle, or `None` if none is measured: the per-image range of
+/// a depth picture, e.g. for [`colorize`]`(d, lo, hi)`.
+pub fn robust_range(values: &[f32]) -> Option<(f32, f32)> {
+    let mut v: Vec<f32> = values.iter().copied().filter(|&d| is_measured(d)).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f32::total_cmp);
+    let (lo, hi) = (
+        quantile(&v, ROBUST_PERCENTILES.0),
+        quantile(&v, ROBUST_PERCENTILES.1),
+    );
+    if hi - lo >= MIN_SPAN {
+        return Some((lo, hi));
+    }
+    let mid = 0.5 * (lo + hi);
+    let lo = (mid - 0.5 * MIN_SPAN).max(0.0);
+    Some((lo, lo + MIN_SPAN))
 }
 
 #[cfg(test)]
@@ -130,7 +152,25 @@ mod tests {
         assert_eq!(c.data[3..6], turbo(1.0));
         assert_eq!(c.data[6..12], [0.0; 6]);
         assert_eq!(c.data[12..15], turbo(1.0)); // clamped
-        assert_eq!(measured_range(&d), Some((1.0, 9.0)));
-        assert_eq!(measured_range(&Image::zeros(2, 2, 1)), None);
+    }
+
+    #[test]
+    fn robust_range_leaves_out_the_extreme_two_percent() {
+        // 1, 2, …, 100 m and two unmeasured pixels: ranks round(0.02·99) = 2 and
+        // round(0.98·99) = 97 of the sorted 100 values are 3 m and 98 m.
+        let mut d: Vec<f32> = (1..=100).rev().map(|v| v as f32).collect();
+        d.extend([0.0, f32::NAN]);
+        assert_eq!(robust_range(&d), Some((3.0, 98.0)));
+        // One far outlier among 99 pixels at 2 m does not stretch the range.
+        let mut room = vec![2.0f32; 99];
+        room.push(80.0);
+        let (lo, hi) = robust_range(&room).unwrap();
+        assert!(
+            (lo - 1.95).abs() < 1e-6 && (hi - 2.05).abs() < 1e-6,
+            "{lo}..{hi}"
+        );
+        // Near 0 the widened range stays non-negative.
+        assert_eq!(robust_range(&[0.01; 10]), Some((0.0, 0.1)));
+        assert_eq!(robust_range(&[0.0, f32::NAN]), None);
     }
 }

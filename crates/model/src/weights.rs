@@ -361,28 +361,34 @@ struct ReferenceSettings {
     se_in_fusion: bool,
 }
 
+/// The error of reading a reference checkpoint's plain values: a file without them is not a
+/// reference checkpoint; a truncated one is a read error.
+fn reference_error(path: &Path, e: PytorchError) -> WeightsError {
+    match e {
+        PytorchError::Serde(_) => WeightsError::NotReference {
+            path: path.to_path_buf(),
+            source: e,
+        },
+        PytorchError::Io(source) if source.kind() != std::io::ErrorKind::UnexpectedEof => {
+            WeightsError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
+        }
+        e => WeightsError::Read {
+            path: path.to_path_buf(),
+            format: "PyTorch",
+            source: e.into(),
+        },
+    }
+}
+
 /// The architecture of a reference checkpoint, from its plain values `layers, height, width,
 /// net, fusion, se_in_fusion` (the layout `trainer.py::Trainer.save_model` writes), read with
 /// Burn's PyTorch reader.
 pub fn read_reference_config(path: &Path) -> Result<NetConfig, WeightsError> {
     let settings: ReferenceSettings =
-        PytorchReader::load_config(path, None).map_err(|e| match e {
-            PytorchError::Serde(_) => WeightsError::NotReference {
-                path: path.to_path_buf(),
-                source: e,
-            },
-            PytorchError::Io(source) if source.kind() != std::io::ErrorKind::UnexpectedEof => {
-                WeightsError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                }
-            }
-            e => WeightsError::Read {
-                path: path.to_path_buf(),
-                format: "PyTorch",
-                source: e.into(),
-            },
-        })?;
+        PytorchReader::load_config(path, None).map_err(|e| reference_error(path, e))?;
     let bad = |key, message: String| WeightsError::Setting {
         path: path.to_path_buf(),
         key,
@@ -451,14 +457,26 @@ pub fn load_imagenet(
 /// The burnpack metadata key holding the [`NetConfig`] as JSON.
 const CONFIG_KEY: &str = "pano.net_config";
 
+/// The burnpack metadata key naming the dataset the weights were trained on.
+const TRAINED_ON_KEY: &str = "pano.trained_on";
+
 /// Save `net` (as given: pass `net.valid()` after training so BatchNorm statistics are
-/// current) and its configuration to `path` in Burn's burnpack format, replacing the file.
-pub fn save_net(net: &DepthNet, config: &NetConfig, path: &Path) -> Result<(), WeightsError> {
+/// current), its configuration and, if known, the name of the dataset it was trained on
+/// ([`trained_on`]) to `path` in Burn's burnpack format, replacing the file.
+pub fn save_net(
+    net: &DepthNet,
+    config: &NetConfig,
+    trained_on: Option<&str>,
+    path: &Path,
+) -> Result<(), WeightsError> {
     let json = serde_json::to_string(config).expect("a NetConfig serialises");
     let mut store = BurnpackStore::from_file(path)
         .auto_extension(false)
         .overwrite(true)
         .metadata(CONFIG_KEY, json);
+    if let Some(dataset) = trained_on {
+        store = store.metadata(TRAINED_ON_KEY, dataset);
+    }
     net.save_into(&mut store)
         .map_err(|source| WeightsError::Write {
             path: path.to_path_buf(),
@@ -519,6 +537,29 @@ pub fn load_net(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet), W
     Ok((config, net))
 }
 
+/// The `dataset` value a reference `model.pth` carries (`trainer.py::Trainer.save_model`).
+#[derive(serde::Deserialize)]
+struct ReferenceDataset {
+    dataset: Option<String>,
+}
+
+/// The dataset a checkpoint's weights were trained on, as the file records it: ours since they
+/// record it ([`save_net`]), a reference `model.pth` in its `dataset` value. `None` where the file
+/// does not say (checkpoints written before pano recorded it load all the same).
+pub fn trained_on(path: &Path) -> Result<Option<String>, WeightsError> {
+    if is_burnpack(path)? {
+        let reader = burn_pack::Reader::from_file(path).map_err(|e| WeightsError::Read {
+            path: path.to_path_buf(),
+            format: "burnpack",
+            source: e.into(),
+        })?;
+        return Ok(reader.metadata().get(TRAINED_ON_KEY).cloned());
+    }
+    let settings: ReferenceDataset =
+        PytorchReader::load_config(path, None).map_err(|e| reference_error(path, e))?;
+    Ok(settings.dataset)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -533,8 +574,11 @@ mod tests {
         let net = config.init(&device).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("net.bpk");
-        save_net(&net, &config, &path).unwrap();
-        save_net(&net, &config, &path).expect("an existing checkpoint is replaced");
+        save_net(&net, &config, None, &path).unwrap();
+        assert_eq!(trained_on(&path).unwrap(), None, "an older checkpoint");
+        save_net(&net, &config, Some("stanford2d3d"), &path)
+            .expect("an existing checkpoint is replaced");
+        assert_eq!(trained_on(&path).unwrap().as_deref(), Some("stanford2d3d"));
         let (loaded_config, loaded) = load_net(&path, &device).unwrap();
         assert_eq!(loaded_config, config);
         let x = Tensor::<4>::random([1, 3, 64, 128], Distribution::Normal(0.0, 1.0), &device);

@@ -8,6 +8,7 @@ pub mod finite;
 pub mod loss;
 pub mod metrics;
 pub mod optim;
+pub mod picture;
 pub mod plot;
 pub mod ply;
 pub mod progress;

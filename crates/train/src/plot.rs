@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
 /// The font family name the figure's text asks for.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 fn register_fonts() {
     static ONCE: Once = Once::new();
@@ -84,7 +84,7 @@ struct Series<'a> {
     marked: bool,
 }
 
-type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
 fn panel<Y>(area: &Area<'_>, x: Range<f64>, y: Y, y_desc: &str, series: &[Series<'_>])
 where
@@ -191,7 +191,7 @@ fn axes_and_panel(area: &Area<'_>, x: Range<f64>, y_desc: &str, series: &[Series
 }
 
 /// A tick value with at most three decimals and no trailing zeros.
-fn tick_label(v: f64) -> String {
+pub(crate) fn tick_label(v: f64) -> String {
     let s = format!("{v:.3}");
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
@@ -204,11 +204,7 @@ pub fn training_figure(
     width: usize,
     height: usize,
 ) -> Image {
-    register_fonts();
-    let mut buf = vec![255u8; width * height * 3];
-    {
-        let root =
-            BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
+    render(width, height, |root| {
         let root = root
             .titled(title, (FONT, 26).into_font().style(FontStyle::Bold))
             .expect("drawing the title");
@@ -242,6 +238,18 @@ pub fn training_figure(
             marked: true,
         }];
         axes_and_panel(&bottom, x, "validation AbsRel", &abs_rel);
+    })
+}
+
+/// A `width × height` picture (RGB in `[0, 1]`) that `draw` draws on a white drawing area
+/// with the embedded font registered.
+pub(crate) fn render(width: usize, height: usize, draw: impl FnOnce(&Area<'_>)) -> Image {
+    register_fonts();
+    let mut buf = vec![255u8; width * height * 3];
+    {
+        let root =
+            BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
+        draw(&root);
         root.present().expect("drawing into a memory buffer");
     }
     Image::new(

@@ -53,19 +53,34 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
     let sel = match data.dataset {
         DatasetKind::Synthetic => SplitSpec::synthetic(split),
         kind => {
-            let splits = data
-                .splits
-                .as_ref()
-                .or(data.data_path.as_ref())
-                .ok_or_else(|| TrainError::Config {
-                    source_name: "configuration".into(),
-                    field: "data.data_path".into(),
-                    reason: format!("dataset {kind} needs a data path"),
-                })?;
-            SplitSpec::list(
-                split,
-                splits.join(format!("{}_{}.txt", kind.name(), split.name())),
-            )
+            let bad = |field: &str, reason: String| TrainError::Config {
+                source_name: "data".into(),
+                field: field.into(),
+                reason,
+            };
+            let root = data.data_path.as_ref().ok_or_else(|| {
+                bad(
+                    "--data-path",
+                    format!("dataset {kind} needs its folder (--data-path DIR)"),
+                )
+            })?;
+            if !root.is_dir() {
+                let reason = format!("{} is not a folder (the dataset's root)", root.display());
+                return Err(bad("--data-path", reason));
+            }
+            let splits = data.splits.as_ref().unwrap_or(root);
+            let list = splits.join(format!("{}_{}.txt", kind.name(), split.name()));
+            if !list.is_file() {
+                let reason = format!(
+                    "split list {} not found: --splits DIR names the folder holding {}_{{train,\
+                     val,test}}.txt (default: --data-path); the reference's lists are in \
+                     alibaba/UniFuse-Unidirectional-Fusion, folder datasets/ (datasets/README.md)",
+                    list.display(),
+                    kind.name()
+                );
+                return Err(bad("--splits", reason));
+            }
+            SplitSpec::list(split, list)
         }
     };
     let options = OpenOptions {
@@ -171,7 +186,15 @@ fn validate(
         }
         let n = left.min(batch.host.len());
         left -= n;
-        save_batch_pictures(&samples, &format!("epoch-{epoch:04}-{k}-"), batch, pred, n)
+        let title = format!("epoch {epoch}, validation image");
+        save_batch_pictures(
+            &samples,
+            &format!("epoch-{epoch:04}-{k}-"),
+            &title,
+            batch,
+            pred,
+            n,
+        )
     })?;
     mean.mean().ok_or_else(|| TrainError::Config {
         source_name: "validation split".into(),
@@ -186,7 +209,10 @@ fn save_best(run: &Path, cfg: &ExperimentConfig, net: &DepthNet, epoch: usize) -
     if !module_is_finite(&net) {
         return Err(TrainError::NonFiniteModel { path, epoch });
     }
-    write_through(&path, |tmp| Ok(save_net(&net, &cfg.model, tmp)?))
+    let trained_on = Some(cfg.data.dataset.name());
+    write_through(&path, |tmp| {
+        Ok(save_net(&net, &cfg.model, trained_on, tmp)?)
+    })
 }
 
 /// Refresh `training.png` from the run's CSV files (through a temporary file and a rename).
@@ -514,10 +540,11 @@ pub fn train_with(
     let val_loader = loader(&cfg, Split::Val, device, cube_strip)?;
     if train_loader.is_empty() {
         return Err(TrainError::Config {
-            source_name,
+            source_name: "the recipe, config or --batch-size".into(),
             field: "batch_size".into(),
             reason: format!(
-                "the training split has fewer samples than one batch ({})",
+                "the training split has fewer samples than one batch ({}): pass a smaller \
+                 --batch-size",
                 cfg.batch_size
             ),
         });

@@ -10,7 +10,7 @@ use burn::prelude::*;
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, bridge};
 use pano_model::weights::{
     Encoders, WeightsError, key_table, load_imagenet, load_net, load_state_dict, load_torch_module,
-    read_reference_config,
+    read_reference_config, trained_on,
 };
 use pano_model::{Backbone, DepthNet, NetConfig, NetKind};
 
@@ -49,6 +49,12 @@ fn both_serializations_load_with_their_settings_and_values() {
     for file in CONTAINERS {
         let path = golden_path("legacy_pth", file);
         assert_eq!(read_reference_config(&path).unwrap(), expected, "{file}");
+        // The plain value `dataset` of export.py's dict.
+        assert_eq!(
+            trained_on(&path).unwrap().as_deref(),
+            Some("matterport3d"),
+            "{file}"
+        );
         let stem = Stem {
             conv1: Conv2dConfig::new([3, 4], [3, 3])
                 .with_bias(false)
