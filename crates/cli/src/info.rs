@@ -167,7 +167,8 @@ fn measure(config: &NetConfig, backend: Backend, runs: u32) -> Result<()> {
         )
     });
     println!(
-        "measured on {backend:?}: forward median {mid:.3} s of {runs} runs (range {lo:.3}–{hi:.3}          s; {:.1} GFLOP/s) after a warm-up call of {warm_up:.3} s; peak RSS {peak}",
+        "measured on {backend:?}: forward median {mid:.3} s of {runs} runs (range {lo:.3}–{hi:.3} \
+         s; {:.1} GFLOP/s) after a warm-up call of {warm_up:.3} s; peak RSS {peak}",
         net.flops() / 1e9 / mid
     );
     Ok(())
