@@ -69,7 +69,7 @@ fn bench(name: &str, device: Device) {
     let stack = Stack::new(&ad);
     let x = Tensor::<4>::random([1, 3, 256, 512], Distribution::Normal(0.0, 1.0), &ad);
     let bwd = common::median_secs(3, || {
-        let grads = stack.forward(x.clone()).mean().backward();
+        let grads = pano_train::backward(stack.forward(x.clone()).mean()).expect("the device runs");
         std::hint::black_box(stack.convs[0].weight.grad(&grads).map(|g| g.into_data()));
     });
     println!("{name:8} conv stack 1x3x256x512: forward {fwd:.3} s, forward+backward {bwd:.3} s");

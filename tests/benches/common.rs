@@ -87,7 +87,8 @@ impl TrainStep {
         let net = self.net.take().expect("a network");
         let loss = berhu(net.forward(equi, cube), self.gt.clone(), self.mask.clone())
             .expect("valid pixels");
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        let grads =
+            GradientsParams::from_grads(pano_train::backward(loss).expect("the device runs"), &net);
         self.net = Some(self.optim.step(self.lr, net, grads));
     }
 }

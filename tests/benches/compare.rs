@@ -134,7 +134,10 @@ fn conv_row(shape: [usize; 4], [out, k, stride, pad, bias]: [usize; 5]) -> Value
         backward_secs(
             || conv(x.clone(), w.clone()),
             |y| {
-                black_box(x.grad(&y.backward()).expect("a gradient of x"));
+                black_box(
+                    x.grad(&pano_train::backward(y).expect("the device runs"))
+                        .expect("a gradient of x"),
+                );
             },
         )
     };
@@ -143,7 +146,10 @@ fn conv_row(shape: [usize; 4], [out, k, stride, pad, bias]: [usize; 5]) -> Value
         backward_secs(
             || conv(x.clone(), w.clone()),
             |y| {
-                black_box(w.grad(&y.backward()).expect("a gradient of w"));
+                black_box(
+                    w.grad(&pano_train::backward(y).expect("the device runs"))
+                        .expect("a gradient of w"),
+                );
             },
         )
     };
@@ -154,7 +160,7 @@ fn conv_row(shape: [usize; 4], [out, k, stride, pad, bias]: [usize; 5]) -> Value
 fn fwd_bwd_row(shape: [usize; 4], device: &Device, op: impl Fn(Tensor<4>) -> Tensor<4>) -> Value {
     let x = normal(shape, device).require_grad();
     let secs = common::median_secs(RUNS, || {
-        black_box(op(x.clone()).backward());
+        black_box(pano_train::backward(op(x.clone())).expect("the device runs"));
     });
     json!({ "run": secs })
 }

@@ -51,7 +51,7 @@ fn main() {
     let xa = Tensor::<4>::random([1, 64, 128, 768], Distribution::Normal(0.0, 1.0), &ad);
     let bwd = common::median_secs(5, || {
         let x = xa.clone().require_grad();
-        let grads = c2e.forward(x.clone()).sum().backward();
+        let grads = pano_train::backward(c2e.forward(x.clone()).sum()).expect("the device runs");
         std::hint::black_box(x.grad(&grads).map(|g| g.into_data()));
     });
     println!(

@@ -14,15 +14,19 @@ prepared (no Rust, no network needed; Python 3 with PyTorch for the PyTorch rows
    0.2 s.
 
 It prints a markdown report and writes it with the raw outputs to `report/` next to this file.
-A section that would not finish within the budget is skipped and named as skipped.
+A section that would not finish within the budget is skipped and named as skipped. On a machine
+without an NVIDIA GPU every section says so in one line (the cuda line is `pano`'s own driver
+check), so the script can be tried anywhere.
+
+CUDA's `libdevice.10.bc` (math functions the cuda kernels link) is taken from the machine's
+toolkit (`CUDA_PATH`, `/usr/local/cuda`, ...) when it has one, else from `cuda/` in this folder.
 """
 
 import json
-import lzma
 import os
-import stat
 import subprocess
 import sys
+import tarfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -36,16 +40,54 @@ ROWS = [
 
 
 def unpack():
-    """Decompress `bin/*.xz` (once) and make the programs executable."""
-    for name in sorted(os.listdir(BIN)):
-        if not name.endswith(".xz"):
-            continue
-        out = os.path.join(BIN, name[:-3])
-        if not os.path.exists(out):
-            with lzma.open(os.path.join(BIN, name)) as src, open(out + ".tmp", "wb") as dst:
-                dst.write(src.read())
-            os.rename(out + ".tmp", out)
-        os.chmod(out, os.stat(out).st_mode | stat.S_IXUSR)
+    """Unpack `bin.tar.xz` into `bin/` (once)."""
+    if os.path.exists(os.path.join(BIN, "gpu-tests")):
+        return
+    with tarfile.open(os.path.join(HERE, "bin.tar.xz"), "r:xz") as archive:
+        safe = {"filter": "tar"} if hasattr(tarfile, "tar_filter") else {}
+        archive.extractall(BIN + ".tmp", **safe)
+    os.rename(BIN + ".tmp", BIN)
+
+
+def cuda_env():
+    """`CUDA_PATH` for the kernels' libdevice: the machine's toolkit if it has one, else ours."""
+    lib = os.path.join("nvvm", "libdevice", "libdevice.10.bc")
+    roots = [os.environ.get("CUDA_PATH"), "/usr/local/cuda", "/opt/cuda", "/usr/lib/cuda", "/usr"]
+    if any(r and os.path.isfile(os.path.join(r, lib)) for r in roots):
+        return {}
+    return {"CUDA_PATH": os.path.join(HERE, "cuda")}
+
+
+def no_gpu():
+    """Why there is no NVIDIA GPU to check, or None when `nvidia-smi` lists one."""
+    try:
+        out = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return f"nvidia-smi does not run ({e.__class__.__name__})"
+    if out.returncode != 0 or "GPU" not in out.stdout:
+        return "nvidia-smi lists no GPU"
+    return None
+
+
+def side_check(side, env):
+    """Why `side` cannot run here (one line), or None."""
+    if side == "PyTorch CUDA":
+        code = "import torch; print(torch.cuda.is_available())"
+        try:
+            out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                 timeout=120)
+        except (OSError, subprocess.TimeoutExpired) as e:
+            return f"PyTorch does not start ({e.__class__.__name__})"
+        if out.returncode != 0:
+            return "no PyTorch (" + (out.stderr.strip().splitlines() or ["?"])[-1] + ")"
+        return None if out.stdout.strip() == "True" else "torch.cuda.is_available() is False"
+    backend = side.split()[-1]
+    out = subprocess.run([os.path.join(BIN, "pano"), "info", "--height", "64", "--measure",
+                          "--backend", backend], capture_output=True, text=True,
+                         env={**os.environ, **env}, timeout=300)
+    if out.returncode != 0:
+        return (out.stderr.strip().splitlines() or [f"exit {out.returncode}"])[-1]
+    return None
 
 
 def gpu_memory_mib(pid):
@@ -102,11 +144,22 @@ def main():
     except (OSError, subprocess.TimeoutExpired):
         gpu = "unknown (nvidia-smi failed)"
     lines += [f"GPU: {gpu}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}", ""]
-    env = {"PANO_BIN": os.path.join(BIN, "pano"), "RUST_BACKTRACE": "1"}
+    env = {"PANO_BIN": os.path.join(BIN, "pano"), "RUST_BACKTRACE": "1", **cuda_env()}
+    lines += [f"libdevice: {env.get('CUDA_PATH', 'the machine toolkit')}", ""]
+    missing = no_gpu()
+    why = {
+        "pano cuda": side_check("pano cuda", env),
+        "PyTorch CUDA": side_check("PyTorch CUDA", env),
+        "pano wgpu": f"{missing} (wgpu would run on a CPU device)" if missing
+        else side_check("pano wgpu", env),
+    }
 
     lines += ["## Parity (GPU vs flex, relative to each tensor's scale)", ""]
     for backend in ("cuda", "wgpu"):
         left = deadline - time.time()
+        if why[f"pano {backend}"]:
+            lines.append(f"- {backend}: no GPU: {why[f'pano {backend}']}")
+            continue
         if left < 120:
             lines.append(f"- {backend}: skipped ({left:.0f} s of the budget left)")
             continue
@@ -136,6 +189,9 @@ def main():
         batch = int(row.split(":")[2].split("x")[0])
         for side, cmd, side_env in sides:
             left = deadline - time.time()
+            if why[side]:
+                lines.append(f"| {label} | {side} | no GPU: {why[side]} | | |")
+                continue
             if left < 30:
                 lines.append(f"| {label} | {side} | skipped ({left:.0f} s left) | | |")
                 continue

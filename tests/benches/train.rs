@@ -37,7 +37,7 @@ fn adam() {
     let [equi, cube] = common::random_inputs(1, 64, &device);
     let grads_of = |net: &pano_model::DepthNet| {
         let loss = net.forward(equi.clone(), cube.clone()).sum();
-        GradientsParams::from_grads(loss.backward(), net)
+        GradientsParams::from_grads(pano_train::backward(loss).expect("the device runs"), net)
     };
     let eps = OptimConfig::default().eps;
     let mut optims: [(&str, ModuleOptimizer); 2] = [

@@ -15,10 +15,8 @@ use serde_json::Value;
 /// suite rather than in the default one (README, "Backends").
 const FEATURES: &str = "wgpu,ndarray";
 
-/// The features of the GPU check's build: the suite's and cuda. cubecl-cuda loads the CUDA
-/// driver and NVRTC at run time, but its cubecl-llvm dependency downloads an LLVM bundle from
-/// GitHub (tracel-llvm) when it is built, into `~/.local/share/tracel`: the first such build
-/// needs the network.
+/// The features of the GPU check's build: the suite's and cuda (which links the LLVM of
+/// `cargo xtask cuda-llvm`).
 const CHECK_FEATURES: &str = "wgpu,ndarray,cuda";
 
 /// The folder `gpu-check` writes, at the workspace root (ignored by git).
@@ -27,19 +25,20 @@ const FOLDER: &str = "gpu-check";
 /// What may travel to a GPU machine with the working tree, bytes.
 const TRAVEL_LIMIT: u64 = 64 * 1024 * 1024;
 
-pub const HELP_TEST: &str = "usage: cargo xtask test-wgpu
-  checks for Vulkan, builds pano with --features wgpu,ndarray in its own target directory
-  ($PANO_GPU_TARGET_DIR, default ~/.cache/pano-target-gpu; the first build takes ~40 min on
-  2 cores) and runs the GPU suite (crates/cli/tests/gpu.rs) on Device::wgpu";
+pub const HELP_TEST: &str = "usage: cargo xtask test-wgpu [--exact] [--features F] [TEST FILTER...]
+  checks for Vulkan, builds pano with --features wgpu,ndarray (plus F) in its own target
+  directory ($PANO_GPU_TARGET_DIR, default ~/.cache/pano-target-gpu; the first build takes
+  ~40 min on 2 cores), names the Vulkan device and runs the GPU suite
+  (crates/cli/tests/gpu.rs) on Device::wgpu; --exact runs it on the lavapipe that
+  `cargo xtask lavapipe` built (no shader loop limit)";
 
 pub const HELP_CHECK: &str = "usage: cargo xtask gpu-check
-  builds (as test-wgpu does, plus --features cuda: the first build downloads cubecl-llvm's LLVM
-  bundle from GitHub) the pano binary and the GPU suite (with its timings), strips and
-  compresses them into gpu-check/ with benches/gpu_check.py and the PyTorch twin; on a machine
+  builds (as test-wgpu does, plus --features cuda, which needs `cargo xtask cuda-llvm` first)
+  the pano binary and the GPU suite (with its timings), strips them and packs them into
+  gpu-check/bin.tar.xz with gpu_check.py, the PyTorch twin and CUDA's libdevice; on a machine
   with an NVIDIA GPU, `python3 gpu-check/gpu_check.py` runs the parity checks on cuda and wgpu
-  and times pano and PyTorch side by side (README, \"GPU check\"). Without nvcc here, the
-  cuda build binds CUDA 13.4's API: set CUDARC_CUDA_VERSION (e.g. 12080) to the GPU machine's
-  toolkit version";
+  and times pano and PyTorch side by side (doc/gpu.md). The cuda build binds CUDA 12.4's
+  driver API (CUDARC_CUDA_VERSION=12040; set it to bind another)";
 
 fn target_dir() -> PathBuf {
     std::env::var_os("PANO_GPU_TARGET_DIR").map_or_else(
@@ -58,12 +57,21 @@ fn workspace() -> PathBuf {
         .to_path_buf()
 }
 
+/// The CUDA API version the cuda build binds (cudarc's `CUDARC_CUDA_VERSION`; without it and
+/// without nvcc, cudarc binds its newest, 13.4, which drivers older than 13.4 lack): 12.4,
+/// which every driver since 550 provides. The environment variable overrides it.
+const CUDA_API: &str = "12040";
+
 /// `cargo ARGS` in the GPU target directory; with `json`, the executables cargo reports.
 fn cargo(args: &[&str], json: bool) -> Result<Vec<PathBuf>> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut cmd = Command::new(&cargo);
     cmd.args(args)
         .env("CARGO_TARGET_DIR", target_dir())
+        .env(
+            "CUDARC_CUDA_VERSION",
+            std::env::var("CUDARC_CUDA_VERSION").unwrap_or_else(|_| CUDA_API.into()),
+        )
         .current_dir(workspace());
     if !json {
         let status = cmd.status().with_context(|| format!("running {cargo}"))?;
@@ -120,12 +128,52 @@ fn check_vulkan() -> Result<()> {
     Ok(())
 }
 
-/// `cargo xtask test-wgpu`.
-pub fn test_wgpu() -> Result<()> {
+/// The Vulkan device the suite will run on, as `vulkaninfo --summary` names it (with the same
+/// `VK_ICD_FILENAMES`), or why it cannot tell.
+fn vulkan_device(icd: Option<&Path>) -> String {
+    let mut cmd = Command::new("vulkaninfo");
+    cmd.arg("--summary");
+    if let Some(icd) = icd {
+        cmd.env("VK_ICD_FILENAMES", icd);
+    }
+    match cmd.output() {
+        Ok(out) if out.status.success() => {
+            let text = String::from_utf8_lossy(&out.stdout);
+            let field = |name: &str| {
+                text.lines()
+                    .find_map(|l| l.trim().strip_prefix(name))
+                    .map(|v| v.trim_start_matches([' ', '=']).trim().to_string())
+            };
+            format!(
+                "{} ({})",
+                field("deviceName").unwrap_or_else(|| "unnamed device".into()),
+                field("driverInfo").unwrap_or_else(|| "no driver info".into())
+            )
+        }
+        Ok(out) => format!("unknown (vulkaninfo failed: {})", out.status),
+        Err(_) => "unknown (no vulkaninfo: Debian's vulkan-tools has it)".into(),
+    }
+}
+
+/// `cargo xtask test-wgpu [--exact] [TEST FILTER...]`: with `--exact`, on the lavapipe that
+/// `cargo xtask lavapipe` built; `features` are added to the suite's.
+pub fn test_wgpu(args: &[&str], features: Option<&str>) -> Result<()> {
     check_vulkan()?;
+    let exact = args.contains(&"--exact");
+    let filters: Vec<&str> = args.iter().copied().filter(|a| *a != "--exact").collect();
+    let icd = exact.then(crate::lavapipe::manifest);
+    if let Some(icd) = &icd
+        && !icd.exists()
+    {
+        bail!(
+            "--exact: {} does not exist: build the exact device first with `cargo xtask lavapipe`",
+            icd.display()
+        );
+    }
+    let features = features.map_or(FEATURES.to_string(), |f| format!("{FEATURES},{f}"));
     let start = std::time::Instant::now();
     eprintln!(
-        "building pano --features {FEATURES} in {} (a first build takes ~40 min on 2 cores)",
+        "building pano --features {features} in {} (a first build takes ~40 min on 2 cores)",
         target_dir().display()
     );
     let build = [
@@ -134,23 +182,29 @@ pub fn test_wgpu() -> Result<()> {
         "-p",
         "pano",
         "--features",
-        FEATURES,
+        &features,
         "--test",
         "gpu",
     ];
     cargo(&[&build[..], &["--no-run"]].concat(), false)?;
     let built = start.elapsed();
+    let device = vulkan_device(icd.as_deref());
+    eprintln!("GPU suite device: {device}");
     // One test at a time: each test's figures stay together, and the device is not shared.
-    let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
-        .args(build)
-        .args(["--", "--nocapture", "--test-threads", "1"])
+    let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    cmd.args(build)
+        .arg("--")
+        .args(&filters)
+        .args(["--nocapture", "--test-threads", "1"])
         .env("CARGO_TARGET_DIR", target_dir())
         .env("PANO_GPU_BACKEND", "wgpu")
-        .current_dir(workspace())
-        .status()
-        .context("running cargo test")?;
+        .current_dir(workspace());
+    if let Some(icd) = &icd {
+        cmd.env("VK_ICD_FILENAMES", icd);
+    }
+    let status = cmd.status().context("running cargo test")?;
     eprintln!(
-        "GPU suite on wgpu: {} (build {:.0} s, tests {:.0} s)",
+        "GPU suite on wgpu, {device}: {} (build {:.0} s, tests {:.0} s)",
         if status.success() { "passed" } else { "FAILED" },
         built.as_secs_f64(),
         (start.elapsed() - built).as_secs_f64()
@@ -161,32 +215,51 @@ pub fn test_wgpu() -> Result<()> {
     Ok(())
 }
 
-/// Copy `from` to `to` with its symbols stripped (`strip`), then xz-compress it to `to.xz`.
-fn pack(from: &Path, to: &Path) -> Result<u64> {
-    let status = Command::new("strip")
-        .arg("--strip-all")
-        .arg(from)
-        .arg("-o")
-        .arg(to)
-        .status()
-        .context("running strip (binutils)")?;
-    if !status.success() {
-        bail!("strip {} failed", from.display());
+/// Strip `binaries` (path, name in the archive) into `staging`, then pack them into one
+/// `.tar.xz` at `to`, with an LZMA dictionary larger than both: each binary links the same
+/// static LLVM and GPU stack, and a dictionary that spans the first lets the second's copy be
+/// encoded as back-references (two separately compressed binaries would not fit 64 MiB).
+fn pack(binaries: &[(&Path, &str)], staging: &Path, to: &Path) -> Result<u64> {
+    std::fs::create_dir_all(staging)?;
+    for (from, name) in binaries {
+        let status = Command::new("strip")
+            .arg("--strip-all")
+            .arg(from)
+            .arg("-o")
+            .arg(staging.join(name))
+            .status()
+            .context("running strip (binutils)")?;
+        if !status.success() {
+            bail!("strip {} failed", from.display());
+        }
+        let size = std::fs::metadata(staging.join(name))?.len();
+        eprintln!("{name}: {:.1} MiB stripped", size as f64 / 1048576.0);
     }
-    let status = Command::new("xz")
-        .args(["-9", "-T0", "-f"])
+    let names: Vec<&str> = binaries.iter().map(|(_, n)| *n).collect();
+    let status = Command::new("tar")
+        .arg("-cf")
         .arg(to)
+        .arg("--use-compress-program=xz -T1 --lzma2=preset=9e,dict=512MiB")
+        .arg("-C")
+        .arg(staging)
+        .args(&names)
         .status()
-        .context("running xz")?;
+        .context("running tar and xz")?;
     if !status.success() {
-        bail!("xz {} failed", to.display());
+        bail!("packing {} failed", to.display());
     }
-    let packed = to.with_extension("xz");
-    Ok(std::fs::metadata(&packed)?.len())
+    Ok(std::fs::metadata(to)?.len())
 }
 
 /// `cargo xtask gpu-check`.
 pub fn gpu_check() -> Result<()> {
+    if !crate::cuda_llvm::installed() {
+        bail!(
+            "the cuda build needs LLVM 23.1 where cubecl-llvm's build script looks ({}): run \
+             `cargo xtask cuda-llvm` first (it installs it from PyPI)",
+            crate::cuda_llvm::bundle_dir().display()
+        );
+    }
     let common = ["--release", "-p", "pano", "--features", CHECK_FEATURES];
     let tests = cargo(
         &[&["test"][..], &common, &["--test", "gpu", "--no-run"]].concat(),
@@ -199,25 +272,33 @@ pub fn gpu_check() -> Result<()> {
     };
     let folder = workspace().join(FOLDER);
     let _ = std::fs::remove_dir_all(&folder);
-    let bin = folder.join("bin");
-    std::fs::create_dir_all(&bin)?;
-    let mut total = 0;
-    // The suite's binary also holds the timings (its ignored test `timing`): each binary carries
-    // Burn's whole GPU stack, so a third would not fit the 64 MiB.
-    for (from, name) in [(&pano, "pano"), (tests, "gpu-tests")] {
-        let size = pack(from, &bin.join(name))?;
-        eprintln!("{name}: {:.1} MiB compressed", size as f64 / 1048576.0);
-        total += size;
-    }
+    std::fs::create_dir_all(&folder)?;
+    // The suite's binary also holds the timings (its ignored test `timing`).
+    let staging = target_dir().join("gpu-check-staging");
+    let mut total = pack(
+        &[(&pano, "pano"), (tests, "gpu-tests")],
+        &staging,
+        &folder.join("bin.tar.xz"),
+    )?;
+    eprintln!("bin.tar.xz: {:.1} MiB", total as f64 / 1048576.0);
     let ws = workspace();
-    for (from, to) in [
-        ("tests/benches/gpu_check.py", "gpu_check.py"),
-        ("tests/benches/compare.py", "benches/compare.py"),
-        ("tests/golden/pano_ref.py", "golden/pano_ref.py"),
-    ] {
+    let mut files = vec![
+        (ws.join("tests/benches/gpu_check.py"), "gpu_check.py"),
+        (ws.join("tests/benches/compare.py"), "benches/compare.py"),
+        (ws.join("tests/golden/pano_ref.py"), "golden/pano_ref.py"),
+    ];
+    match crate::cuda_llvm::libdevice() {
+        Some(libdevice) => files.push((libdevice, "cuda/nvvm/libdevice/libdevice.10.bc")),
+        None => eprintln!(
+            "no libdevice.10.bc in the cuda-llvm venv: the GPU machine's CUDA toolkit must \
+             have one (CUDA_PATH or /usr/local/cuda)"
+        ),
+    }
+    for (from, to) in files {
         let to = folder.join(to);
         std::fs::create_dir_all(to.parent().expect("a file in the folder"))?;
-        total += std::fs::copy(ws.join(from), &to)?;
+        total +=
+            std::fs::copy(&from, &to).with_context(|| format!("copying {}", from.display()))?;
     }
     eprintln!(
         "{FOLDER}/: {:.1} MiB in all (limit {} MiB with the working tree); on the GPU machine \

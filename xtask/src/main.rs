@@ -8,25 +8,32 @@
 //! cargo xtask bench geometry|model|data|prepare|train|backends|predict
 //! cargo xtask bench compare [--quick] [--only TEXT] [--threads N]   pano vs PyTorch, one table
 //! cargo xtask ci                               fmt --check, clippy -D warnings, the test suite
-//! cargo xtask test-wgpu                        the GPU suite on wgpu (its own target dir)
+//! cargo xtask lavapipe                         build an exact lavapipe (Mesa's CPU Vulkan driver)
+//! cargo xtask test-wgpu [--exact]              the GPU suite on wgpu (its own target dir)
+//! cargo xtask cuda-llvm                        install the LLVM that --features cuda links
 //! cargo xtask gpu-check                        prepare gpu-check/ for an NVIDIA machine
 //! ```
 
 mod compare;
+mod cuda_llvm;
 mod gpu;
+mod lavapipe;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci|test-wgpu|gpu-check> [--features F] [ARGS...]
+const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci|lavapipe|test-wgpu|cuda-llvm|gpu-check> [--features F] [ARGS...]
   train   train a model (all ARGS go to `pano train`, see `cargo xtask train --help`)
   eval    evaluate a checkpoint (ARGS go to `pano eval`)
   bench   geometry | model | data | prepare | train | backends | predict (backends also builds ndarray)
           | compare: pano vs PyTorch on the same work (`cargo xtask bench compare --help`)
   ci      cargo fmt --check, cargo clippy -D warnings, and the README's test command
-  test-wgpu  the GPU suite on wgpu (Vulkan; lavapipe on a machine without a GPU)
+  lavapipe   build Mesa's CPU Vulkan driver without its shader loop limit (an exact test device)
+  test-wgpu  the GPU suite on wgpu (Vulkan; lavapipe on a machine without a GPU; --exact: the
+             device `lavapipe` built)
+  cuda-llvm  install LLVM 23.1 (NVPTX) from PyPI where `--features cuda` builds look for it
   gpu-check  prepare gpu-check/, the GPU check for a machine with an NVIDIA GPU
   --features F   extra Cargo features of the pano binary, e.g. wgpu or ndarray";
 
@@ -144,7 +151,9 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
-        "test-wgpu" => gpu::test_wgpu(),
+        "lavapipe" => lavapipe::build(),
+        "cuda-llvm" => cuda_llvm::install(),
+        "test-wgpu" => gpu::test_wgpu(&rest, features.as_deref()),
         "gpu-check" => gpu::gpu_check(),
         "-h" | "--help" | "help" => {
             eprintln!("{HELP}");

@@ -51,7 +51,10 @@ impl Backend {
                     .collect(),
             }),
             #[cfg(feature = "cuda")]
-            Backend::Cuda => Ok((0..n).map(Device::cuda).collect()),
+            Backend::Cuda => {
+                cuda_driver()?;
+                Ok((0..n).map(Device::cuda).collect())
+            }
             #[allow(unreachable_patterns)]
             other => {
                 let feature = format!("{other:?}").to_lowercase();
@@ -61,5 +64,27 @@ impl Backend {
                 )
             }
         }
+    }
+}
+
+/// Whether the NVIDIA driver loads and starts. cudarc loads `libcuda` on first use and panics
+/// (in a Burn worker thread, past any error handling) when it is missing, so it is asked here
+/// first, on this thread, with its panic message held back.
+#[cfg(feature = "cuda")]
+fn cuda_driver() -> Result<()> {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let init = std::panic::catch_unwind(cudarc::driver::result::init);
+    std::panic::set_hook(hook);
+    match init {
+        Ok(Ok(())) => Ok(()),
+        Ok(Err(e)) => bail!(
+            "--backend cuda: the NVIDIA driver is installed but does not start ({e:?}): is there \
+             an NVIDIA GPU (nvidia-smi)?"
+        ),
+        Err(_) => bail!(
+            "--backend cuda: no NVIDIA driver found (libcuda.so does not load): it needs an \
+             NVIDIA GPU with its driver; use --backend wgpu or flex on this machine"
+        ),
     }
 }

@@ -24,6 +24,7 @@ use burn::prelude::*;
 use pano_data::{Batch, CubeStrip, HostBatch, Rng, Split, Targets};
 use pano_geometry::tensor::Resampler;
 use pano_model::{Backbone, DepthNet, FusionKind, NetConfig, NetKind};
+use pano_train::backward;
 use pano_train::config::ExperimentConfig;
 use pano_train::run::{ShardedLoss, init_net, loader};
 
@@ -166,11 +167,17 @@ fn forward_matches_flex() {
 
 /// The tiny training config: UniFuse R18 CEE+SE at 64×128, batch 2, synthetic rooms.
 fn train_config() -> ExperimentConfig {
+    train_config_at(64)
+}
+
+/// The tiny training config at `h`×2`h`.
+fn train_config_at(h: usize) -> ExperimentConfig {
     let mut cfg: ExperimentConfig =
         serde_json::from_str(include_str!("../../../configs/synthetic.json")).unwrap();
     cfg.data.synthetic = [20, 2, 2].into();
     cfg.data.workers = 1;
     cfg.batch_size = 2;
+    cfg.model = cfg.model.with_size(h);
     cfg
 }
 
@@ -208,10 +215,10 @@ fn worst(a: &[Vec<f32>], b: &[Vec<f32>]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// One training step on `device` against flex: the loss, every parameter's gradient and Adam's
-/// update, then `steps` − 1 more steps' losses.
-fn step_parity(device: &Device, steps: usize) {
-    let cfg = train_config();
+/// One training step at `h`×2`h` on `device` against flex: the loss, every parameter's gradient
+/// and Adam's update, then `steps` − 1 more steps' losses.
+fn step_parity(device: &Device, h: usize, steps: usize) {
+    let cfg = train_config_at(h);
     let (fa, ga) = (Device::flex().autodiff(), device.clone().autodiff());
     let batches = batches(&cfg, steps);
     let (mut na, mut nb) = (init_net(&cfg, &fa).unwrap(), init_net(&cfg, &ga).unwrap());
@@ -247,9 +254,14 @@ fn step_parity(device: &Device, steps: usize) {
                 ga_host[i].len()
             );
         }
-        report("first step loss", rel(&losses.1, &losses.0), 1e-3);
+        let at = format!("at 2×3×{h}×{}", 2 * h);
         report(
-            "first step gradients (worst parameter)",
+            &format!("first step loss {at}"),
+            rel(&losses.1, &losses.0),
+            1e-3,
+        );
+        report(
+            &format!("first step gradients {at} (worst parameter)"),
             worst(&gb_host, &ga_host),
             1e-3,
         );
@@ -279,13 +291,17 @@ fn step_parity(device: &Device, steps: usize) {
         };
         let ua = update(weights(&na), &before_a, &ga_host);
         let ub = update(weights(&nb), &before_b, &ga_host);
-        report("first Adam update (worst parameter)", worst(&ub, &ua), 1e-3);
+        report(
+            &format!("first Adam update {at} (worst parameter)"),
+            worst(&ub, &ua),
+            1e-3,
+        );
     }
     for (k, (a, b)) in losses.0.iter().zip(&losses.1).enumerate() {
         eprintln!("step {} loss: flex {a:.6}, {} {b:.6}", k + 1, backend());
     }
     report(
-        &format!("{steps} steps' losses (worst step)"),
+        &format!("{steps} steps' losses at 2×3×{h}×{} (worst step)", 2 * h),
         losses
             .0
             .iter()
@@ -298,7 +314,14 @@ fn step_parity(device: &Device, steps: usize) {
 
 #[test]
 fn training_steps_match_flex() {
-    step_parity(&gpu(), 10);
+    step_parity(&gpu(), 64, 10);
+}
+
+/// The training step at 128×256, where stock lavapipe's loop limit made the bias and weight
+/// gradients wrong (the long row sums and the wide weight gradient below).
+#[test]
+fn training_step_at_128x256_matches_flex() {
+    step_parity(&gpu(), 128, 1);
 }
 
 /// The C2E resampler of UniFuse's finest level at 64×128 (faces of 16 onto 32×64), forward and
@@ -311,7 +334,7 @@ fn c2e_resampler_forward_and_backward() {
         let x = normal([2, 8, 16, 96], 4, &device).require_grad();
         let y = c2e.forward(x.clone());
         let w = normal([2, 8, 32, 64], 5, &device);
-        let grads = (y.clone() * w).sum().backward();
+        let grads = backward((y.clone() * w).sum()).unwrap();
         let dx = x.grad(&grads).unwrap();
         (host(&y), host(&dx))
     };
@@ -348,13 +371,14 @@ fn materialise<M: Module>(module: &M) {
     module.visit(&mut Touch);
 }
 
-/// Sums of 16 rows of 65 024 to 70 000 values, as the bias gradient of a convolution at
-/// batch 2 × 128 × 256 reduces (Burn sums `N·H·W` values per channel), against f64 sums on the
-/// host. On lavapipe the rows of 65 536 and more are off by 3–20 %.
+/// Sums of 16 rows of 65 024 to 10⁶ values, as the bias gradient of a convolution reduces
+/// (Burn sums `N·H·W` values per channel; 65 536 at batch 2 × 128 × 256), against f64 sums on
+/// the host. On stock lavapipe the rows of 65 536 values and more are short (the loop limit,
+/// doc/gpu.md).
 #[test]
 fn long_row_sums_match_the_host() {
     let device = gpu();
-    let figures: Vec<(String, f64)> = [65_024usize, 65_536, 70_000]
+    let figures: Vec<(String, f64)> = [65_024usize, 65_536, 70_000, 1_000_000]
         .into_iter()
         .map(|len| {
             let t = normal([1, 1, 16, len], 50, &device);
@@ -367,6 +391,85 @@ fn long_row_sums_match_the_host() {
         })
         .collect();
     report_all(&figures, 1e-5);
+}
+
+/// The loop-limit probe: each of 16 rows of ones must sum to its length exactly (f32 counts
+/// exactly up to 2²⁴). On stock lavapipe, which ends a shader's loops after 65 535 passes, the
+/// reduction folds 4 rows per invocation, so only every fourth row (3, 7, 11, 15) is short; the
+/// short rows are printed.
+#[test]
+fn row_sums_of_ones_are_exact() {
+    let device = gpu();
+    let mut short = Vec::new();
+    for len in [65_536usize, 70_000, 1_000_000] {
+        let sums = host(
+            &Tensor::<4>::ones([1, 1, 16, len], &device)
+                .sum_dim(3)
+                .reshape([1, 1, 1, 16]),
+        );
+        let rows: Vec<String> = sums
+            .iter()
+            .enumerate()
+            .filter(|&(_, &v)| v != len as f32)
+            .map(|(row, &v)| format!("row {row}: {v} ({:.2e} short)", 1.0 - v as f64 / len as f64))
+            .collect();
+        eprintln!(
+            "parity row sums of ones, 16 rows of {len} ({}): {}",
+            backend(),
+            if rows.is_empty() {
+                "all exact".to_string()
+            } else {
+                rows.join(", ")
+            }
+        );
+        if !rows.is_empty() {
+            short.push(len);
+        }
+    }
+    assert!(
+        short.is_empty(),
+        "rows of {short:?} ones are not summed exactly"
+    );
+}
+
+/// The weight-gradient probe: a 3×3 convolution (padding 1) of `x = 1` with `dy = 1` at
+/// 2×16×128×256. Each weight's gradient is the count of its tap's in-bounds positions,
+/// `N·(H − |ky − 1|)·(W − |kx − 1|)` (exact in f32). On stock lavapipe Burn's fallback
+/// (a direct convolution with the whole 128×256 output gradient as its kernel, ~98 600 loop
+/// passes per invocation) drops about a third of the taps.
+#[test]
+fn weight_gradient_of_ones_counts_the_taps() {
+    use burn::tensor::module::conv2d;
+    use burn::tensor::ops::ConvOptions;
+    let (n, c, h, w) = (2usize, 16usize, 128usize, 256usize);
+    let device = gpu().autodiff();
+    let x = Tensor::<4>::ones([n, c, h, w], &device);
+    let weight = Tensor::<4>::ones([c, c, 3, 3], &device).require_grad();
+    let y = conv2d(
+        x,
+        weight.clone(),
+        None,
+        ConvOptions::new([1, 1], [1, 1], [1, 1], 1),
+    );
+    let grads = backward(y.sum()).unwrap();
+    let got = host(&weight.grad(&grads).unwrap());
+    let want: Vec<f32> = (0..c * c)
+        .flat_map(|_| {
+            (0..9).map(move |tap: usize| {
+                let (ky, kx) = (tap / 3, tap % 3);
+                (n * (h - ky.abs_diff(1)) * (w - kx.abs_diff(1))) as f32
+            })
+        })
+        .collect();
+    let wrong = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+    report(
+        &format!(
+            "3×3 weight gradient of ones on {n}×{c}×{h}×{w} ({wrong} of {} wrong)",
+            want.len()
+        ),
+        rel(&got, &want),
+        0.0,
+    );
 }
 
 /// Both gradients of the decoder's full-resolution 3×3 convolutions (16 → 16 and 16 → 1) at
@@ -390,7 +493,7 @@ fn wide_convolution_gradients_match_flex() {
             let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
             let y = conv2d(x.clone(), w.clone(), None, options);
             let r = normal(y.dims(), seed + 3, &device);
-            let grads = (y * r).sum().backward();
+            let grads = backward((y * r).sum()).unwrap();
             (
                 host(&x.grad(&grads).unwrap()),
                 host(&w.grad(&grads).unwrap()),
@@ -405,11 +508,11 @@ fn wide_convolution_gradients_match_flex() {
 }
 
 /// The decoder's output and every gradient (its parameters' and its five inputs') against flex,
-/// from the same weights and inputs, with the forward and the backward queued together: nothing
-/// is read between them, as in a plain `loss.backward()` (pano's training step reads the loss
-/// first). On lavapipe, with Burn's wgpu kernel fusion (on by default), everything but the first
-/// few output values is wrong; without fusion, or with the output read before `backward`, all
-/// agree to 4e-6.
+/// from the same weights and inputs, with nothing read between the forward and the backward
+/// pass. On lavapipe (stock and exact), with Burn's wgpu kernel fusion (on by default), a plain
+/// `loss.backward()` there leaves everything but the first few output values wrong; the device
+/// sync of [`pano_train::backward`] makes all agree to 1e-6 (doc/gpu.md): this test fails if
+/// that sync is taken out.
 #[test]
 fn decoder_forward_and_backward_queued_together_match_flex() {
     use pano_model::decoder::DecoderConfig;
@@ -424,7 +527,7 @@ fn decoder_forward_and_backward_queued_together_match_flex() {
         });
         let y = decoder.forward(features.clone());
         let r = normal(y.dims(), 90, device);
-        let grads = (y.clone() * r).sum().backward();
+        let grads = backward((y.clone() * r).sum()).unwrap();
         let inputs: Vec<Vec<f32>> = features
             .iter()
             .map(|f| host(&f.grad(&grads).unwrap()))
@@ -448,9 +551,9 @@ fn decoder_forward_and_backward_queued_together_match_flex() {
 
 /// Every parameter gradient of a ResNet-18 encoder (no fusion, no decoder: a loss on its five
 /// features) against flex: the cube branch's at 64 × 128 (12 faces of 32 × 32) and the
-/// equirectangular branch's. On lavapipe the features agree to 1e-5 while the parameter
-/// gradients are 1e-3 to 5e-2 off, differently from run to run (ndarray agrees with flex to
-/// 6e-6 on the same encoder): this is the difference `training_steps_match_flex` shows.
+/// equirectangular branch's, 10 times over on the GPU. On stock lavapipe, with a plain
+/// `loss.backward()`, the features agreed to 1e-5 while the parameter gradients were 1e-3 to
+/// 5e-2 off in about one process in four (ndarray agrees with flex to 6e-6 on the same encoder).
 #[test]
 fn encoder_gradients_match_flex() {
     use pano_model::encoder::EncoderConfig;
@@ -469,18 +572,21 @@ fn encoder_gradients_match_flex() {
                 .map(|(k, f)| (f.clone() * normal(f.dims(), 30 + k as u64, device)).sum())
                 .reduce(|a, b| a + b)
                 .expect("five features");
-            let params = GradientsParams::from_grads(loss.backward(), &encoder);
+            let params = GradientsParams::from_grads(backward(loss).unwrap(), &encoder);
             (values, gradients(&encoder, &params))
         };
-        let (x, y) = (run(&flex), run(&gpu().autodiff()));
-        figures.push((
-            format!("encoder features at {b}×3×{h}×{w} (worst)"),
-            worst(&y.0, &x.0),
-        ));
-        figures.push((
-            format!("encoder parameter gradients at {b}×3×{h}×{w} (worst)"),
-            worst(&y.1, &x.1),
-        ));
+        let x = run(&flex);
+        for repeat in 1..=10 {
+            let y = run(&gpu().autodiff());
+            figures.push((
+                format!("encoder features at {b}×3×{h}×{w}, run {repeat} (worst)"),
+                worst(&y.0, &x.0),
+            ));
+            figures.push((
+                format!("encoder parameter gradients at {b}×3×{h}×{w}, run {repeat} (worst)"),
+                worst(&y.1, &x.1),
+            ));
+        }
     }
     report_all(&figures, 1e-4);
 }
@@ -544,7 +650,7 @@ fn ndarray_forward_and_training_step_match_flex() {
     let device = Device::ndarray();
     let config = tiny(NetKind::UniFuse, Backbone::ResNet18, FusionKind::Cee);
     forward_parity(&device, &config, "UniFuse R18 CEE+SE on ndarray");
-    step_parity(&device, 1);
+    step_parity(&device, 64, 1);
 }
 
 // ---- the `pano` binary with `--backend <gpu>` ----

@@ -144,6 +144,15 @@ pub enum TrainError {
     /// Reading the data failed.
     #[error(transparent)]
     Data(#[from] pano_data::DataError),
+    /// The device failed to run queued work (a GPU fault, a lost device).
+    #[error("the {device} device failed to run its queued work")]
+    Device {
+        /// The device, as Burn prints it.
+        device: String,
+        /// Burn's report.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 /// Shorthand used in this crate.

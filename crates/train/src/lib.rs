@@ -1,6 +1,7 @@
 //! Training and evaluation of panorama depth networks: the BerHu loss, the reference's nine depth
 //! metrics, Adam, the training and evaluation loops, and resumable run directories.
 
+mod backward;
 pub mod checkpoint;
 pub mod config;
 mod error;
@@ -15,4 +16,5 @@ pub mod run;
 pub mod runlog;
 pub mod samples;
 
+pub use backward::backward;
 pub use error::{Result, TrainError};

@@ -308,7 +308,9 @@ impl ShardedLoss {
 
     /// The gradients of the batch loss on `net`'s device: each replica's backward pass on its
     /// own device, then its gradients moved to the main device and summed
-    /// (`GradientsParams::to_device`, `GradientsAccumulator`).
+    /// (`GradientsParams::to_device`, `GradientsAccumulator`). Every shard's loss was read in
+    /// [`ShardedLoss::new`], so its device has run the forward pass: a plain `backward()` is
+    /// safe here ([`crate::backward`] explains).
     pub fn grads(self, net: &DepthNet) -> GradientsParams {
         let main = &self.main;
         let grads = on_each(self.shards, |(replica, loss)| {
