@@ -62,10 +62,10 @@ fn workspace() -> PathBuf {
 /// which every driver since 550 provides. The environment variable overrides it.
 const CUDA_API: &str = "12040";
 
-/// `cargo ARGS` in the GPU target directory; with `json`, the executables cargo reports.
-fn cargo(args: &[&str], json: bool) -> Result<Vec<PathBuf>> {
+/// `cargo ARGS` in the GPU target directory, with the GPU builds' environment.
+fn cargo_command(args: &[&str]) -> Command {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut cmd = Command::new(&cargo);
+    let mut cmd = Command::new(cargo);
     cmd.args(args)
         .env("CARGO_TARGET_DIR", target_dir())
         .env(
@@ -73,8 +73,14 @@ fn cargo(args: &[&str], json: bool) -> Result<Vec<PathBuf>> {
             std::env::var("CUDARC_CUDA_VERSION").unwrap_or_else(|_| CUDA_API.into()),
         )
         .current_dir(workspace());
+    cmd
+}
+
+/// `cargo ARGS` in the GPU target directory; with `json`, the executables cargo reports.
+fn cargo(args: &[&str], json: bool) -> Result<Vec<PathBuf>> {
+    let mut cmd = cargo_command(args);
     if !json {
-        let status = cmd.status().with_context(|| format!("running {cargo}"))?;
+        let status = cmd.status().context("running cargo")?;
         if !status.success() {
             bail!("`cargo {}` failed ({status})", args.join(" "));
         }
@@ -82,7 +88,7 @@ fn cargo(args: &[&str], json: bool) -> Result<Vec<PathBuf>> {
     }
     cmd.arg("--message-format=json-render-diagnostics")
         .stderr(std::process::Stdio::inherit());
-    let out = cmd.output().with_context(|| format!("running {cargo}"))?;
+    let out = cmd.output().context("running cargo")?;
     if !out.status.success() {
         bail!("`cargo {}` failed ({})", args.join(" "), out.status);
     }
@@ -191,14 +197,11 @@ pub fn test_wgpu(args: &[&str], features: Option<&str>) -> Result<()> {
     let device = vulkan_device(icd.as_deref());
     eprintln!("GPU suite device: {device}");
     // One test at a time: each test's figures stay together, and the device is not shared.
-    let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-    cmd.args(build)
-        .arg("--")
+    let mut cmd = cargo_command(&build);
+    cmd.arg("--")
         .args(&filters)
         .args(["--nocapture", "--test-threads", "1"])
-        .env("CARGO_TARGET_DIR", target_dir())
-        .env("PANO_GPU_BACKEND", "wgpu")
-        .current_dir(workspace());
+        .env("PANO_GPU_BACKEND", "wgpu");
     if let Some(icd) = &icd {
         cmd.env("VK_ICD_FILENAMES", icd);
     }
