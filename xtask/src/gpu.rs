@@ -194,7 +194,14 @@ pub fn test_wgpu(args: &[&str], features: Option<&str>) -> Result<()> {
     ];
     cargo(&[&build[..], &["--no-run"]].concat(), false)?;
     let built = start.elapsed();
-    let device = vulkan_device(icd.as_deref());
+    let device = match &icd {
+        Some(icd) => format!(
+            "{}, the exact build of `cargo xtask lavapipe` (VK_ICD_FILENAMES={})",
+            vulkan_device(Some(icd)),
+            icd.display()
+        ),
+        None => format!("{}, the system's driver", vulkan_device(None)),
+    };
     eprintln!("GPU suite device: {device}");
     // One test at a time: each test's figures stay together, and the device is not shared.
     let mut cmd = cargo_command(&build);
@@ -242,7 +249,7 @@ fn pack(binaries: &[(&Path, &str)], staging: &Path, to: &Path) -> Result<u64> {
     let status = Command::new("tar")
         .arg("-cf")
         .arg(to)
-        .arg("--use-compress-program=xz -T1 --lzma2=preset=9e,dict=512MiB")
+        .arg("--use-compress-program=xz -T1 --lzma2=preset=9,dict=512MiB")
         .arg("-C")
         .arg(staging)
         .args(&names)
