@@ -13,7 +13,7 @@ use pano_data::io::{DepthFormat, write_depth, write_rgb};
 use pano_data::{DatasetKind, OpenOptions, Sample, Split, SplitSpec, describe, open};
 use pano_geometry::Image;
 use pano_geometry::depth::is_valid_depth;
-use pano_model::weights::{load_net, save_net};
+use pano_model::weights::save_net;
 use pano_model::{Backbone, NetConfig};
 use pano_tests::{declare_exr_size, declare_jpeg_size, declare_png_size};
 use pano_train::config::ExperimentConfig;
@@ -541,11 +541,18 @@ fn config(path: &Path) -> Result<String, String> {
         .map_err(|e| describe(&e))
 }
 
-/// One of our checkpoints or a reference `.pth`, as `eval` and `predict` read them.
+/// One of our checkpoints or a reference `.pth`, as `eval`, `predict` and `info` read them.
 fn checkpoint(path: &Path) -> Result<String, String> {
-    load_net(path, &Device::flex())
-        .map(|(c, _)| format!("{}×{}", c.height, c.width))
+    pano_train::checkpoint::load_model(path, &Device::flex())
+        .map(|(c, _, _)| format!("{}×{}", c.height, c.width))
         .map_err(|e| describe(&e))
+}
+
+/// `bytes` with the byte in the middle changed (inside the tensors of a checkpoint).
+fn flipped(mut bytes: Vec<u8>) -> Vec<u8> {
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x10;
+    bytes
 }
 
 /// The synthetic recipe with `from` replaced by `to`.
@@ -703,6 +710,34 @@ fn every_list_config_and_checkpoint_reader_against_bad_files() {
             recipe_with("\"lr\": 0.0003", "\"lr\": 1e999"),
             Gives::Error(&["number out of range at line 20 column 15"]),
         ),
+        (
+            "config with Adam beta1 1.5",
+            config,
+            "c.json",
+            recipe_with("\"beta1\": 0.9", "\"beta1\": 1.5"),
+            Gives::Error(&["optim.beta1", "in [0, 1)", "got 1.5"]),
+        ),
+        (
+            "config with eps 0",
+            config,
+            "c.json",
+            recipe_with("\"eps\": 1e-08", "\"eps\": 0"),
+            Gives::Error(&["optim.eps", "positive"]),
+        ),
+        (
+            "config with 100000 loader threads",
+            config,
+            "c.json",
+            recipe_with("\"workers\": 2", "\"workers\": 100000"),
+            Gives::Error(&["data.workers", "at most 256"]),
+        ),
+        (
+            "config with 10^12 synthetic training scenes",
+            config,
+            "c.json",
+            recipe_with("240,", "1000000000000,"),
+            Gives::Error(&["data.synthetic (train scenes)", "at most 16777216"]),
+        ),
         // Our checkpoints.
         (
             "empty .bpk",
@@ -724,6 +759,13 @@ fn every_list_config_and_checkpoint_reader_against_bad_files() {
             "m.bpk",
             huge_bpk,
             Gives::Error(&["cannot read burnpack weights", "exceeds"]),
+        ),
+        (
+            ".bpk with a byte changed inside its weights",
+            checkpoint,
+            "m.bpk",
+            flipped(good_bpk.clone()),
+            Gives::Error(&["damaged", "checksum", "was written with"]),
         ),
         (
             "good .bpk (accepted)",

@@ -6,8 +6,8 @@ use anyhow::Result;
 use burn::prelude::{Device, Tensor};
 use burn::tensor::Distribution;
 use clap::Args;
-use pano_model::weights::load_net;
 use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
+use pano_train::checkpoint::load_model;
 
 use crate::backend::Backend;
 
@@ -85,7 +85,10 @@ pub fn run(args: InfoArgs) -> Result<()> {
     // The flex device only builds the modules; parameters stay lazy for counting.
     let device = Device::flex();
     let (config, net) = match &args.checkpoint {
-        Some(path) => load_net(path, &device)?,
+        Some(path) => {
+            let (config, net, _) = load_model(path, &device)?;
+            (config, net)
+        }
         None => {
             let config = NetConfig::new(args.net, args.backbone)
                 .with_fusion(args.fusion)

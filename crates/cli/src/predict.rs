@@ -22,12 +22,10 @@ use pano_data::{apply_chw, colorize, normalised_chw};
 use pano_geometry::depth::MAX_DEPTH;
 use pano_geometry::{Erp, Image, SampleMap};
 use pano_model::DepthNet;
-use pano_model::weights::load_net;
-use pano_train::checkpoint::write_atomic;
+use pano_train::checkpoint::{load_model, write_atomic};
 use pano_train::config::net_summary;
 use pano_train::ply::{PointCloud, write_ply};
 use pano_train::progress::Progress;
-use pano_train::run::checkpoint_path;
 
 use crate::backend::Backend;
 use crate::panorama::read_panorama;
@@ -124,8 +122,16 @@ fn is_own_output(path: &Path) -> bool {
             .is_some_and(|(_, tail)| tail.ends_with("m.png"))
 }
 
-/// The inputs with folders replaced by their images (sorted by name), leaving out this
-/// command's own outputs.
+/// Whether a folder's entry is hidden (`.NAME`): the temporary files of writers
+/// ([`pano_data::io::write_through`]) among them, so a folder is never read with the leftovers
+/// of a run that was killed while writing into it.
+fn is_hidden(path: &Path) -> bool {
+    path.file_name()
+        .is_some_and(|n| n.as_encoded_bytes().starts_with(b"."))
+}
+
+/// The inputs with folders replaced by their images (sorted by name), leaving out hidden
+/// files and this command's own outputs.
 fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for input in inputs {
@@ -137,6 +143,7 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
                     p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
                         IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())
                     }) && !is_own_output(p)
+                        && !is_hidden(p)
                 })
                 .collect();
             ensure!(
@@ -207,6 +214,8 @@ pub struct Plan {
 /// A panorama on its way through the pipeline.
 pub struct Job {
     file: PathBuf,
+    /// The file's stem, which names its outputs.
+    stem: String,
     /// RGB at the output size: colours of the point cloud.
     rgb: Image,
     /// The input's `[height, width]`.
@@ -223,6 +232,17 @@ pub struct NetInput {
 
 /// Stage 1: read, resize, E2C.
 fn load(file: &Path, plan: &Plan) -> Result<(Job, NetInput)> {
+    let stem = file
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .with_context(|| {
+            format!(
+                "{}: the file name is not valid UTF-8, and its outputs are named after it: \
+                 rename the file",
+                file.display()
+            )
+        })?
+        .to_string();
     let rgb = read_panorama(file)?;
     let input_size = [rgb.height, rgb.width];
     let [nh, nw] = plan.net_size;
@@ -241,6 +261,7 @@ fn load(file: &Path, plan: &Plan) -> Result<(Job, NetInput)> {
     };
     let job = Job {
         file: file.to_path_buf(),
+        stem,
         rgb,
         input_size,
     };
@@ -261,11 +282,7 @@ fn mask_poles(depth: &mut Image, degrees: f64) {
 
 /// Stage 3: the outputs of one panorama from its depth at the network size.
 fn write_outputs(plan: &Plan, job: &Job, depth: Image) -> Result<()> {
-    let stem = job
-        .file
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .with_context(|| format!("{} has no usable file name", job.file.display()))?;
+    let stem = &job.stem;
     let [h, w] = job.input_size;
     let mut depth = match plan.size {
         OutputSize::Input if [h, w] != plan.net_size => resize(&depth, h, w, Filter::Linear),
@@ -317,36 +334,69 @@ pub struct Timing {
     pub wall: f64,
 }
 
-/// Stage 2, on the calling thread: the network on each loaded panorama, in order, passing over
-/// (and collecting) the inputs that could not be read. Returns when the inputs run out, at the
-/// network's first error, or when the writer has stopped (its error is reported by the caller);
-/// dropping the channels on return stops the other stages.
+/// What the network stage hands the writer: a depth to write, or why an input could not be
+/// read.
+type Predicted = std::result::Result<(Job, Image), String>;
+
+/// Stage 2, on the calling thread: the network on each loaded panorama, in order, passing the
+/// inputs that could not be read on to the writer, which reports and counts them. Returns when
+/// the inputs run out, at the network's first error, or when the writer has stopped (its error
+/// is reported by the caller); dropping the channels on return stops the other stages.
 fn network_stage(
     loaded: Receiver<Result<(Job, NetInput)>>,
-    to_writer: SyncSender<(Job, Image)>,
+    to_writer: SyncSender<Predicted>,
     predict: &mut impl FnMut(NetInput) -> Result<Image>,
-) -> Result<(f64, Vec<String>)> {
+) -> Result<f64> {
     let mut secs = 0.0;
-    let mut failed = Vec::new();
     for item in loaded {
-        // An unreadable input is reported and passed over; the others go on.
-        let (job, input) = match item {
-            Ok(loaded) => loaded,
-            Err(e) => {
-                let message = pano_data::describe(e.as_ref());
-                eprintln!("error: {message}");
-                failed.push(message);
-                continue;
+        let item = match item {
+            Ok((job, input)) => {
+                let start = Instant::now();
+                let depth = predict(input)?;
+                secs += start.elapsed().as_secs_f64();
+                Ok((job, depth))
             }
+            Err(e) => Err(pano_data::describe(e.as_ref())),
         };
-        let start = Instant::now();
-        let depth = predict(input)?;
-        secs += start.elapsed().as_secs_f64();
-        if to_writer.send((job, depth)).is_err() {
+        if to_writer.send(item).is_err() {
             break;
         }
     }
-    Ok((secs, failed))
+    Ok(secs)
+}
+
+/// Stage 3: write each predicted panorama, and report (once, above the progress bar) and count
+/// each input that could not be read; both advance the progress. Returns the panoramas written,
+/// the seconds spent writing and the failures.
+fn writer_stage(
+    predicted: Receiver<Predicted>,
+    plan: &Plan,
+    inputs: usize,
+) -> Result<(usize, f64, Vec<String>)> {
+    let mut progress = Progress::new("predict", inputs as u64);
+    let (mut done, mut secs, mut failed) = (0, 0.0, Vec::new());
+    for item in predicted {
+        match item {
+            Ok((job, depth)) => {
+                let t = Instant::now();
+                write_outputs(plan, &job, depth)?;
+                secs += t.elapsed().as_secs_f64();
+                done += 1;
+                progress.inc(&job.file.display().to_string());
+            }
+            Err(message) => {
+                progress.println(&format!("error: {message}"));
+                failed.push(message);
+                progress.inc("could not be read");
+            }
+        }
+    }
+    let failures = match failed.len() {
+        0 => String::new(),
+        n => format!(", {n} not readable"),
+    };
+    progress.finish(&format!("{} written{failures}", panoramas(done)));
+    Ok((done, secs, failed))
 }
 
 /// Run the three stages over `files`: load (a thread), `predict` (this thread: the network's
@@ -359,7 +409,7 @@ pub fn run_pipeline(
 ) -> Result<Timing> {
     let start = Instant::now();
     let (load_tx, load_rx) = sync_channel(1);
-    let (write_tx, write_rx) = sync_channel::<(Job, Image)>(1);
+    let (write_tx, write_rx) = sync_channel::<Predicted>(1);
     std::thread::scope(|scope| {
         let loader = scope.spawn(move || {
             let mut secs = 0.0;
@@ -373,24 +423,12 @@ pub fn run_pipeline(
             }
             secs
         });
-        let writer = scope.spawn(move || -> Result<(usize, f64)> {
-            let mut progress = Progress::new("predict", files.len() as u64);
-            let (mut done, mut secs) = (0, 0.0);
-            for (job, depth) in write_rx {
-                let t = Instant::now();
-                write_outputs(plan, &job, depth)?;
-                secs += t.elapsed().as_secs_f64();
-                done += 1;
-                progress.inc(&job.file.display().to_string());
-            }
-            progress.finish(&panoramas(done));
-            Ok((done, secs))
-        });
+        let writer = scope.spawn(move || writer_stage(write_rx, plan, files.len()));
         let network = network_stage(load_rx, write_tx, &mut predict);
         let written = writer.join().expect("the writer thread does not panic");
         let load = loader.join().expect("the loader thread does not panic");
-        let (network, failed) = network?;
-        let (images, write) = written?;
+        let network = network?;
+        let (images, write, failed) = written?;
         Ok(Timing {
             images,
             failed,
@@ -432,16 +470,15 @@ fn forward(net: &DepthNet, input: NetInput, device: &Device) -> Result<Image> {
 
 pub fn run(args: PredictArgs) -> Result<()> {
     let files = expand_inputs(&args.inputs)?;
-    let ckpt = checkpoint_path(&args.checkpoint);
-    if !ckpt.exists() {
+    if !args.checkpoint.exists() {
         bail!(
             "{} does not exist (a checkpoint: a run directory of `pano train`, its \
-             best/model.bpk, or a reference model.pth)",
-            ckpt.display()
+             best/model.bpk or checkpoints/epoch-N, or a reference model.pth)",
+            args.checkpoint.display()
         );
     }
     let device = args.backend.device()?;
-    let (config, net) = load_net(&ckpt, &device)?;
+    let (config, net, ckpt) = load_model(&args.checkpoint, &device)?;
     eprintln!("{}: {}", ckpt.display(), net_summary(&config));
     let net_size = net.input_size();
     let mut formats = args.format.clone();
@@ -460,27 +497,33 @@ pub fn run(args: PredictArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating output folder {}", args.output.display()))?;
+    pano_data::io::remove_stale_temps(&args.output)?;
     let t = run_pipeline(&files, &plan, |input| forward(&net, input, &device))?;
     let per = |s: f64| s / t.images.max(1) as f64;
-    eprintln!(
-        "wrote {} to {} in {:.1} s: {:.3} images/s at {}×{} (per image: loading {:.2} s, \
+    if t.images > 0 {
+        eprintln!(
+            "wrote {} to {} in {:.1} s: {:.3} images/s at {}×{} (per image: loading {:.2} s, \
          network {:.2} s, writing {:.2} s)",
-        panoramas(t.images),
-        args.output.display(),
-        t.wall,
-        t.images as f64 / t.wall,
-        net_size[0],
-        net_size[1],
-        per(t.load),
-        per(t.network),
-        per(t.write)
-    );
+            panoramas(t.images),
+            args.output.display(),
+            t.wall,
+            t.images as f64 / t.wall,
+            net_size[0],
+            net_size[1],
+            per(t.load),
+            per(t.network),
+            per(t.write)
+        );
+    }
     if !t.failed.is_empty() {
+        let written = match t.images {
+            0 => "nothing was written".to_string(),
+            n => format!("the other {} were written", panoramas(n)),
+        };
         bail!(
-            "{} of {} inputs could not be read (the others were written):\n  {}",
+            "{} of {} inputs could not be read (each is reported above); {written}",
             t.failed.len(),
             files.len(),
-            t.failed.join("\n  ")
         );
     }
     Ok(())
@@ -518,10 +561,13 @@ mod tests {
         let files = expand_inputs(&[dir.join("b")]).unwrap();
         assert_eq!(files, [dir.join("b/hall.png"), dir.join("b/room.jpg")]);
         // A second run into the input folder: the first run's pictures are not inputs.
+        // Nor are hidden files, the temporary files of a run killed while writing among them.
         for name in [
             "room_depth_mm.png",
             "room_depth_0-10m.png",
             "room_depth_0-6.5m.png",
+            ".room_depth_mm.4000000000.tmp.png",
+            ".hall.png",
         ] {
             std::fs::write(dir.join("b").join(name), b"").unwrap();
         }
@@ -650,11 +696,23 @@ mod tests {
         std::fs::create_dir_all(&plan.output).unwrap();
         let after = dir.join("after.png");
         std::fs::copy(&good, &after).unwrap();
-        let files = [good, bad, dir.join("never.png"), after];
-        let t = run_pipeline(&files, &plan, |_| Ok(Image::zeros(32, 64, 1))).unwrap();
-        assert_eq!(t.images, 2);
-        assert_eq!(t.failed.len(), 2, "{:?}", t.failed);
+        // A readable panorama whose name is not UTF-8 (Latin-1 "é"): refused before the
+        // network runs on it, and the batch goes on.
+        use std::os::unix::ffi::OsStrExt;
+        let latin1 = dir.join(std::ffi::OsStr::from_bytes(b"caf\xe9.png"));
+        std::fs::copy(&good, &latin1).unwrap();
+        let files = [good, bad, latin1, dir.join("never.png"), after];
+        let mut runs = 0;
+        let t = run_pipeline(&files, &plan, |_| {
+            runs += 1;
+            Ok(Image::zeros(32, 64, 1))
+        })
+        .unwrap();
+        assert_eq!((t.images, runs), (2, 2));
+        assert_eq!(t.failed.len(), 3, "{:?}", t.failed);
         assert!(t.failed[0].contains("broken.png"), "{:?}", t.failed);
-        assert!(t.failed[1].contains("never.png"), "{:?}", t.failed);
+        assert!(t.failed[1].contains("not valid UTF-8"), "{:?}", t.failed);
+        assert!(t.failed[2].contains("never.png"), "{:?}", t.failed);
+        assert!(plan.output.join("after_depth.npy").exists());
     }
 }

@@ -47,8 +47,20 @@ pub struct RenderArgs {
     #[arg(long)]
     all_points: bool,
     /// Side of each point's square, pixels.
-    #[arg(long, default_value_t = 2, value_parser = parse_pixels)]
+    #[arg(long, default_value_t = 2, value_parser = parse_point_size)]
     point_size: usize,
+}
+
+/// The largest point square: each point costs its square's pixels.
+const MAX_POINT_SIZE: usize = 64;
+
+fn parse_point_size(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(v) if (1..=MAX_POINT_SIZE).contains(&v) => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a whole number of pixels from 1 to {MAX_POINT_SIZE}"
+        )),
+    }
 }
 
 fn parse_pixels(s: &str) -> std::result::Result<usize, String> {
@@ -133,10 +145,17 @@ fn quantile(values: &mut [f64], q: f64) -> f64 {
 pub fn render(cloud: &PointCloud, view: &View) -> Image {
     let (w, h) = (view.width, view.height);
     let mut img = Image::new(h, w, 3, vec![BACKGROUND; w * h * 3]);
-    if cloud.is_empty() {
+    // A NaN or infinite point (a file of another program) has no place in the picture.
+    let (points, colours): (Vec<V3>, Vec<[u8; 3]>) = cloud
+        .points
+        .iter()
+        .zip(&cloud.colours)
+        .filter(|(p, _)| p.iter().all(|v| v.is_finite()))
+        .map(|(p, c)| (p.map(f64::from), *c))
+        .unzip();
+    if points.is_empty() {
         return img;
     }
-    let points: Vec<V3> = cloud.points.iter().map(|p| p.map(f64::from)).collect();
     let centre: V3 = std::array::from_fn(|k| {
         quantile(&mut points.iter().map(|p| p[k]).collect::<Vec<_>>(), 0.5)
     });
@@ -165,7 +184,7 @@ pub fn render(cloud: &PointCloud, view: &View) -> Image {
     let focal = (h as f64 / 2.0) / half_fov.tan();
     let mut zbuf = vec![f64::INFINITY; w * h];
     let s = view.point_size as i64;
-    for (p, c) in points.iter().zip(&cloud.colours) {
+    for (p, c) in points.iter().zip(&colours) {
         let d = sub(*p, eye);
         let z = dot(d, forward);
         // p · (eye − p) = −p · d.
@@ -302,5 +321,20 @@ mod tests {
     fn an_empty_cloud_is_the_background() {
         let img = render(&PointCloud::default(), &VIEW);
         assert!(img.data.iter().all(|&v| v == BACKGROUND));
+        // Non-finite points are not drawn, and do not move the view.
+        let odd = PointCloud {
+            points: vec![[f32::NAN, 0.0, 0.0], [0.0, f32::INFINITY, 0.0]],
+            colours: vec![[255, 0, 0], [0, 255, 0]],
+        };
+        let img = render(&odd, &VIEW);
+        assert!(img.data.iter().all(|&v| v == BACKGROUND));
+        let one = PointCloud {
+            points: vec![[0.0, 0.0, -1.0]],
+            colours: vec![[0, 255, 0]],
+        };
+        let mut with_nan = one.clone();
+        with_nan.points.push([f32::NAN; 3]);
+        with_nan.colours.push([255, 0, 0]);
+        assert_eq!(render(&with_nan, &VIEW).data, render(&one, &VIEW).data);
     }
 }

@@ -7,12 +7,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use pano_data::{DatasetKind, Split};
-use pano_model::weights::load_net;
 use pano_model::{Backbone, FusionKind, NetKind};
-use pano_train::checkpoint::write_atomic;
+use pano_train::checkpoint::{load_model, write_atomic};
 use pano_train::config::ExperimentConfig;
 use pano_train::metrics::DepthMetrics;
-use pano_train::run::{checkpoint_path, evaluate, loader, run_of, train_with};
+use pano_train::run::{evaluate, loader, run_of, train_with};
 use pano_train::samples::save_sample;
 
 use crate::backend::Backend;
@@ -184,26 +183,35 @@ fn recipe(name: &str) -> Result<ExperimentConfig> {
     )?)
 }
 
-/// The config the flags apply to: `--config`; else, when resuming, the run's own
-/// `config.json`; else the embedded recipe of `--dataset` and `--net`.
-fn base_config(args: &TrainArgs) -> Result<ExperimentConfig> {
+/// The config the flags apply to, and how errors name it: `--config`; else, when resuming, the
+/// run's own `config.json`; else the embedded recipe of `--dataset` and `--net`.
+fn base_config(args: &TrainArgs) -> Result<(ExperimentConfig, String)> {
     if let Some(path) = &args.config {
-        return Ok(ExperimentConfig::parse(path)?);
+        return Ok((ExperimentConfig::parse(path)?, path.display().to_string()));
     }
     if args.resume {
         let saved =
             run_dir(args, args.data.dataset.unwrap_or(DatasetKind::Synthetic)).join("config.json");
         if saved.exists() {
-            return Ok(ExperimentConfig::parse(&saved)?);
+            return Ok((
+                ExperimentConfig::parse(&saved)?,
+                saved.display().to_string(),
+            ));
         }
     }
-    Ok(match args.data.dataset.unwrap_or(DatasetKind::Synthetic) {
-        DatasetKind::Synthetic => recipe("synthetic")?,
+    let name = match args.data.dataset.unwrap_or(DatasetKind::Synthetic) {
+        DatasetKind::Synthetic => "synthetic".to_string(),
         kind => {
             let net = args.net.unwrap_or(NetKind::UniFuse).name().to_lowercase();
-            recipe(&format!("{net}_r18_{}", kind.name()))?
+            format!("{net}_r18_{}", kind.name())
         }
-    })
+    };
+    Ok((recipe(&name)?, format!("embedded recipe {name}")))
+}
+
+/// How validation errors name a config that flags may have changed.
+fn with_flags(name: &str) -> String {
+    format!("{name} (with the flags given)")
 }
 
 /// The run folder: `--run-dir`, else `runs/<dataset>`.
@@ -214,7 +222,7 @@ fn run_dir(args: &TrainArgs, dataset: DatasetKind) -> PathBuf {
 }
 
 fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
-    let mut cfg = base_config(args)?;
+    let (mut cfg, name) = base_config(args)?;
     args.data.apply(&mut cfg);
     let m = &mut cfg.model;
     if let Some(n) = args.net {
@@ -250,7 +258,7 @@ fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
     cfg.data.flip &= !args.no_flip;
     cfg.data.yaw &= !args.no_yaw;
     cfg.skip_nonfinite |= args.skip_nonfinite;
-    cfg.validate("command line and config")?;
+    cfg.validate(&with_flags(&name))?;
     Ok(cfg)
 }
 
@@ -315,32 +323,28 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             given.display()
         );
     }
-    let ckpt = checkpoint_path(&given);
-    let (net_cfg, net) = load_net(&ckpt, &device)?;
+    let (net_cfg, net, ckpt) = load_model(&given, &device)?;
     // The data settings: the run's, when evaluating a run directory or a model inside one
-    // (`RUN/best/model.bpk`); else the flags.
-    let mut cfg = if let Some(run) = run_of(&given) {
-        ExperimentConfig::load(&run.join("config.json"))?
+    // (`RUN/best/model.bpk`, `RUN/checkpoints/epoch-N`); else the flags.
+    let (mut cfg, name) = if let Some(run) = run_of(&given) {
+        let path = run.join("config.json");
+        (ExperimentConfig::load(&path)?, path.display().to_string())
     } else {
         let mut c = recipe("synthetic")?;
         c.data.dataset = args
             .data
             .dataset
             .context("--dataset is needed with a checkpoint file")?;
-        c
+        (c, "the --dataset's settings".to_string())
     };
     cfg.model = net_cfg;
     cfg.batch_size = 8; // the reference's evaluate.py default
     args.data.apply(&mut cfg);
-    cfg.validate("command line and config")?;
-    let out = args.out.clone().unwrap_or_else(|| {
-        let base = if given.is_dir() {
-            given.clone()
-        } else {
-            ckpt.parent().unwrap_or(Path::new(".")).to_path_buf()
-        };
-        base.join(format!("eval-{}", args.split.name()))
-    });
+    cfg.validate(&with_flags(&name))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_eval_dir(&given, &ckpt, args.split));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let loader = loader(&cfg, args.split, &device, args.data.backend.cube_strip())?;
     let mut index = 0;
@@ -368,6 +372,24 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     )?;
     eprintln!("wrote {}", path.display());
     Ok(())
+}
+
+/// Where `eval` writes without `--out`: `eval-<split>` in the run folder given, or beside the
+/// file; for a checkpoint of a run (which pruning deletes), `RUN/eval-<split>-epoch-N`.
+fn default_eval_dir(given: &Path, ckpt: &Path, split: Split) -> PathBuf {
+    let base = if given.is_dir() && !given.join("state.json").exists() {
+        given
+    } else {
+        ckpt.parent().unwrap_or(Path::new("."))
+    };
+    let name = format!("eval-{}", split.name());
+    match (base.parent(), base.file_name()) {
+        (Some(checkpoints), Some(epoch)) if checkpoints.ends_with("checkpoints") => checkpoints
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(format!("{name}-{}", epoch.to_string_lossy())),
+        _ => base.join(name),
+    }
 }
 
 #[allow(clippy::print_stdout)] // the metric table is the command's output

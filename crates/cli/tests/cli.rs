@@ -470,6 +470,58 @@ fn train_resume_and_eval_through_the_binary() {
     let table = String::from_utf8_lossy(&run.stdout).into_owned();
     assert!(table.contains("synthetic test (2 images"), "{table}");
     assert!(run_dir.join("best/eval-test/metrics.json").exists());
+
+    // Any checkpoint of the run evaluates, with the run's config: its folder, its model.bpk,
+    // `latest`; the metrics go beside the checkpoints (which pruning deletes), not inside.
+    let ckpts = run_dir.join("checkpoints");
+    for (given, out) in [
+        (ckpts.join("epoch-0001"), "eval-test-epoch-0001"),
+        (ckpts.join("epoch-0002/model.bpk"), "eval-test-epoch-0002"),
+        (ckpts.join("latest"), "eval-test-epoch-0002"),
+    ] {
+        let run = pano(&["eval", "--checkpoint", s(&given)]);
+        assert!(
+            run.status.success(),
+            "{}: {}",
+            given.display(),
+            stderr(&run)
+        );
+        assert!(run_dir.join(out).join("metrics.json").exists(), "{out}");
+    }
+
+    // Damage is found on load, naming the file and what to use instead.
+    let flip = |path: &Path| {
+        let mut bytes = std::fs::read(path).unwrap();
+        let middle = bytes.len() / 2;
+        bytes[middle] ^= 0x10;
+        std::fs::write(path, bytes).unwrap();
+    };
+    flip(&ckpts.join("epoch-0002/optim.bpk"));
+    let run = train(&["--resume", "--epochs", "3"]);
+    let err = stderr(&run);
+    assert!(!run.status.success(), "{err}");
+    assert!(
+        err.contains("epoch-0002/optim.bpk: damaged")
+            && err.contains("the previous checkpoint is")
+            && err.contains("epoch-0001"),
+        "{err}"
+    );
+    flip(&ckpts.join("epoch-0002/model.bpk"));
+    let run = pano(&["eval", "--checkpoint", s(&ckpts.join("epoch-0002"))]);
+    assert!(
+        !run.status.success() && stderr(&run).contains("epoch-0002/model.bpk: damaged"),
+        "{}",
+        stderr(&run)
+    );
+    flip(&run_dir.join("best/model.bpk"));
+    for command in ["eval", "info"] {
+        let run = pano(&[command, "--checkpoint", s(&run_dir.join("best/model.bpk"))]);
+        assert!(
+            !run.status.success() && stderr(&run).contains("best/model.bpk: damaged"),
+            "{command}: {}",
+            stderr(&run)
+        );
+    }
 }
 
 #[test]
@@ -658,6 +710,49 @@ fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
     );
     assert!(run.status.success(), "{}", stderr(&run));
 
+    // 0. Killed while its first checkpoint is written (best/ written, no checkpoint yet): a
+    // failed start, which `--resume` refuses and a plain `train` takes over, to the same run.
+    let first = (1..=5)
+        .map(|attempt| dir.join(format!("first-{attempt}")))
+        .find(|run| {
+            let tmp = run.join("checkpoints/.epoch-0001.tmp");
+            let writing =
+                || std::fs::read_dir(&tmp).is_ok_and(|mut entries| entries.next().is_some());
+            let mut child = spawn(run, false);
+            let seen = wait_for(&mut child, writing);
+            child.kill().unwrap();
+            child.wait().unwrap();
+            assert!(seen, "the run ended without writing its first checkpoint");
+            tmp.is_dir() && !run.join("checkpoints/epoch-0001").exists()
+        })
+        .expect("no kill landed during the first checkpoint write");
+    assert!(first.join("best/model.bpk").exists() && first.join("config.json").exists());
+    let run = pano(
+        &args(&first, true)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    let err = stderr(&run);
+    assert!(!run.status.success(), "{err}");
+    assert!(
+        err.contains("half-written") && err.contains("start it again without --resume"),
+        "{err}"
+    );
+    let run = pano(
+        &args(&first, false)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    let err = stderr(&run);
+    assert!(run.status.success(), "{err}");
+    assert!(err.contains("holds no complete checkpoint"), "{err}");
+    for log in ["steps.csv", "epochs.csv"] {
+        let read = |run: &Path| std::fs::read_to_string(run.join(log)).unwrap();
+        assert_eq!(read(&first), read(&full), "{log} differs");
+    }
+
     let drill = dir.join("drill");
     let ckpts = drill.join("checkpoints");
     let latest = || std::fs::read_to_string(ckpts.join("latest")).unwrap_or_default();
@@ -714,4 +809,84 @@ fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
     for (k, (x, y)) in a.iter().zip(&b).enumerate() {
         assert!(x == y, "tensor {k} of best/ differs");
     }
+}
+
+/// The size of a file, or of everything in a folder.
+fn size_of(path: &Path) -> u64 {
+    if path.is_dir() {
+        std::fs::read_dir(path)
+            .unwrap()
+            .map(|e| size_of(&e.unwrap().path()))
+            .sum()
+    } else {
+        std::fs::metadata(path).unwrap().len()
+    }
+}
+
+/// A disk that fills while the first checkpoint is written (a tmpfs with room for the run's
+/// config, logs and best model, not for the checkpoint): the run fails naming the file, leaves
+/// no partial checkpoint holding space, and once there is room a plain `train` takes the folder
+/// over. Mounting needs root, so it runs on request: `cargo test --release -p pano-cli --test
+/// cli -- --ignored`.
+#[test]
+#[ignore = "needs root: mounts a tmpfs"]
+fn a_disk_full_during_the_first_checkpoint_is_a_failed_start() {
+    let tmp = temp_dir("disk-full");
+    let dir = tmp.path().to_path_buf();
+    let config = dir.join("drill.json");
+    std::fs::write(&config, DRILL_RUN.replace("\"epochs\": 3", "\"epochs\": 1")).unwrap();
+    let train = |run: &Path| pano(&["train", "--config", s(&config), "--run-dir", s(run)]);
+    // The sizes of a complete run on the ordinary disk.
+    let full = dir.join("full");
+    let run = train(&full);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let checkpoint = size_of(&full.join("checkpoints"));
+    let rest = size_of(&full) - checkpoint;
+    let disk = dir.join("disk");
+    std::fs::create_dir_all(&disk).unwrap();
+    let mount = |options: &str| {
+        let status = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", options, "tmpfs", s(&disk)])
+            .status()
+            .unwrap();
+        assert!(status.success(), "mount -o {options} failed");
+    };
+    // Room for the rest and a third of the checkpoint (its model.bpk is about a third).
+    mount(&format!("size={}", rest + checkpoint / 6 + (1 << 20)));
+    struct Unmount<'a>(&'a Path);
+    impl Drop for Unmount<'_> {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(self.0).status();
+        }
+    }
+    let _unmount = Unmount(&disk);
+    let run_dir = disk.join("run");
+    let run = train(&run_dir);
+    let err = stderr(&run);
+    assert!(!run.status.success(), "the run fitted: {err}");
+    assert!(
+        err.contains("No space left on device") && err.contains("checkpoints"),
+        "{err}"
+    );
+    assert!(run_dir.join("best/model.bpk").exists());
+    let left: Vec<_> = std::fs::read_dir(run_dir.join("checkpoints"))
+        .map(|d| d.map(|e| e.unwrap().file_name()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "left in checkpoints/: {left:?}");
+    // Room made: the same command works, taking over the failed start.
+    let status = Command::new("mount")
+        .args([
+            "-o",
+            &format!("remount,size={}", 4 * (rest + checkpoint)),
+            s(&disk),
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let run = train(&run_dir);
+    let err = stderr(&run);
+    assert!(run.status.success(), "{err}");
+    assert!(err.contains("holds no complete checkpoint"), "{err}");
+    let read = |run: &Path| std::fs::read_to_string(run.join("steps.csv")).unwrap();
+    assert_eq!(read(&run_dir), read(&full));
 }

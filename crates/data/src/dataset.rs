@@ -186,6 +186,10 @@ impl SplitSpec {
     }
 }
 
+/// The most samples an epoch of one split reads (distinct samples times the repeat): 2^24, an
+/// order of 128 MiB (the largest paper dataset, Matterport3D, has 7 829 training panoramas).
+pub const MAX_EPOCH_SAMPLES: usize = 1 << 24;
+
 /// Sizes of the synthetic dataset's splits: train is indices `0..train`, val the next `val`,
 /// test the next `test`, so the three never share a scene (the scenes themselves are drawn
 /// from [`OpenOptions::synthetic_seed`]). Serialised as `[train, val, test]`, the form configs
@@ -308,7 +312,7 @@ pub fn open(
         let (first, count) = match split.split {
             Split::Train => (0, s.train),
             Split::Val => (s.train, s.val),
-            Split::Test => (s.train + s.val, s.test),
+            Split::Test => (s.train.saturating_add(s.val), s.test),
         };
         Source::Synthetic {
             seed: opts.synthetic_seed,
@@ -342,6 +346,19 @@ pub fn open(
             entries,
         }
     };
+    let count = match &source {
+        Source::Files { entries, .. } => entries.len(),
+        Source::Synthetic { count, .. } => *count,
+    };
+    if count
+        .checked_mul(repeat)
+        .is_none_or(|n| n > MAX_EPOCH_SAMPLES)
+    {
+        return Err(DataError::Config(format!(
+            "{count} samples read {repeat} times per epoch is more than {MAX_EPOCH_SAMPLES} \
+             (each epoch's order is a list of them in memory)"
+        )));
+    }
     Ok(Dataset {
         spec,
         split: split.split,

@@ -38,8 +38,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
 }
 
 /// Write `path` with `write`, which is handed a temporary path beside it with the same
-/// extension (so encoders that pick the format from it keep working), then rename it over
-/// `path` and sync the folder. The temporary file is removed on failure.
+/// extension (so encoders that pick the format from it keep working), then sync the temporary
+/// file, rename it over `path` and sync the folder. The temporary file is removed on failure.
 pub fn write_through<E: From<DataError>>(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), E>,
@@ -57,7 +57,13 @@ pub fn write_through<E: From<DataError>>(
         Some((stem, ext)) if !stem.is_empty() => dir.join(format!(".{stem}.{pid}.tmp.{ext}")),
         _ => dir.join(format!(".{name}.{pid}.tmp")),
     };
-    if let Err(e) = write(&tmp) {
+    // Encoders (PNG, JPEG, EXR, PLY) write through their own handles: sync what they wrote.
+    let written = write(&tmp).and_then(|()| {
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| io_error(&tmp, e).into())
+    });
+    if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
         return Err(e);
     }
@@ -66,6 +72,56 @@ pub fn write_through<E: From<DataError>>(
         return Err(io_error(path, cause).into());
     }
     sync_dir(dir).map_err(E::from)
+}
+
+/// The process id in a temporary name of [`write_through`] (`.STEM.PID.tmp.EXT` or
+/// `.NAME.PID.tmp`), or `None` for any other name.
+pub fn temp_owner(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix('.')?;
+    let (head, _) = rest.rsplit_once(".tmp")?;
+    let tail = &rest[head.len() + 4..];
+    if !(tail.is_empty() || (tail.starts_with('.') && !tail[1..].contains('.'))) {
+        return None;
+    }
+    let (_, pid) = head.rsplit_once('.')?;
+    pid.parse().ok()
+}
+
+/// Whether a process with this id runs (Linux: `/proc/PID` exists). Elsewhere every process
+/// is taken as running, so nothing of another process is ever removed.
+fn process_runs(pid: u32) -> bool {
+    !cfg!(target_os = "linux") || Path::new("/proc").join(pid.to_string()).exists()
+}
+
+/// Remove the temporary files of [`write_through`] in `dir` that processes which have ended
+/// left behind (killed while writing), saying so; files of running processes stay. Returns
+/// how many were removed. A missing folder has none.
+pub fn remove_stale_temps(dir: &Path) -> Result<usize, DataError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(0);
+    };
+    let mut removed = 0;
+    for entry in entries {
+        let path = entry.map_err(|e| io_error(dir, e))?.path();
+        let stale = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(temp_owner)
+            .is_some_and(|pid| pid != std::process::id() && !process_runs(pid));
+        if stale && path.is_file() {
+            std::fs::remove_file(&path).map_err(|e| io_error(&path, e))?;
+            removed += 1;
+        }
+    }
+    if removed > 0 {
+        eprintln!(
+            "removed {removed} temporary file{} left in {} by pano processes that were stopped \
+             while writing",
+            if removed == 1 { "" } else { "s" },
+            dir.display()
+        );
+    }
+    Ok(removed)
 }
 
 /// Sync a folder's entries (after a rename into it). A no-op where folders cannot be opened
@@ -434,6 +490,46 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("out.bin")]);
+    }
+
+    #[test]
+    fn stale_temporary_files_of_ended_processes_are_removed() {
+        assert_eq!(temp_owner(".room_depth_mm.4321.tmp.png"), Some(4321));
+        assert_eq!(temp_owner(".latest.77.tmp"), Some(77));
+        for other in [
+            "room.png",
+            ".hidden.png",
+            ".a.tmp.png",
+            ".a.x.tmp.b.c",
+            "a.5.tmp.png",
+        ] {
+            assert_eq!(temp_owner(other), None, "{other}");
+        }
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pano-stale-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path();
+        // No process has an id this large (Linux's pid_max is at most 2^22); pid 1 always runs.
+        let dead = ".room_depth_mm.4000000000.tmp.png";
+        let keep = [
+            format!(".room_depth_mm.{}.tmp.png", std::process::id()),
+            ".room.1.tmp.npy".to_string(),
+            "room.png".to_string(),
+        ];
+        for name in keep.iter().map(String::as_str).chain([dead]) {
+            std::fs::write(dir.join(name), b"").unwrap();
+        }
+        assert_eq!(remove_stale_temps(dir).unwrap(), 1);
+        let mut left: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        left.sort();
+        let mut want = keep.to_vec();
+        want.sort();
+        assert_eq!(left, want);
+        assert_eq!(remove_stale_temps(&dir.join("missing")).unwrap(), 0);
     }
 
     #[test]

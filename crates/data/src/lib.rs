@@ -50,13 +50,14 @@ pub mod synthetic;
 pub use augment::{Augment, AugmentDraw, JITTER_FACTOR, JITTER_HUE, Jitter, JitterOp, flip, roll};
 pub use colormap::colorize;
 pub use dataset::{
-    Clamp, Dataset, DatasetKind, DatasetSpec, OpenOptions, Sample, Split, SplitSpec,
-    SyntheticSplits, YawRange, open,
+    Clamp, Dataset, DatasetKind, DatasetSpec, MAX_EPOCH_SAMPLES, OpenOptions, Sample, Split,
+    SplitSpec, SyntheticSplits, YawRange, open,
 };
 pub use error::{DataError, describe};
 pub use loader::{
     Batch, CubeStrip, Epoch, HostBatch, IMAGENET_MEAN, IMAGENET_STD, Loader, LoaderConfig,
-    PreparedSample, Targets, apply_chw, chw_image, denormalised, normalised_chw, prepare_sample,
+    MAX_WORKERS, PreparedSample, Targets, apply_chw, chw_image, denormalised, normalised_chw,
+    prepare_sample,
 };
 pub use rng::Rng;
 

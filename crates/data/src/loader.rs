@@ -145,7 +145,8 @@ pub struct LoaderConfig {
     pub drop_last: bool,
     /// Seed of the order and of every augmentation draw.
     pub seed: u64,
-    /// Loader threads; 0 loads in the consumer's thread.
+    /// Loader threads; 0 loads in the consumer's thread. Configs allow at most
+    /// [`MAX_WORKERS`]; where the system refuses a thread, the epoch loads with those it got.
     pub workers: usize,
     /// Batches prepared ahead of the consumer.
     pub prefetch: usize,
@@ -159,6 +160,9 @@ pub struct LoaderConfig {
     /// are only on the host ([`Batch::host`]), which is all the metrics read.
     pub upload_targets: bool,
 }
+
+/// The most loader threads a config may ask for.
+pub const MAX_WORKERS: usize = 256;
 
 impl LoaderConfig {
     /// Training: shuffled, last partial batch dropped, all augmentations, 4 workers, targets
@@ -404,12 +408,16 @@ impl Loader {
             window: self.config.prefetch.max(1) * self.config.batch_size,
         });
         let (tx, rx) = channel();
-        let handles = (0..self.config.workers)
-            .map(|_| {
-                let (shared, tx) = (shared.clone(), tx.clone());
-                std::thread::spawn(move || worker(&shared, &tx))
-            })
-            .collect();
+        let mut handles = Vec::new();
+        for _ in 0..self.config.workers {
+            let (shared, tx) = (shared.clone(), tx.clone());
+            match std::thread::Builder::new().spawn(move || worker(&shared, &tx)) {
+                Ok(handle) => handles.push(handle),
+                // The system refuses more threads: load with those there are (or inline).
+                Err(_) => break,
+            }
+        }
+        let inline = handles.is_empty();
         Epoch {
             shared,
             rx,
@@ -417,7 +425,7 @@ impl Loader {
             pending: BTreeMap::new(),
             next: 0,
             total,
-            inline: self.config.workers == 0,
+            inline,
             config: self.config,
             device: self.device.clone(),
             e2c: self.e2c.clone(),

@@ -47,6 +47,15 @@ pub fn write_synthetic_copy(
             count: existing.len(),
         });
     }
+    // The leftovers of a copy killed while writing, in each folder this one writes.
+    let folders: std::collections::BTreeSet<&Path> = entries
+        .iter()
+        .flat_map(|e| [e.rgb.parent(), e.depth.parent()])
+        .flatten()
+        .collect();
+    for folder in folders {
+        crate::io::remove_stale_temps(folder)?;
+    }
     let n = entries.len();
     for (i, e) in entries.into_iter().enumerate() {
         let (rgb, depth) = Scene::generate(seed, i as u64).render(height, 2 * height);

@@ -142,6 +142,19 @@ pub enum WeightsError {
         #[source]
         source: ConfigError,
     },
+    /// The weights read are not those written: the file changed on disk or in a copy.
+    #[error(
+        "{path}: damaged: its weights have checksum {found}, the file was written with \
+         {expected}; use another copy, or a checkpoint of its run (`RUN/checkpoints/latest`)"
+    )]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// The CRC-32 recorded when the file was written.
+        expected: String,
+        /// The CRC-32 of the weights read.
+        found: String,
+    },
     /// Writing a checkpoint failed.
     #[error("{path}: cannot write the checkpoint")]
     Write {
@@ -451,14 +464,41 @@ pub fn load_imagenet(
 /// The burnpack metadata key holding the [`NetConfig`] as JSON.
 const CONFIG_KEY: &str = "pano.net_config";
 
+/// The burnpack metadata key holding [`tensor_crc32`] of the saved network (files written
+/// before it existed have none and load unchecked).
+const CHECKSUM_KEY: &str = "pano.tensor_crc32";
+
+/// The CRC-32 (8 hex digits) of every float tensor of `module` (weights and BatchNorm
+/// statistics) in module order, each as its dimensions (u64, little-endian) then its bytes:
+/// computed when a network is saved and again on the network loaded, so any change to the
+/// stored values is found.
+pub fn tensor_crc32<M: Module>(module: &M) -> String {
+    struct Crc(crc32fast::Hasher);
+    impl burn::module::ModuleVisitor for Crc {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            let value = param.val();
+            for d in value.dims() {
+                self.0.update(&(d as u64).to_le_bytes());
+            }
+            let data = value.into_data();
+            self.0.update(data.as_bytes());
+        }
+    }
+    let mut crc = Crc(crc32fast::Hasher::new());
+    module.visit(&mut crc);
+    format!("{:08x}", crc.0.finalize())
+}
+
 /// Save `net` (as given: pass `net.valid()` after training so BatchNorm statistics are
-/// current) and its configuration to `path` in Burn's burnpack format, replacing the file.
+/// current), its configuration and its [`tensor_crc32`] to `path` in Burn's burnpack format,
+/// replacing the file.
 pub fn save_net(net: &DepthNet, config: &NetConfig, path: &Path) -> Result<(), WeightsError> {
     let json = serde_json::to_string(config).expect("a NetConfig serialises");
     let mut store = BurnpackStore::from_file(path)
         .auto_extension(false)
         .overwrite(true)
-        .metadata(CONFIG_KEY, json);
+        .metadata(CONFIG_KEY, json)
+        .metadata(CHECKSUM_KEY, tensor_crc32(net));
     net.save_into(&mut store)
         .map_err(|source| WeightsError::Write {
             path: path.to_path_buf(),
@@ -486,8 +526,9 @@ fn is_burnpack(path: &Path) -> Result<bool, WeightsError> {
     Ok(file.read_exact(&mut magic).is_ok() && magic == MAGIC_NUMBER.to_le_bytes())
 }
 
-/// Load a checkpoint and the configuration it carries: one of ours ([`save_net`]) or a
-/// reference `model.pth` ([`read_reference_config`], then [`load_state_dict`]).
+/// Load a checkpoint and the configuration it carries: one of ours ([`save_net`], its
+/// [`tensor_crc32`] verified) or a reference `model.pth` ([`read_reference_config`], then
+/// [`load_state_dict`]).
 pub fn load_net(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet), WeightsError> {
     let config_error = |source| WeightsError::Config {
         path: path.to_path_buf(),
@@ -513,9 +554,21 @@ pub fn load_net(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet), W
         setting(format!("no `{CONFIG_KEY}` metadata: not a pano checkpoint").into())
     })?;
     let config: NetConfig = serde_json::from_str(json).map_err(|e| setting(e.into()))?;
+    let expected = reader.metadata().get(CHECKSUM_KEY).cloned();
+    drop(reader);
     let mut net = config.init(device).map_err(config_error)?;
     let mut store = BurnpackStore::from_file(path).auto_extension(false);
     net.load_from(&mut store).map_err(read_error)?;
+    if let Some(expected) = expected {
+        let found = tensor_crc32(&net);
+        if found != expected {
+            return Err(WeightsError::Damaged {
+                path: path.to_path_buf(),
+                expected,
+                found,
+            });
+        }
+    }
     Ok((config, net))
 }
 
@@ -550,6 +603,40 @@ mod tests {
             matches!(err, WeightsError::Setting { key: "config", .. }),
             "{err:?}"
         );
+    }
+
+    /// A byte changed inside a tensor of a saved network (found by its values) is seen on load;
+    /// a file of an older version, without the checksum, still loads.
+    #[test]
+    fn a_changed_weight_is_found_on_load() {
+        let device = Device::flex();
+        let config = NetConfig::equi(Backbone::ResNet18).with_size(64);
+        let net = config.init(&device).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("net.bpk");
+        save_net(&net, &config, &path).unwrap();
+        let weight = net.collect(None, None, false)[0].to_bytes().unwrap();
+        let needle = &weight[..32];
+        let mut bytes = std::fs::read(&path).unwrap();
+        let at = bytes
+            .windows(needle.len())
+            .position(|w| w == needle)
+            .expect("the first tensor's bytes are in the file");
+        bytes[at + 5] ^= 0x40;
+        let damaged = dir.path().join("damaged.bpk");
+        std::fs::write(&damaged, &bytes).unwrap();
+        let err = load_net(&damaged, &device).unwrap_err();
+        assert!(matches!(err, WeightsError::Damaged { .. }), "{err:?}");
+        let msg = err.to_string();
+        assert!(msg.contains("damaged.bpk: damaged") && msg.contains("checkpoints/latest"));
+
+        let json = serde_json::to_string(&config).unwrap();
+        let old = dir.path().join("old.bpk");
+        let mut store = BurnpackStore::from_file(&old)
+            .auto_extension(false)
+            .metadata(CONFIG_KEY, json);
+        net.save_into(&mut store).unwrap();
+        load_net(&old, &device).expect("a file without a checksum loads");
     }
 
     #[test]

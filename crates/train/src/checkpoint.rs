@@ -1,6 +1,9 @@
 //! Run directories and checkpoints. Every file is written to a temporary name and renamed, and a
 //! checkpoint is a folder renamed into place only when complete, so an interruption (or a full
-//! disk) never leaves a broken checkpoint behind: at worst the last one is missing.
+//! disk) never leaves a broken checkpoint behind: at worst the last one is missing. A
+//! checkpoint's `state.json` holds the CRC-32 of its `model.bpk` and `optim.bpk`, and every
+//! reader verifies them, the weights' and Adam moments' finiteness, and that the optimiser
+//! state is the network's, before using a checkpoint.
 //!
 //! ```text
 //! RUN_DIR/
@@ -9,19 +12,27 @@
 //!   training.png              loss and validation AbsRel, refreshed every epoch
 //!   samples/epoch-NNNN-*.png  validation predictions
 //!   checkpoints/epoch-NNNN/   model.bpk (Burn record), optim.bpk (Adam state), state.json
+//!                             (epoch, step, best, CRC-32 of the two files)
 //!   checkpoints/latest        name of the newest complete checkpoint
 //!   best/model.bpk            the best validation AbsRel, with its network config (eval/predict)
 //!   lock                      held (an OS file lock) by the process training in the folder
 //! ```
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use burn::module::Module;
+use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::ModuleOptimizer;
+use burn::prelude::*;
 use burn::store::ModuleRecord;
+use burn::store::burn_pack::{self, DType};
+use pano_model::weights::load_net;
+use pano_model::{DepthNet, NetConfig};
 use serde::{Deserialize, Serialize};
 
+use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io_error};
+use crate::finite::module_is_finite;
 
 /// Where a run stands; saved with every checkpoint.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -33,6 +44,27 @@ pub struct TrainState {
     /// Best validation AbsRel so far and the epoch it was reached at.
     pub best: Option<(f64, usize)>,
 }
+
+/// What a checkpoint's `state.json` holds: the state, and the CRC-32 of each file beside it.
+#[derive(Serialize, Deserialize)]
+struct StateFile {
+    #[serde(flatten)]
+    state: TrainState,
+    /// CRC-32 (8 hex digits) of `model.bpk` and `optim.bpk` by name; empty in checkpoints of
+    /// versions before it, which load unchecked.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    crc32: BTreeMap<String, String>,
+}
+
+/// The CRC-32 of a file's bytes, as `state.json` records it.
+fn crc32(bytes: &[u8]) -> String {
+    format!("{:08x}", crc32fast::hash(bytes))
+}
+
+/// The files of a checkpoint folder.
+const MODEL_FILE: &str = "model.bpk";
+const OPTIM_FILE: &str = "optim.bpk";
+const STATE_FILE: &str = "state.json";
 
 pub use pano_data::io::write_atomic;
 
@@ -94,19 +126,6 @@ pub fn module_bytes<M: Module>(model: &M) -> Result<Vec<u8>> {
     Ok(bytes.to_vec())
 }
 
-/// Load a module's parameters from a Burn record file, refusing a damaged file or one of another
-/// architecture with an error naming the file.
-pub fn load_record<M: Module>(model: M, path: &Path) -> Result<M> {
-    let bytes = std::fs::read(path).map_err(io_error(path))?;
-    let bad = |source| TrainError::Record {
-        path: path.into(),
-        source,
-    };
-    let record =
-        ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(bad)?;
-    model.try_load_record(record).map_err(bad)
-}
-
 /// The checkpoints folder of a run.
 pub fn checkpoints_dir(run: &Path) -> PathBuf {
     run.join("checkpoints")
@@ -129,14 +148,11 @@ pub fn save_run_checkpoint<M: Module>(
         std::fs::remove_dir_all(&tmp).map_err(io_error(&tmp))?;
     }
     std::fs::create_dir(&tmp).map_err(io_error(&tmp))?;
-    write_atomic(&tmp.join("model.bpk"), &module_bytes(model)?)?;
-    let optim_bytes = optim.into_bytes().map_err(|source| TrainError::Record {
-        path: tmp.join("optim.bpk"),
-        source,
-    })?;
-    write_atomic(&tmp.join("optim.bpk"), &optim_bytes)?;
-    let json = serde_json::to_vec_pretty(state).expect("TrainState serialises");
-    write_atomic(&tmp.join("state.json"), &json)?;
+    if let Err(e) = write_checkpoint_files(&tmp, model, optim, state) {
+        // A full disk, say: the partial folder goes, so that it holds no space.
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
     let done = dir.join(&name);
     if done.exists() {
         std::fs::remove_dir_all(&done).map_err(io_error(&done))?;
@@ -150,6 +166,55 @@ pub fn save_run_checkpoint<M: Module>(
         std::fs::remove_dir_all(stale).map_err(io_error(stale))?;
     }
     Ok(done)
+}
+
+/// The three files of a checkpoint into the folder `dir`.
+fn write_checkpoint_files<M: Module>(
+    dir: &Path,
+    model: &M,
+    optim: &ModuleOptimizer,
+    state: &TrainState,
+) -> Result<()> {
+    let model_bytes = module_bytes(model)?;
+    write_atomic(&dir.join(MODEL_FILE), &model_bytes)?;
+    let optim_bytes = optim.into_bytes().map_err(|source| TrainError::Record {
+        path: dir.join(OPTIM_FILE),
+        source,
+    })?;
+    write_atomic(&dir.join(OPTIM_FILE), &optim_bytes)?;
+    let file = StateFile {
+        state: state.clone(),
+        crc32: BTreeMap::from([
+            (MODEL_FILE.to_string(), crc32(&model_bytes)),
+            (OPTIM_FILE.to_string(), crc32(&optim_bytes)),
+        ]),
+    };
+    let json = serde_json::to_vec_pretty(&file).expect("a state file serialises");
+    Ok(write_atomic(&dir.join(STATE_FILE), &json)?)
+}
+
+/// Remove the checkpoint folders left half-written (`checkpoints/.epoch-NNNN.tmp`) by a run
+/// that was stopped while writing one, saying so; called by the process holding the run's
+/// [`RunLock`], so no other process is writing them.
+pub fn remove_partial_checkpoints(run: &Path) -> Result<()> {
+    let dir = checkpoints_dir(run);
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Ok(());
+    };
+    for entry in entries {
+        let path = entry.map_err(io_error(&dir))?.path();
+        let partial = path.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+            n.starts_with(&format!(".{CHECKPOINT_PREFIX}")) && n.ends_with(".tmp")
+        });
+        if partial && path.is_dir() {
+            std::fs::remove_dir_all(&path).map_err(io_error(&path))?;
+            eprintln!(
+                "removed {}: a checkpoint that a stopped run left half-written",
+                path.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Checkpoint folders are named `epoch-NNNN` (at least four digits).
@@ -202,28 +267,267 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
         .map(|(_, path)| path))
 }
 
-/// Load a checkpoint folder written by [`save_run_checkpoint`] into `model` and `optim`.
+/// What to do about a checkpoint that cannot be used: its previous one, if the run keeps one.
+fn advice(dir: &Path) -> String {
+    let this = dir
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.strip_prefix(CHECKPOINT_PREFIX))
+        .and_then(|n| n.parse::<usize>().ok());
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    let previous = complete_checkpoints(parent)
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|(epoch, _)| this.is_some_and(|t| *epoch < t))
+        .max_by_key(|(epoch, _)| *epoch);
+    match previous {
+        Some((_, prev)) => format!(
+            "the previous checkpoint is {}: move {} out of {} to resume from it",
+            prev.display(),
+            dir.display(),
+            parent.display()
+        ),
+        None => format!(
+            "the run keeps no earlier checkpoint: move {} out of {} and start the run again \
+             without --resume",
+            dir.display(),
+            parent.display()
+        ),
+    }
+}
+
+/// The error for a file of checkpoint `dir` that cannot be used.
+fn damaged(dir: &Path, file: &str, reason: String) -> TrainError {
+    TrainError::Damaged {
+        path: dir.join(file),
+        reason,
+        advice: advice(dir),
+    }
+}
+
+/// A checkpoint's state, with the CRC-32 of its files.
+fn read_state(dir: &Path) -> Result<StateFile> {
+    let path = dir.join(STATE_FILE);
+    let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+    serde_json::from_str(&text).map_err(|source| TrainError::State { path, source })
+}
+
+/// The bytes of `file` in checkpoint `dir`, refused if they are not those `state` recorded.
+fn read_verified(dir: &Path, file: &str, state: &StateFile) -> Result<Vec<u8>> {
+    let path = dir.join(file);
+    let bytes = std::fs::read(&path).map_err(io_error(&path))?;
+    if let Some(expected) = state.crc32.get(file) {
+        let found = crc32(&bytes);
+        if found != *expected {
+            return Err(damaged(
+                dir,
+                file,
+                format!(
+                    "damaged: its checksum is {found}, {STATE_FILE} recorded {expected} when it \
+                     was written"
+                ),
+            ));
+        }
+    }
+    Ok(bytes)
+}
+
+/// The verified model of checkpoint `dir` loaded into `model`: checksum, architecture and
+/// finiteness.
+fn load_verified_model<M: Module>(dir: &Path, model: M, state: &StateFile) -> Result<M> {
+    let bytes = read_verified(dir, MODEL_FILE, state)?;
+    let record = ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes));
+    let model = record
+        .and_then(|r| model.try_load_record(r))
+        .map_err(|source| TrainError::Record {
+            path: dir.join(MODEL_FILE),
+            source,
+        })?;
+    if !module_is_finite(&model) {
+        return Err(damaged(
+            dir,
+            MODEL_FILE,
+            "holds a NaN or infinite weight or BatchNorm statistic".into(),
+        ));
+    }
+    Ok(model)
+}
+
+/// The trainable parameters of a module: id and shape.
+fn trainable<M: Module>(model: &M) -> BTreeMap<u64, Vec<usize>> {
+    struct Collect(BTreeMap<u64, Vec<usize>>);
+    impl ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let value = param.val();
+            if value.is_require_grad() {
+                self.0.insert(param.id.val(), value.dims().to_vec());
+            }
+        }
+    }
+    let mut collect = Collect(BTreeMap::new());
+    model.visit(&mut collect);
+    collect.0
+}
+
+/// The Adam moments each parameter's state holds (Burn's `AdamState` as its record names it).
+const MOMENTS: [&str; 2] = ["momentum.moment_1", "momentum.moment_2"];
+
+/// Why an optimiser record (`optim.bpk`'s bytes) is not the Adam state of `model` after `step`
+/// steps, if it is not: every trainable parameter needs both moments, of its shape and finite,
+/// and a step count of `step`; a state of a parameter the network lacks is refused too.
+fn optim_mismatch<M: Module>(bytes: Vec<u8>, model: &M, step: u64) -> Option<String> {
+    let reader = match burn_pack::Reader::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)) {
+        Ok(reader) => reader,
+        Err(e) => return Some(format!("not an optimiser state: {e}")),
+    };
+    let params = trainable(model);
+    let times = reader.scalars().clone();
+    let tensors = match reader.into_tensors() {
+        Ok(tensors) => tensors,
+        Err(e) => return Some(format!("not an optimiser state: {e}")),
+    };
+    let mut found: BTreeMap<String, (Vec<usize>, bool)> = BTreeMap::new();
+    for tensor in tensors {
+        let Ok((name, dtype, shape, _, data)) = tensor.into_parts() else {
+            return Some("a tensor cannot be read".into());
+        };
+        let finite = dtype == DType::F32
+            && data
+                .chunks_exact(4)
+                .all(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite());
+        found.insert(name, (shape.to_vec(), finite));
+    }
+    if step == 0 {
+        return (!found.is_empty()).then(|| "holds a state, but no step was taken".into());
+    }
+    for (id, shape) in &params {
+        for moment in MOMENTS {
+            let key = format!("{id}.{moment}");
+            match found.get(&key) {
+                None => {
+                    return Some(format!(
+                        "has no Adam state for a parameter of shape {shape:?} of the network \
+                         (another network's optimiser state?)"
+                    ));
+                }
+                Some((s, _)) if s != shape => {
+                    return Some(format!(
+                        "its Adam state `{key}` has shape {s:?}, the network's parameter {shape:?}"
+                    ));
+                }
+                Some((_, false)) => {
+                    return Some(format!("its Adam state `{key}` is not finite (or not f32)"));
+                }
+                Some(_) => {}
+            }
+        }
+        let time = times
+            .get(&format!("{id}.momentum.time"))
+            .and_then(|t| u64::try_from(*t).ok());
+        if time != Some(step) {
+            return Some(format!(
+                "its Adam state of parameter {id} counts {} steps, the checkpoint {step} (the \
+                 optimiser state of another epoch?)",
+                time.map_or("no".to_string(), |t| t.to_string())
+            ));
+        }
+    }
+    let stray = found.keys().find(|k| {
+        k.split('.')
+            .next()
+            .and_then(|id| id.parse().ok())
+            .is_none_or(|id: u64| !params.contains_key(&id))
+    });
+    stray.map(|k| format!("holds `{k}`, the state of a parameter the network does not have"))
+}
+
+/// Load a checkpoint folder written by [`save_run_checkpoint`] into `model` and `optim`, after
+/// verifying each file's checksum, the finiteness of the weights and Adam moments, and that the
+/// optimiser state covers every trainable parameter of `model` with its shape and the
+/// checkpoint's step. An error names the file and the previous checkpoint to use instead.
 pub fn load_run_checkpoint<M: Module>(
     dir: &Path,
     model: M,
     optim: ModuleOptimizer,
 ) -> Result<(M, ModuleOptimizer, TrainState)> {
-    let model = load_record(model, &dir.join("model.bpk"))?;
-    let optim_path = dir.join("optim.bpk");
-    let bytes = std::fs::read(&optim_path).map_err(io_error(&optim_path))?;
+    let state = read_state(dir)?;
+    let model = load_verified_model(dir, model, &state)?;
+    let bytes = read_verified(dir, OPTIM_FILE, &state)?;
+    if let Some(reason) = optim_mismatch(bytes.clone(), &model, state.state.step) {
+        return Err(damaged(dir, OPTIM_FILE, reason));
+    }
     let optim = optim
         .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
         .map_err(|source| TrainError::Record {
-            path: optim_path.clone(),
+            path: dir.join(OPTIM_FILE),
             source,
         })?;
-    let state_path = dir.join("state.json");
-    let text = std::fs::read_to_string(&state_path).map_err(io_error(&state_path))?;
-    let state = serde_json::from_str(&text).map_err(|source| TrainError::State {
-        path: state_path.clone(),
-        source,
-    })?;
-    Ok((model, optim, state))
+    Ok((model, optim, state.state))
+}
+
+/// Where the network of a `--checkpoint` argument is: a network file that carries its
+/// configuration, or a checkpoint folder of a run.
+enum Source {
+    Net(PathBuf),
+    Checkpoint(PathBuf),
+}
+
+/// Resolve a `--checkpoint` argument: a checkpoint folder (`RUN/checkpoints/epoch-N`, or its
+/// `model.bpk`, or `RUN/checkpoints/latest`), a run folder (its `best/model.bpk`), or a network
+/// file (`best/model.bpk`, a reference `model.pth`).
+fn resolve(path: &Path) -> Result<Source> {
+    let is_checkpoint =
+        |dir: &Path| dir.join(STATE_FILE).is_file() && dir.join(MODEL_FILE).is_file();
+    if path.is_dir() {
+        return Ok(if is_checkpoint(path) {
+            Source::Checkpoint(path.to_path_buf())
+        } else {
+            Source::Net(path.join("best").join(MODEL_FILE))
+        });
+    }
+    let parent = path.parent().unwrap_or(Path::new("."));
+    let name = path.file_name().and_then(|n| n.to_str());
+    if name == Some("latest") && parent.file_name().is_some_and(|n| n == "checkpoints") {
+        let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+        return Ok(Source::Checkpoint(parent.join(text.trim())));
+    }
+    if name == Some(MODEL_FILE) && is_checkpoint(parent) {
+        return Ok(Source::Checkpoint(parent.to_path_buf()));
+    }
+    Ok(Source::Net(path.to_path_buf()))
+}
+
+/// The network to evaluate or predict with, named by a `--checkpoint` argument (see
+/// [`resolve`]), verified: a network file's checksum ([`load_net`]), a checkpoint's
+/// checksum with its run's `config.json` for the architecture, and finiteness. Returns the
+/// configuration, the network and the file it came from.
+pub fn load_model(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet, PathBuf)> {
+    match resolve(path)? {
+        Source::Net(file) => {
+            let (config, net) = load_net(&file, device)?;
+            if !module_is_finite(&net) {
+                return Err(TrainError::Damaged {
+                    path: file,
+                    reason: "holds a NaN or infinite weight or BatchNorm statistic".into(),
+                    advice: "use another copy, or a checkpoint of its run".into(),
+                });
+            }
+            Ok((config, net, file))
+        }
+        Source::Checkpoint(dir) => {
+            let run = dir
+                .parent()
+                .and_then(Path::parent)
+                .unwrap_or(Path::new("."));
+            let config = ExperimentConfig::load(&run.join("config.json"))?.model;
+            let net = config.init(device).map_err(|source| TrainError::Model {
+                source_name: run.join("config.json").display().to_string(),
+                source,
+            })?;
+            let net = load_verified_model(&dir, net, &read_state(&dir)?)?;
+            Ok((config, net, dir.join(MODEL_FILE)))
+        }
+    }
 }
 
 #[cfg(test)]
@@ -278,8 +582,8 @@ mod tests {
         else {
             panic!("a truncated checkpoint loaded");
         };
-        assert!(matches!(err, TrainError::Record { .. }), "{err}");
-        assert!(err.to_string().contains("model.bpk"), "{err}");
+        assert!(matches!(err, TrainError::Damaged { .. }), "{err}");
+        assert!(err.to_string().contains("model.bpk: damaged"), "{err}");
     }
 
     #[test]
@@ -325,7 +629,120 @@ mod tests {
         )
         .unwrap();
         let other: Linear = LinearConfig::new(4, 2).init(&device);
-        let err = load_record(other, &saved.join("model.bpk")).unwrap_err();
+        let Err(err) = load_run_checkpoint(&saved, other, burn::optim::AdamConfig::new().init())
+        else {
+            panic!("a checkpoint of another shape loaded");
+        };
         assert!(err.to_string().contains("model.bpk"), "{err}");
+    }
+
+    /// Two steps of Adam on a small network, checkpointed: the model, the optimiser and the
+    /// checkpoint folder.
+    fn trained(dir: &Path, out: usize) -> (Linear, ModuleOptimizer, PathBuf) {
+        use burn::optim::GradientsParams;
+        let device = Device::flex().autodiff();
+        device.seed(5);
+        let mut model: Linear = LinearConfig::new(3, out).init(&device);
+        let mut optim = crate::optim::OptimConfig::default().init();
+        let x = Tensor::<2>::ones([2, 3], &device);
+        for _ in 0..2 {
+            let loss = model.forward(x.clone()).powi_scalar(2).sum();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(1e-2, model, grads);
+        }
+        let state = TrainState {
+            epoch: 1,
+            step: 2,
+            best: None,
+        };
+        let saved = save_run_checkpoint(dir, &model, &optim, &state, 3).unwrap();
+        (model, optim, saved)
+    }
+
+    fn reload(saved: &Path, out: usize) -> Result<TrainState> {
+        let device = Device::flex().autodiff();
+        let fresh: Linear = LinearConfig::new(3, out).init(&device);
+        load_run_checkpoint(saved, fresh, crate::optim::OptimConfig::default().init())
+            .map(|(_, _, state)| state)
+    }
+
+    #[test]
+    fn a_changed_byte_or_a_non_finite_value_in_a_checkpoint_is_refused() {
+        let dir_tmp = temp_dir("crc");
+        let dir = dir_tmp.path().to_path_buf();
+        let (_, _, saved) = trained(&dir, 2);
+        reload(&saved, 2).expect("the checkpoint as written loads");
+        for file in ["model.bpk", "optim.bpk"] {
+            let path = saved.join(file);
+            let good = std::fs::read(&path).unwrap();
+            let mut bad = good.clone();
+            let middle = bad.len() - 9;
+            bad[middle] ^= 0x01;
+            std::fs::write(&path, &bad).unwrap();
+            let err = reload(&saved, 2).unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("{file}: damaged: its checksum is")),
+                "{err}"
+            );
+            assert!(err.contains("start the run again"), "{err}");
+            std::fs::write(&path, good).unwrap();
+        }
+        // A NaN saved with a matching checksum (as a bug would): found by the finiteness check.
+        let (model, optim, _) = trained(&dir, 2);
+        let nan = Linear {
+            weight: Param::from_tensor(model.weight.val().mul_scalar(f32::NAN).detach()),
+            ..model
+        };
+        let state = TrainState {
+            epoch: 2,
+            step: 2,
+            best: None,
+        };
+        let saved = save_run_checkpoint(&dir, &nan, &optim, &state, 3).unwrap();
+        let err = reload(&saved, 2).unwrap_err().to_string();
+        assert!(err.contains("model.bpk: holds a NaN or infinite"), "{err}");
+    }
+
+    #[test]
+    fn an_optimiser_state_of_another_network_or_step_is_refused() {
+        let (a_tmp, b_tmp) = (temp_dir("optim-a"), temp_dir("optim-b"));
+        let (_, _, a) = trained(a_tmp.path(), 2);
+        let (_, _, b) = trained(b_tmp.path(), 4);
+        // b's optimiser state (a network with 4 outputs) in a's checkpoint, checksum updated.
+        let swap = |from: &Path, into: &Path| {
+            let bytes = std::fs::read(from.join("optim.bpk")).unwrap();
+            std::fs::write(into.join("optim.bpk"), &bytes).unwrap();
+            let path = into.join("state.json");
+            let mut state: StateFile =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            state.crc32.insert("optim.bpk".into(), crc32(&bytes));
+            std::fs::write(&path, serde_json::to_vec(&state).unwrap()).unwrap();
+        };
+        swap(&b, &a);
+        let err = reload(&a, 2).unwrap_err().to_string();
+        assert!(err.contains("optim.bpk: "), "{err}");
+        assert!(
+            err.contains("has no Adam state") || err.contains("has shape"),
+            "{err}"
+        );
+        // The step count of the state is not the checkpoint's.
+        let (_, _, c) = trained(&a_tmp.path().join("c"), 2);
+        let path = c.join("state.json");
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, text.replace("\"step\": 2", "\"step\": 3")).unwrap();
+        let err = reload(&c, 2).unwrap_err().to_string();
+        assert!(err.contains("counts 2 steps, the checkpoint 3"), "{err}");
+    }
+
+    #[test]
+    fn a_partial_checkpoint_folder_is_removed() {
+        let dir_tmp = temp_dir("partial");
+        let run = dir_tmp.path();
+        let partial = run.join("checkpoints/.epoch-0001.tmp");
+        std::fs::create_dir_all(&partial).unwrap();
+        std::fs::write(partial.join("model.bpk"), b"half").unwrap();
+        std::fs::create_dir_all(run.join("checkpoints/epoch-0001")).unwrap();
+        remove_partial_checkpoints(run).unwrap();
+        assert!(!partial.exists() && run.join("checkpoints/epoch-0001").is_dir());
     }
 }

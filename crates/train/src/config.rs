@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use pano_data::{DatasetKind, SyntheticSplits};
+use pano_data::{DatasetKind, MAX_EPOCH_SAMPLES, MAX_WORKERS, SyntheticSplits};
 use pano_model::{
     FusionKind, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
 };
@@ -17,6 +17,12 @@ use crate::optim::{OptimConfig, Schedule};
 
 /// The largest config file read (the recipes are under 1 KiB).
 pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// The most epochs a run may have.
+pub const MAX_EPOCHS: usize = 1_000_000;
+
+/// The largest batch (the paper's is 6; a batch is allocated whole).
+pub const MAX_BATCH: usize = 1024;
 
 /// A whole experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -242,55 +248,90 @@ impl ExperimentConfig {
         })
     }
 
-    /// Check the values that JSON types cannot: sizes, counts, and that a real dataset has its
-    /// paths.
+    /// Check the values that JSON types cannot (sizes, counts, rates, Adam's constants) and
+    /// that a real dataset has its paths; each error names `source_name` and the field.
     pub fn validate(&self, source_name: &str) -> Result<()> {
-        let bad = |field: &str, reason: String| {
-            Err(TrainError::Config {
-                source_name: source_name.into(),
-                field: field.into(),
-                reason,
-            })
+        let bad = |field: &str, reason: String| TrainError::Config {
+            source_name: source_name.into(),
+            field: field.into(),
+            reason,
         };
         let (h, w) = (self.model.height, self.model.width);
         if !is_supported_height(h) {
-            return bad(
+            return Err(bad(
                 "model.height",
                 format!(
                     "must be a positive multiple of {SIZE_MULTIPLE} up to {MAX_NET_HEIGHT}, got {h}"
                 ),
-            );
+            ));
         }
         if w != 2 * h {
-            return bad(
+            return Err(bad(
                 "model.width",
                 format!("must be twice the height ({}), got {w}", 2 * h),
-            );
+            ));
         }
-        if !(self.optim.lr.is_finite() && self.optim.lr > 0.0) {
-            return bad(
-                "optim.lr",
-                format!("must be a positive number, got {}", self.optim.lr),
-            );
+        self.optim
+            .validate()
+            .map_err(|(field, reason)| bad(field, reason))?;
+        let counts = [
+            ("epochs", self.epochs, 1, MAX_EPOCHS),
+            ("batch_size", self.batch_size, 1, MAX_BATCH),
+            ("save_every", self.save_every, 1, usize::MAX),
+            ("keep_checkpoints", self.keep_checkpoints, 1, usize::MAX),
+            ("data.workers", self.data.workers, 0, MAX_WORKERS),
+            (
+                "data.train_repeat",
+                self.data.train_repeat.unwrap_or(1),
+                1,
+                MAX_EPOCH_SAMPLES,
+            ),
+        ];
+        for (field, value, min, max) in counts {
+            check_count(value, min, max).map_err(|reason| bad(field, reason))?;
         }
-        if self.epochs == 0 {
-            return bad("epochs", "must be at least 1".into());
-        }
-        if self.batch_size == 0 {
-            return bad("batch_size", "must be at least 1".into());
-        }
-        if self.save_every == 0 {
-            return bad("save_every", "must be at least 1".into());
-        }
-        if self.data.dataset != DatasetKind::Synthetic && self.data.data_path.is_none() {
-            return bad(
+        if self.data.dataset == DatasetKind::Synthetic {
+            let s = self.data.synthetic;
+            let splits = [
+                ("train", s.train, 1),
+                ("val", s.val, 1),
+                ("test", s.test, 0),
+            ];
+            for (split, value, min) in splits {
+                check_count(value, min, MAX_EPOCH_SAMPLES)
+                    .map_err(|reason| bad(&format!("data.synthetic ({split} scenes)"), reason))?;
+            }
+            let repeat = self.data.train_repeat.unwrap_or(1);
+            if s.train.saturating_mul(repeat) > MAX_EPOCH_SAMPLES {
+                return Err(bad(
+                    "data.synthetic (train scenes), data.train_repeat",
+                    format!(
+                        "{} scenes read {repeat} times is more than {MAX_EPOCH_SAMPLES} samples \
+                         per epoch",
+                        s.train
+                    ),
+                ));
+            }
+        } else if self.data.data_path.is_none() {
+            return Err(bad(
                 "data.data_path",
                 format!(
                     "{} needs the dataset's folder (--data-path)",
                     self.data.dataset.name()
                 ),
-            );
+            ));
         }
+        Ok(())
+    }
+}
+
+/// Whether `value` is in `min..=max`, as the reason it is not.
+fn check_count(value: usize, min: usize, max: usize) -> std::result::Result<(), String> {
+    if value < min {
+        Err(format!("must be at least {min}, got {value}"))
+    } else if value > max {
+        Err(format!("must be at most {max}, got {value}"))
+    } else {
         Ok(())
     }
 }
@@ -443,6 +484,146 @@ mod tests {
         check(&|c| c.model.width = usize::MAX, "model.width");
         check(&|c| c.optim.lr = f64::NAN, "optim.lr");
         check(&|c| c.optim.lr = 0.0, "optim.lr");
+    }
+
+    /// Every numeric field of the recipe (and of the step and cosine schedules), set to 0, −1,
+    /// a string, a huge float, u64::MAX, 1e12, 1.5 and 100 000: each is refused with an error
+    /// naming the file (and the field, past the JSON types), or accepted only where the table
+    /// below says the value is harmless (a run that diverges stops with its own error).
+    #[test]
+    fn every_numeric_field_is_checked_against_odd_values() {
+        const VALUES: [&str; 8] = [
+            "0",
+            "-1",
+            "\"NaN\"",
+            "1e308",
+            "18446744073709551615",
+            "1e12",
+            "1.5",
+            "100000",
+        ];
+        // The values accepted: sizes and counts within their bounds, rates of any positive size.
+        let accepted: BTreeMap<&str, &[&str]> = BTreeMap::from([
+            ("data.workers", &["0"][..]),
+            // [train, val, test] scenes: none of val, none or any number of test.
+            ("data.synthetic.0", &["100000"][..]),
+            ("data.synthetic.1", &["100000"][..]),
+            ("data.synthetic.2", &["0", "100000"][..]),
+            (
+                "optim.lr",
+                &["1e308", "18446744073709551615", "1e12", "1.5", "100000"][..],
+            ),
+            ("optim.beta1", &["0"][..]),
+            ("optim.beta2", &["0"][..]),
+            (
+                "optim.eps",
+                &["18446744073709551615", "1e12", "1.5", "100000"][..],
+            ),
+            (
+                "optim.weight_decay",
+                &["0", "18446744073709551615", "1e12", "1.5", "100000"][..],
+            ),
+            (
+                "optim.schedule.every",
+                &["18446744073709551615", "100000"][..],
+            ),
+            (
+                "optim.schedule.gamma",
+                &["1e308", "18446744073709551615", "1e12", "1.5", "100000"][..],
+            ),
+            ("optim.schedule.min_lr", &["0"][..]),
+            ("epochs", &["100000"][..]),
+            ("seed", &["0", "18446744073709551615", "100000"][..]),
+            ("save_every", &["18446744073709551615", "100000"][..]),
+            ("keep_checkpoints", &["18446744073709551615", "100000"][..]),
+            ("pictures", &["0", "18446744073709551615", "100000"][..]),
+        ]);
+        let mut base: serde_json::Value = serde_json::from_str(RECIPE).unwrap();
+        base["data"]["train_repeat"] = 1.into();
+        base["keep_checkpoints"] = 2.into();
+        let schedules = [
+            None,
+            Some(serde_json::json!({"kind": "step", "every": 5, "gamma": 0.5})),
+            Some(serde_json::json!({"kind": "cosine", "min_lr": 0.0})),
+        ];
+        let mut seen = Vec::new();
+        for schedule in schedules {
+            let mut base = base.clone();
+            if let Some(schedule) = schedule {
+                base["optim"]["schedule"] = schedule;
+            }
+            let mut numeric = Vec::new();
+            numeric_leaves(&base, String::new(), &mut numeric);
+            for pointer in numeric {
+                // The table's key (array elements by index) and the name errors give.
+                let key = pointer.trim_start_matches('/').replace('/', ".");
+                let field = key.trim_end_matches(|c: char| c.is_ascii_digit() || c == '.');
+                for value in VALUES {
+                    let mut v = base.clone();
+                    *v.pointer_mut(&pointer).unwrap() = serde_json::from_str(value).unwrap();
+                    let text = serde_json::to_string(&v).unwrap();
+                    let outcome = ExperimentConfig::from_json(&text, "cfg.json")
+                        .and_then(|c| c.validate("cfg.json").map(|()| c));
+                    let allowed = accepted
+                        .get(key.as_str())
+                        .is_some_and(|a| a.contains(&value));
+                    match outcome {
+                        Ok(_) => assert!(allowed, "{key} = {value} accepted"),
+                        Err(e) => {
+                            let msg = pano_data::describe(&e);
+                            assert!(!allowed, "{key} = {value} refused: {msg}");
+                            assert!(msg.starts_with("cfg.json"), "{msg}");
+                            if matches!(e, TrainError::Config { .. }) {
+                                assert!(msg.contains(field), "{field} not named: {msg}");
+                            }
+                        }
+                    }
+                    seen.push(key.clone());
+                }
+            }
+        }
+        for field in accepted.keys() {
+            assert!(seen.iter().any(|s| s == field), "{field} never tried");
+        }
+        // The cases of the bug report, by name.
+        for (from, to, field) in [
+            ("\"beta1\": 0.9", "\"beta1\": 1.5", "optim.beta1"),
+            (
+                "\"weight_decay\": 0.0",
+                "\"weight_decay\": -1",
+                "optim.weight_decay",
+            ),
+            ("\"eps\": 1e-08", "\"eps\": 0", "optim.eps"),
+            ("\"workers\": 2", "\"workers\": 100000", "data.workers"),
+            ("240,", "1000000000000,", "data.synthetic (train scenes)"),
+        ] {
+            let text = RECIPE.replace(from, to);
+            assert_ne!(text, RECIPE, "{from}");
+            let err = ExperimentConfig::from_json(&text, "cfg.json")
+                .unwrap()
+                .validate("cfg.json")
+                .unwrap_err()
+                .to_string();
+            assert!(err.starts_with(&format!("cfg.json: {field}: ")), "{err}");
+        }
+    }
+
+    /// The JSON pointers of every number in `v`.
+    fn numeric_leaves(v: &serde_json::Value, at: String, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Number(_) => out.push(at),
+            serde_json::Value::Object(map) => {
+                for (k, v) in map {
+                    numeric_leaves(v, format!("{at}/{k}"), out);
+                }
+            }
+            serde_json::Value::Array(items) => {
+                for (i, v) in items.iter().enumerate() {
+                    numeric_leaves(v, format!("{at}/{i}"), out);
+                }
+            }
+            _ => {}
+        }
     }
 
     #[test]

@@ -24,6 +24,17 @@ pub enum TrainError {
         #[source]
         source: burn::store::RecordError,
     },
+    /// A file of a checkpoint (or a network file) that is damaged, not finite, or not of this
+    /// run, and what to use instead.
+    #[error("{path}: {reason}; {advice}")]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+        /// What to do: the previous checkpoint, with its path.
+        advice: String,
+    },
     /// A checkpoint's `state.json` is not a training state.
     #[error("{path}")]
     State {
@@ -66,10 +77,10 @@ pub enum TrainError {
         /// The run folder.
         path: PathBuf,
     },
-    /// `--resume` of a run whose first epoch never finished.
+    /// `--resume` of a run whose first checkpoint was never written.
     #[error(
-        "{path}: has no checkpoint to resume from (its first epoch never finished): start it \
-         again without --resume"
+        "{path}: has no checkpoint to resume from (its first checkpoint was never written): \
+         start it again without --resume"
     )]
     NoCheckpoint {
         /// The run folder.

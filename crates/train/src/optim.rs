@@ -77,6 +77,69 @@ impl OptimConfig {
         })
     }
 
+    /// Check every value against what Adam and the schedules need; an error is the field (as a
+    /// config names it) and what was expected.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let beta = |v: f32| (0.0..1.0).contains(&v);
+        let mut checks = vec![
+            ("optim.lr", positive(self.lr), "a positive number", self.lr),
+            (
+                "optim.beta1",
+                beta(self.beta1),
+                "in [0, 1)",
+                self.beta1.into(),
+            ),
+            (
+                "optim.beta2",
+                beta(self.beta2),
+                "in [0, 1)",
+                self.beta2.into(),
+            ),
+            (
+                "optim.eps",
+                positive(self.eps.into()),
+                "a positive number",
+                self.eps.into(),
+            ),
+            (
+                "optim.weight_decay",
+                self.weight_decay.is_finite() && self.weight_decay >= 0.0,
+                "a number ≥ 0 (0: none)",
+                self.weight_decay.into(),
+            ),
+        ];
+        match self.schedule {
+            Schedule::Constant => {}
+            Schedule::Step { every, gamma } => checks.extend([
+                (
+                    "optim.schedule.every",
+                    every >= 1,
+                    "at least 1",
+                    every as f64,
+                ),
+                (
+                    "optim.schedule.gamma",
+                    positive(gamma),
+                    "a positive number",
+                    gamma,
+                ),
+            ]),
+            Schedule::Cosine { min_lr } => checks.push((
+                "optim.schedule.min_lr",
+                min_lr.is_finite() && (0.0..=self.lr).contains(&min_lr),
+                "a number from 0 to lr",
+                min_lr,
+            )),
+        }
+        for (field, ok, expected, got) in checks {
+            if !ok {
+                return Err((field, format!("must be {expected}, got {got}")));
+            }
+        }
+        Ok(())
+    }
+
     /// The learning rate for epoch `epoch` (1-based) of `epochs`.
     pub fn lr_at(&self, epoch: usize, epochs: usize) -> f64 {
         match self.schedule {

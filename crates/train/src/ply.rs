@@ -182,10 +182,10 @@ pub fn read_ply(path: &Path) -> Result<PointCloud> {
         offset("blue", &["uchar", "uint8"])?,
     ];
     let body = &bytes[end + HEADER_END.len()..];
-    if body.len() != count * stride {
+    if count.checked_mul(stride) != Some(body.len()) {
+        let need = (count as u128) * (stride as u128);
         return Err(bad(format!(
-            "{count} vertices of {stride} bytes need {} bytes after the header, found {}",
-            count * stride,
+            "{count} vertices of {stride} bytes need {need} bytes after the header, found {}",
             body.len()
         )));
     }
@@ -278,6 +278,19 @@ mod tests {
         let err = read_ply(&path).unwrap_err().to_string();
         assert!(
             err.contains("need 19 bytes after the header, found 18"),
+            "{err}"
+        );
+        // A count whose byte size does not fit 64 bits: 2^60 + 1 vertices of 19 bytes would
+        // wrap around to 19 bytes, one vertex.
+        let huge = format!("element vertex {}\n", (1u64 << 60) + 1);
+        let body_at = bytes.len() - 19;
+        let header = std::str::from_utf8(&bytes[..body_at]).unwrap();
+        let mut wrapped = header.replace("element vertex 1\n", &huge).into_bytes();
+        wrapped.extend_from_slice(&bytes[body_at..]);
+        std::fs::write(&path, &wrapped).unwrap();
+        let err = read_ply(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("need 21905508587530092563 bytes after the header, found 19"),
             "{err}"
         );
         // ASCII PLY.

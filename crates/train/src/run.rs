@@ -456,10 +456,24 @@ fn duration(secs: f64) -> String {
     }
 }
 
-/// Whether a run folder holds training worth keeping: a checkpoint or a best model. A folder
-/// with only `config.json` and logs is a start that failed before its first epoch ended.
+/// Whether a run folder holds a run that can go on: a complete checkpoint. A folder without
+/// one (`config.json` and logs, perhaps `best/` and a half-written checkpoint) is a start that
+/// failed before its first checkpoint was written (killed, or the disk full), which only a
+/// fresh start can continue; it says so when that replaces a best model.
 fn holds_progress(run: &Path) -> Result<bool> {
-    Ok(latest_checkpoint(run)?.is_some() || run.join("best").join("model.bpk").exists())
+    if latest_checkpoint(run)?.is_some() {
+        return Ok(true);
+    }
+    let best = run.join("best").join("model.bpk");
+    if best.exists() {
+        eprintln!(
+            "{}: holds no complete checkpoint (its first one was never written), so it cannot \
+             be resumed: starting it again; {} is replaced after the first epoch",
+            run.display(),
+            best.display()
+        );
+    }
+    Ok(false)
 }
 
 /// Train `cfg` in the run directory `run`, or with `resume`, continue the run in `run` from its
@@ -467,8 +481,9 @@ fn holds_progress(run: &Path) -> Result<bool> {
 ///
 /// The folder is claimed ([`RunLock`]) for the whole run. A fresh start refuses a folder that
 /// holds progress ([`holds_progress`]) but takes over one left by a failed start; everything
-/// that can fail before training (the model, the pretrained weights, the data, the batch size)
-/// is checked before `config.json` is written. On resume, `cfg` is compared with the run's
+/// that can fail before training (every config value, the model, the pretrained weights, the
+/// data, the batch size) is checked before `config.json` is written, and the leftovers of a
+/// process stopped while writing (half-written checkpoints, temporary files) are removed. On resume, `cfg` is compared with the run's
 /// `config.json` ([`ExperimentConfig::resumed_with`]: safe changes apply and are saved, the
 /// others are refused), and the pretrained weights are not read again.
 ///
@@ -492,10 +507,18 @@ pub fn train_with(
     devices: &[Device],
     cube_strip: CubeStrip,
 ) -> Result<TrainSummary> {
-    let _lock = RunLock::claim(run)?;
     let config_path = run.join("config.json");
-    let source_name = config_path.display().to_string();
+    // A fresh start's config.json does not exist yet: errors name what was given.
+    let source_name = if resume {
+        config_path.display().to_string()
+    } else {
+        GIVEN.to_string()
+    };
+    cfg.validate(GIVEN)?;
+    let _lock = RunLock::claim(run)?;
     let cfg = run_config(cfg, run, resume, &config_path, &source_name)?;
+    cfg.validate(&source_name)?;
+    remove_leftovers(run)?;
     let device = devices.first().expect("at least one device");
     let ad: Vec<Device> = devices.iter().map(|d| d.clone().autodiff()).collect();
     if cfg.batch_size < devices.len() {
@@ -571,6 +594,24 @@ pub fn train_with(
         best: state.best.unwrap_or((last.abs_rel, 0)),
         skipped,
     })
+}
+
+/// How errors name the configuration handed to [`train`] (the command line and its config).
+const GIVEN: &str = "the configuration given";
+
+/// Remove what processes stopped while writing in `run` left: half-written checkpoints and the
+/// temporary files of the folders a run writes.
+fn remove_leftovers(run: &Path) -> Result<()> {
+    crate::checkpoint::remove_partial_checkpoints(run)?;
+    for dir in [
+        run.to_path_buf(),
+        run.join("best"),
+        run.join("samples"),
+        checkpoints_dir(run),
+    ] {
+        pano_data::io::remove_stale_temps(&dir)?;
+    }
+    Ok(())
 }
 
 /// The configuration to train: `cfg` for a fresh start (refusing a folder that holds a run), or
@@ -813,21 +854,12 @@ fn end_epoch(
     Ok(m)
 }
 
-/// The best model of a run directory, or the file itself.
-pub fn checkpoint_path(path: &Path) -> PathBuf {
-    if path.is_dir() {
-        path.join("best").join("model.bpk")
-    } else {
-        path.to_path_buf()
-    }
-}
-
-/// The run directory that `path` (a run directory, or a file inside one such as
-/// `best/model.bpk`) belongs to: the nearest folder, `path` itself or up to two levels above
-/// it, holding a `config.json`.
+/// The run directory that `path` (a run directory, or a file or folder inside one such as
+/// `best/model.bpk` or `checkpoints/epoch-0003/model.bpk`) belongs to: the nearest folder,
+/// `path` itself or up to three levels above it, holding a `config.json`.
 pub fn run_of(path: &Path) -> Option<PathBuf> {
     path.ancestors()
-        .take(3)
+        .take(4)
         .find(|dir| dir.is_dir() && dir.join("config.json").is_file())
         .map(Path::to_path_buf)
 }

@@ -252,6 +252,42 @@ fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
     assert_eq!(step_losses(&run).len(), 6, "the failed start's row is gone");
 }
 
+/// A run whose first checkpoint write failed (killed or out of disk after `best/` was written):
+/// what it leaves is a failed start, which `--resume` refuses saying what to do, and a fresh
+/// start takes over, removing the leftovers, to the same run.
+#[test]
+fn a_start_that_failed_writing_its_first_checkpoint_is_taken_over() {
+    let device = Device::flex();
+    let run_tmp = tempfile::tempdir().unwrap();
+    let run = run_tmp.path().join("first-checkpoint");
+    train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
+    let steps = std::fs::read(run.join("steps.csv")).unwrap();
+    // What the failed write leaves: no complete checkpoint, a partial one, a writer's temporary
+    // file of a process that has ended (no process has an id this large).
+    let ckpts = run.join("checkpoints");
+    std::fs::remove_dir_all(&ckpts).unwrap();
+    std::fs::create_dir_all(ckpts.join(".epoch-0001.tmp")).unwrap();
+    std::fs::write(
+        ckpts.join(".epoch-0001.tmp/.model.4000000000.tmp.bpk"),
+        b"half",
+    )
+    .unwrap();
+    let stale = run.join(".steps.4000000000.tmp.csv");
+    std::fs::write(&stale, b"step,epoch\n").unwrap();
+    assert!(run.join("best/model.bpk").exists());
+
+    let err = train(&tiny_config(1), &run, true, std::slice::from_ref(&device)).unwrap_err();
+    assert!(
+        matches!(err, pano_train::TrainError::NoCheckpoint { .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("without --resume"), "{err}");
+    assert!(!ckpts.join(".epoch-0001.tmp").exists() && !stale.exists());
+    train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
+    assert_eq!(std::fs::read(run.join("steps.csv")).unwrap(), steps);
+    assert!(ckpts.join("epoch-0001/state.json").is_file());
+}
+
 /// Data parallelism: five Adam steps with each batch split across two devices give the losses
 /// of the unsplit batch within 1e-4 (relative). Each batch is two samples repeated (`[x, y, x,
 /// y]`), so both shards have the whole batch's BatchNorm statistics and only the split, the
