@@ -566,7 +566,13 @@ fn synthesize_and_check_a_copy_with_bad_lines_and_files() {
         before,
         "overwritten"
     );
-    assert!(synth(&["--seed", "5", "--force"]).status.success());
+    // The temporary file of a copy killed while writing (no process has an id this large) is
+    // removed by the next one, which says so.
+    let stale = root.join("s/.0_rgb.4000000000.tmp.png");
+    std::fs::write(&stale, b"half").unwrap();
+    let run = synth(&["--seed", "5", "--force"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(!stale.exists() && stderr(&run).contains("removed 1 temporary file"));
     assert_ne!(std::fs::read(root.join("s/0_rgb.png")).unwrap(), before);
 
     // Paths leaving the data folder are refused, by synthesize before writing and by check.

@@ -517,21 +517,10 @@ pub fn train_with(
     cfg.validate(GIVEN)?;
     let _lock = RunLock::claim(run)?;
     let cfg = run_config(cfg, run, resume, &config_path, &source_name)?;
-    cfg.validate(&source_name)?;
     remove_leftovers(run)?;
     let device = devices.first().expect("at least one device");
     let ad: Vec<Device> = devices.iter().map(|d| d.clone().autodiff()).collect();
-    if cfg.batch_size < devices.len() {
-        return Err(TrainError::Config {
-            source_name,
-            field: "batch_size".into(),
-            reason: format!(
-                "a batch of {} cannot be split across {} devices (one sample each at least)",
-                cfg.batch_size,
-                devices.len()
-            ),
-        });
-    }
+    check_split(&cfg, devices.len(), &source_name)?;
     let (mut net, mut optim, mut state) = starting_point(&cfg, run, resume, &ad[0], &source_name)?;
     let train_loader = loader(&cfg, Split::Train, &ad[0], cube_strip)?;
     let val_loader = loader(&cfg, Split::Val, device, cube_strip)?;
@@ -614,8 +603,23 @@ fn remove_leftovers(run: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The configuration to train: `cfg` for a fresh start (refusing a folder that holds a run), or
-/// on resume the run's `config.json` with the safe changes of `cfg`.
+/// Refuse a batch that cannot give each of `devices` a sample.
+fn check_split(cfg: &ExperimentConfig, devices: usize, source_name: &str) -> Result<()> {
+    if cfg.batch_size < devices {
+        return Err(TrainError::Config {
+            source_name: source_name.into(),
+            field: "batch_size".into(),
+            reason: format!(
+                "a batch of {} cannot be split across {devices} devices (one sample each at least)",
+                cfg.batch_size
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The configuration to train, validated: `cfg` for a fresh start (refusing a folder that
+/// holds a run), or on resume the run's `config.json` with the safe changes of `cfg`.
 fn run_config(
     cfg: &ExperimentConfig,
     run: &Path,
@@ -629,7 +633,9 @@ fn run_config(
                 path: run.to_path_buf(),
             });
         }
-        ExperimentConfig::load(config_path)?.resumed_with(cfg, source_name)
+        let cfg = ExperimentConfig::load(config_path)?.resumed_with(cfg, source_name)?;
+        cfg.validate(source_name)?;
+        Ok(cfg)
     } else {
         if config_path.exists() && holds_progress(run)? {
             return Err(TrainError::RunExists {
