@@ -518,7 +518,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
     if !t.failed.is_empty() {
         let written = match t.images {
             0 => "nothing was written".to_string(),
-            n => format!("the other {} were written", panoramas(n)),
+            n => format!("{} written", panoramas(n)),
         };
         bail!(
             "{} of {} inputs could not be read (each is reported above); {written}",
