@@ -262,7 +262,22 @@ fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
     Ok(cfg)
 }
 
+/// Ctrl-C and SIGTERM: the first asks the run to stop after its current step, with a
+/// checkpoint of where it is ([`pano_train::run::stop_flag`]); a second ends the process at once
+/// (exit status 130).
+fn stop_on_signals() -> Result<()> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = pano_train::run::stop_flag();
+    for signal in [SIGINT, SIGTERM] {
+        // In this order: the shutdown fires only when the flag was already set.
+        signal_hook::flag::register_conditional_shutdown(signal, 130, flag.clone())?;
+        signal_hook::flag::register(signal, flag.clone())?;
+    }
+    Ok(())
+}
+
 pub fn run_train(args: TrainArgs) -> Result<()> {
+    stop_on_signals()?;
     let devices = args.data.backend.devices(args.devices.into())?;
     let cfg = train_config(&args)?;
     let run = run_dir(&args, cfg.data.dataset);

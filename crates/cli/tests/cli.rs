@@ -896,3 +896,113 @@ fn a_disk_full_during_the_first_checkpoint_is_a_failed_start() {
     let read = |run: &Path| std::fs::read_to_string(run.join("steps.csv")).unwrap();
     assert_eq!(read(&run_dir), read(&full));
 }
+
+/// Send `signal` (`INT`, `TERM`) to a child process.
+fn signal(child: &std::process::Child, signal: &str) {
+    let status = Command::new("kill")
+        .args([&format!("-{signal}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success(), "kill -{signal}");
+}
+
+/// Ctrl-C during an epoch: the run finishes its step, writes a checkpoint of where it is and
+/// says how to go on; `--resume` from it gives the uninterrupted run's logs and best model bit
+/// for bit. A second Ctrl-C ends the process at once.
+#[test]
+fn a_graceful_stop_inside_an_epoch_resumes_to_the_uninterrupted_run() {
+    use std::process::Stdio;
+    let tmp = temp_dir("stop");
+    let dir = tmp.path().to_path_buf();
+    let config = dir.join("drill.json");
+    std::fs::write(&config, DRILL_RUN).unwrap();
+    let args = |run: &Path, resume: bool| {
+        let mut args = vec!["train", "--config", s(&config), "--run-dir", s(run)];
+        if resume {
+            args.push("--resume");
+        }
+        args.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let spawn = |run: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_pano"))
+            .args(args(run, false))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let full = dir.join("full");
+    let run = pano(
+        &args(&full, false)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+
+    // Stopped some time into epoch 2 (after epoch 1's checkpoint); tried with a few delays until
+    // the stop lands after a step of the epoch.
+    let stopped = [150, 300, 60, 450]
+        .into_iter()
+        .enumerate()
+        .find_map(|(k, ms)| {
+            let run = dir.join(format!("stopped-{k}"));
+            let latest = run.join("checkpoints/latest");
+            let mut child = spawn(&run);
+            assert!(
+                wait_for(&mut child, || latest.exists()),
+                "no checkpoint written"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(ms));
+            signal(&child, "INT");
+            let out = child.wait_with_output().unwrap();
+            let err = stderr(&out);
+            assert!(!out.status.success(), "{err}");
+            assert!(
+                err.contains("stopped in epoch") && err.contains("--resume"),
+                "{err}"
+            );
+            let name = std::fs::read_to_string(&latest).unwrap();
+            let state = std::fs::read_to_string(
+                run.join("checkpoints").join(name.trim()).join("state.json"),
+            )
+            .unwrap();
+            eprintln!(
+                "stopped after {ms} ms: {}",
+                err.lines().last().unwrap_or("")
+            );
+            let inside = state.contains("\"in_epoch\"") && !state.contains("\"batches\": 0");
+            inside.then_some(run)
+        });
+    let stopped = stopped.expect("no stop landed inside an epoch");
+    let run = pano(
+        &args(&stopped, true)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+    for log in ["steps.csv", "epochs.csv"] {
+        let read = |run: &Path| std::fs::read_to_string(run.join(log)).unwrap();
+        assert_eq!(read(&stopped), read(&full), "{log} differs");
+    }
+    let (a, b) = (
+        weights_of(&full.join("best/model.bpk")),
+        weights_of(&stopped.join("best/model.bpk")),
+    );
+    assert!(a == b, "best/ differs");
+
+    // Two signals: the second ends the run at once.
+    let run = dir.join("twice");
+    let mut child = spawn(&run);
+    assert!(wait_for(&mut child, || run
+        .join("checkpoints/latest")
+        .exists()));
+    signal(&child, "TERM");
+    // Apart, or the system merges the two into one pending signal; within the step and the
+    // checkpoint the first one waits for.
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    signal(&child, "TERM");
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+}

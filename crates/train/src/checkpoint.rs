@@ -43,6 +43,26 @@ pub struct TrainState {
     pub step: u64,
     /// Best validation AbsRel so far and the epoch it was reached at.
     pub best: Option<(f64, usize)>,
+    /// Where the run stopped inside epoch `epoch + 1` (a graceful stop), if it did: a resume
+    /// goes on from that batch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub in_epoch: Option<EpochProgress>,
+}
+
+/// How far an epoch got before a graceful stop, and its sums so far (so that the epoch's row of
+/// `epochs.csv` is the uninterrupted one's).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpochProgress {
+    /// Batches of the epoch consumed (steps taken or skipped).
+    pub batches: usize,
+    /// Sum of the losses of the steps taken.
+    pub loss_sum: f64,
+    /// Steps taken.
+    pub steps: usize,
+    /// Batches without a valid pixel (no step).
+    pub empty: usize,
+    /// Steps skipped for a non-finite loss or gradient (with `skip_nonfinite`).
+    pub nonfinite: usize,
 }
 
 /// What a checkpoint's `state.json` holds: the state, and the CRC-32 of each file beside it.
@@ -131,8 +151,9 @@ pub fn checkpoints_dir(run: &Path) -> PathBuf {
     run.join("checkpoints")
 }
 
-/// Save a complete checkpoint after `state.epoch` epochs, point `latest` at it, then delete all
-/// but the newest `keep` checkpoints (a UniFuse R18 checkpoint with Adam's state is ~360 MB).
+/// Save a complete checkpoint after `state.epoch` epochs (`epoch-N`; one stopped inside epoch
+/// N is `epoch-N` too, replaced when that epoch ends), point `latest` at it, then delete all but
+/// the newest `keep` checkpoints (a UniFuse R18 checkpoint with Adam's state is ~360 MB).
 pub fn save_run_checkpoint<M: Module>(
     run: &Path,
     model: &M,
@@ -142,7 +163,8 @@ pub fn save_run_checkpoint<M: Module>(
 ) -> Result<PathBuf> {
     let dir = checkpoints_dir(run);
     std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
-    let name = format!("{CHECKPOINT_PREFIX}{:04}", state.epoch);
+    let epoch = state.epoch + usize::from(state.in_epoch.is_some());
+    let name = format!("{CHECKPOINT_PREFIX}{epoch:04}");
     let tmp = dir.join(format!(".{name}.tmp"));
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(io_error(&tmp))?;
@@ -555,6 +577,7 @@ mod tests {
             epoch: 3,
             step: 42,
             best: Some((0.5, 2)),
+            in_epoch: None,
         };
         let saved = save_run_checkpoint(&dir, &model, &optim, &state, 2).unwrap();
         for epoch in 4..6 {
@@ -654,6 +677,7 @@ mod tests {
             epoch: 1,
             step: 2,
             best: None,
+            in_epoch: None,
         };
         let saved = save_run_checkpoint(dir, &model, &optim, &state, 3).unwrap();
         (model, optim, saved)
@@ -697,6 +721,7 @@ mod tests {
             epoch: 2,
             step: 2,
             best: None,
+            in_epoch: None,
         };
         let saved = save_run_checkpoint(&dir, &nan, &optim, &state, 3).unwrap();
         let err = reload(&saved, 2).unwrap_err().to_string();

@@ -152,6 +152,21 @@ pub enum TrainError {
         /// The epoch just trained.
         epoch: usize,
     },
+    /// The run stopped when asked to (Ctrl-C, SIGTERM), after writing a checkpoint.
+    #[error(
+        "stopped in epoch {epoch} after {batch} batches (step {step}); {path} holds where the \
+         run is: continue it exactly with --resume"
+    )]
+    Stopped {
+        /// The checkpoint written.
+        path: PathBuf,
+        /// The epoch stopped in (1-based).
+        epoch: usize,
+        /// Its batches consumed.
+        batch: usize,
+        /// Optimiser steps taken.
+        step: u64,
+    },
     /// Reading the data failed.
     #[error(transparent)]
     Data(#[from] pano_data::DataError),

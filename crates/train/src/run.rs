@@ -20,7 +20,7 @@ use pano_model::DepthNet;
 use pano_model::weights::{Encoders, load_imagenet, save_net};
 
 use crate::checkpoint::{
-    RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint,
+    EpochProgress, RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint,
     save_run_checkpoint, write_atomic,
 };
 use crate::config::ExperimentConfig;
@@ -213,6 +213,20 @@ fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
 
 /// The training figure in a run directory.
 pub const FIGURE: &str = "training.png";
+
+/// The flag that asks [`train`] to stop: set (by the binary's Ctrl-C and SIGTERM handlers),
+/// the run finishes its current step, writes a checkpoint of where it is inside the epoch and
+/// returns [`TrainError::Stopped`]; `--resume` then goes on exactly as if it had not stopped.
+pub fn stop_flag() -> &'static std::sync::Arc<std::sync::atomic::AtomicBool> {
+    static FLAG: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+        std::sync::OnceLock::new();
+    FLAG.get_or_init(Default::default)
+}
+
+/// Whether a stop was asked for ([`stop_flag`]).
+fn stop_requested() -> bool {
+    stop_flag().load(std::sync::atomic::Ordering::Relaxed)
+}
 
 /// The key of the random stream of a run's initial weights (after the seed; the loader's streams
 /// are keyed by seed, epoch and position).
@@ -541,7 +555,7 @@ pub fn train_with(
     let mut initial = None;
     let mut last = None;
     let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
-    if state.epoch == 0 {
+    if state.epoch == 0 && state.in_epoch.is_none() {
         let start = std::time::Instant::now();
         let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
         estimate.validation = Some(start.elapsed().as_secs_f64());
@@ -563,6 +577,9 @@ pub fn train_with(
             &cfg,
             &mut estimate,
         )?;
+        if let Some(progress) = stats.stopped_at {
+            return Err(stop(&cfg, run, &net, &optim, &mut state, &stats, progress));
+        }
         skipped += stats.skipped();
         let m = end_epoch(
             &cfg,
@@ -720,8 +737,55 @@ struct EpochStats {
     nonfinite: usize,
     /// Samples that could not be read (with `skip_bad`).
     unreadable: usize,
-    /// The `steps.csv` rows of the steps taken.
+    /// The `steps.csv` rows of the steps taken (in this process).
     rows: Vec<String>,
+    /// Where a stop ([`stop_flag`]) ended the epoch early.
+    stopped_at: Option<EpochProgress>,
+}
+
+/// The checkpoint of a run stopped inside epoch `state.epoch + 1` ([`stop_flag`]): the steps
+/// taken logged, the model and optimiser saved with where the epoch stands; the error to
+/// return says how to go on.
+fn stop(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    net: &DepthNet,
+    optim: &ModuleOptimizer,
+    state: &mut TrainState,
+    stats: &EpochStats,
+    progress: EpochProgress,
+) -> TrainError {
+    let saved = RunLog::steps(run).append(&stats.rows).and_then(|()| {
+        state.in_epoch = Some(progress);
+        save_checkpoint(cfg, run, net, optim, state, state.epoch + 1)
+    });
+    match saved {
+        Ok(path) => TrainError::Stopped {
+            path,
+            epoch: state.epoch + 1,
+            batch: progress.batches,
+            step: state.step,
+        },
+        Err(e) => e,
+    }
+}
+
+/// Save a checkpoint of `state` (after `epoch`'s steps), refusing a non-finite model.
+fn save_checkpoint(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    net: &DepthNet,
+    optim: &ModuleOptimizer,
+    state: &TrainState,
+    epoch: usize,
+) -> Result<PathBuf> {
+    if !module_is_finite(&net.valid()) {
+        return Err(TrainError::NonFiniteModel {
+            path: checkpoints_dir(run),
+            epoch,
+        });
+    }
+    save_run_checkpoint(run, net, optim, state, cfg.keep_checkpoints)
 }
 
 impl EpochStats {
@@ -751,13 +815,32 @@ fn train_epoch(
     cfg: &ExperimentConfig,
     estimate: &mut Estimate,
 ) -> Result<(DepthNet, EpochStats)> {
+    // A run stopped inside this epoch goes on from its batch, with its sums.
+    let from = state.in_epoch.take().unwrap_or_default();
     let mut progress = Progress::new(
         &format!("epoch {epoch}/{}", cfg.epochs),
-        loader.len() as u64,
+        loader.len().saturating_sub(from.batches) as u64,
     );
-    let mut stats = EpochStats::default();
+    let mut stats = EpochStats {
+        loss_sum: from.loss_sum,
+        steps: from.steps,
+        empty: from.empty,
+        nonfinite: from.nonfinite,
+        ..EpochStats::default()
+    };
     let mut batches = loader.epoch(epoch);
-    for (k, batch) in (&mut batches).enumerate() {
+    for (k, batch) in (&mut batches).enumerate().skip(from.batches) {
+        if stop_requested() {
+            stats.stopped_at = Some(EpochProgress {
+                batches: k,
+                loss_sum: stats.loss_sum,
+                steps: stats.steps,
+                empty: stats.empty,
+                nonfinite: stats.nonfinite,
+            });
+            progress.println("stopping: writing a checkpoint of where the run is");
+            break;
+        }
         let batch = batch?;
         let Some(loss) = ShardedLoss::new(&net, &batch, devices) else {
             stats.empty += 1; // no valid pixel: no step (the reference's `losses.py::BerhuLoss` would crash here)
@@ -849,13 +932,7 @@ fn end_epoch(
     }
     write_figure(run, cfg)?;
     if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
-        if !module_is_finite(&net.valid()) {
-            return Err(TrainError::NonFiniteModel {
-                path: checkpoints_dir(run),
-                epoch,
-            });
-        }
-        save_run_checkpoint(run, net, optim, state, cfg.keep_checkpoints)?;
+        save_checkpoint(cfg, run, net, optim, state, epoch)?;
     }
     Ok(m)
 }
