@@ -551,19 +551,13 @@ pub fn train_with(
     // Nothing failed: now the folder's files change.
     prepare_folder(&cfg, run, resume, &state, &config_path)?;
     print_header(&cfg, run, &train_loader, &val_loader, devices, state.epoch);
-    let epochs_log = RunLog::epochs(run);
-    let mut initial = None;
-    let mut last = None;
     let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
-    if state.epoch == 0 && state.in_epoch.is_none() {
-        let start = std::time::Instant::now();
-        let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
-        estimate.validation = Some(start.elapsed().as_secs_f64());
-        epochs_log.append(&[RunLog::epoch_row(0, 0, None, &m, 0)])?;
-        eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
-        initial = Some(m);
-        last = Some(m);
-    }
+    let initial = if state.epoch == 0 && state.in_epoch.is_none() {
+        Some(validate_first(&net, &val_loader, run, &cfg, &mut estimate)?)
+    } else {
+        None
+    };
+    let mut last = initial;
     let mut skipped = 0;
     for epoch in state.epoch + 1..=cfg.epochs {
         let lr = cfg.optim.lr_at(epoch, cfg.epochs);
@@ -633,6 +627,22 @@ fn check_split(cfg: &ExperimentConfig, devices: usize, source_name: &str) -> Res
         });
     }
     Ok(())
+}
+
+/// The validation before the first step (epoch 0), logged and timed for the estimate.
+fn validate_first(
+    net: &DepthNet,
+    val: &Loader,
+    run: &Path,
+    cfg: &ExperimentConfig,
+    estimate: &mut Estimate,
+) -> Result<DepthMetrics> {
+    let start = std::time::Instant::now();
+    let m = validate(&net.valid(), val, run, 0, cfg.pictures)?;
+    estimate.validation = Some(start.elapsed().as_secs_f64());
+    RunLog::epochs(run).append(&[RunLog::epoch_row(0, 0, None, &m, 0)])?;
+    eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
+    Ok(m)
 }
 
 /// The configuration to train, validated: `cfg` for a fresh start (refusing a folder that
@@ -798,6 +808,17 @@ impl EpochStats {
         }
     }
 
+    /// Where the epoch stands after `batches` batches.
+    fn progress(&self, batches: usize) -> EpochProgress {
+        EpochProgress {
+            batches,
+            loss_sum: self.loss_sum,
+            steps: self.steps,
+            empty: self.empty,
+            nonfinite: self.nonfinite,
+        }
+    }
+
     /// Batches and samples passed over.
     fn skipped(&self) -> usize {
         self.empty + self.unreadable + self.nonfinite
@@ -831,13 +852,7 @@ fn train_epoch(
     let mut batches = loader.epoch(epoch);
     for (k, batch) in (&mut batches).enumerate().skip(from.batches) {
         if stop_requested() {
-            stats.stopped_at = Some(EpochProgress {
-                batches: k,
-                loss_sum: stats.loss_sum,
-                steps: stats.steps,
-                empty: stats.empty,
-                nonfinite: stats.nonfinite,
-            });
+            stats.stopped_at = Some(stats.progress(k));
             progress.println("stopping: writing a checkpoint of where the run is");
             break;
         }
