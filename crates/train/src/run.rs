@@ -20,7 +20,7 @@ use pano_model::DepthNet;
 use pano_model::weights::{Encoders, load_imagenet, save_net};
 
 use crate::checkpoint::{
-    RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint,
+    EpochProgress, RunLock, TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint,
     save_run_checkpoint, write_atomic,
 };
 use crate::config::ExperimentConfig;
@@ -213,6 +213,20 @@ fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
 
 /// The training figure in a run directory.
 pub const FIGURE: &str = "training.png";
+
+/// The flag that asks [`train`] to stop: set (by the binary's Ctrl-C and SIGTERM handlers),
+/// the run finishes its current step, writes a checkpoint of where it is inside the epoch and
+/// returns [`TrainError::Stopped`]; `--resume` then goes on exactly as if it had not stopped.
+pub fn stop_flag() -> &'static std::sync::Arc<std::sync::atomic::AtomicBool> {
+    static FLAG: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+        std::sync::OnceLock::new();
+    FLAG.get_or_init(Default::default)
+}
+
+/// Whether a stop was asked for ([`stop_flag`]).
+fn stop_requested() -> bool {
+    stop_flag().load(std::sync::atomic::Ordering::Relaxed)
+}
 
 /// The key of the random stream of a run's initial weights (after the seed; the loader's streams
 /// are keyed by seed, epoch and position).
@@ -458,10 +472,24 @@ fn duration(secs: f64) -> String {
     }
 }
 
-/// Whether a run folder holds training worth keeping: a checkpoint or a best model. A folder
-/// with only `config.json` and logs is a start that failed before its first epoch ended.
+/// Whether a run folder holds a run that can go on: a complete checkpoint. A folder without
+/// one (`config.json` and logs, perhaps `best/` and a half-written checkpoint) is a start that
+/// failed before its first checkpoint was written (killed, or the disk full), which only a
+/// fresh start can continue; it says so when that replaces a best model.
 fn holds_progress(run: &Path) -> Result<bool> {
-    Ok(latest_checkpoint(run)?.is_some() || run.join("best").join("model.bpk").exists())
+    if latest_checkpoint(run)?.is_some() {
+        return Ok(true);
+    }
+    let best = run.join("best").join("model.bpk");
+    if best.exists() {
+        eprintln!(
+            "{}: holds no complete checkpoint (its first one was never written), so it cannot \
+             be resumed: starting it again; {} is replaced after the first epoch",
+            run.display(),
+            best.display()
+        );
+    }
+    Ok(false)
 }
 
 /// Train `cfg` in the run directory `run`, or with `resume`, continue the run in `run` from its
@@ -469,8 +497,9 @@ fn holds_progress(run: &Path) -> Result<bool> {
 ///
 /// The folder is claimed ([`RunLock`]) for the whole run. A fresh start refuses a folder that
 /// holds progress ([`holds_progress`]) but takes over one left by a failed start; everything
-/// that can fail before training (the model, the pretrained weights, the data, the batch size)
-/// is checked before `config.json` is written. On resume, `cfg` is compared with the run's
+/// that can fail before training (every config value, the model, the pretrained weights, the
+/// data, the batch size) is checked before `config.json` is written, and the leftovers of a
+/// process stopped while writing (half-written checkpoints, temporary files) are removed. On resume, `cfg` is compared with the run's
 /// `config.json` ([`ExperimentConfig::resumed_with`]: safe changes apply and are saved, the
 /// others are refused), and the pretrained weights are not read again.
 ///
@@ -494,23 +523,20 @@ pub fn train_with(
     devices: &[Device],
     cube_strip: CubeStrip,
 ) -> Result<TrainSummary> {
-    let _lock = RunLock::claim(run)?;
     let config_path = run.join("config.json");
-    let source_name = config_path.display().to_string();
+    // A fresh start's config.json does not exist yet: errors name what was given.
+    let source_name = if resume {
+        config_path.display().to_string()
+    } else {
+        GIVEN.to_string()
+    };
+    cfg.validate(GIVEN)?;
+    let _lock = RunLock::claim(run)?;
     let cfg = run_config(cfg, run, resume, &config_path, &source_name)?;
+    remove_leftovers(run)?;
     let device = devices.first().expect("at least one device");
     let ad: Vec<Device> = devices.iter().map(|d| d.clone().autodiff()).collect();
-    if cfg.batch_size < devices.len() {
-        return Err(TrainError::Config {
-            source_name,
-            field: "batch_size".into(),
-            reason: format!(
-                "a batch of {} cannot be split across {} devices (one sample each at least)",
-                cfg.batch_size,
-                devices.len()
-            ),
-        });
-    }
+    check_split(&cfg, devices.len(), &source_name)?;
     let (mut net, mut optim, mut state) = starting_point(&cfg, run, resume, &ad[0], &source_name)?;
     let train_loader = loader(&cfg, Split::Train, &ad[0], cube_strip)?;
     let val_loader = loader(&cfg, Split::Val, device, cube_strip)?;
@@ -527,19 +553,13 @@ pub fn train_with(
     // Nothing failed: now the folder's files change.
     prepare_folder(&cfg, run, resume, &state, &config_path)?;
     print_header(&cfg, run, &train_loader, &val_loader, devices, state.epoch);
-    let epochs_log = RunLog::epochs(run);
-    let mut initial = None;
-    let mut last = None;
     let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
-    if state.epoch == 0 {
-        let start = std::time::Instant::now();
-        let m = validate(&net.valid(), &val_loader, run, 0, cfg.pictures)?;
-        estimate.validation = Some(start.elapsed().as_secs_f64());
-        epochs_log.append(&[RunLog::epoch_row(0, 0, None, &m, 0)])?;
-        eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
-        initial = Some(m);
-        last = Some(m);
-    }
+    let initial = if state.epoch == 0 && state.in_epoch.is_none() {
+        Some(validate_first(&net, &val_loader, run, &cfg, &mut estimate)?)
+    } else {
+        None
+    };
+    let mut last = initial;
     let mut skipped = 0;
     for epoch in state.epoch + 1..=cfg.epochs {
         let lr = cfg.optim.lr_at(epoch, cfg.epochs);
@@ -553,6 +573,9 @@ pub fn train_with(
             &cfg,
             &mut estimate,
         )?;
+        if let Some(progress) = stats.stopped_at {
+            return Err(stop(&cfg, run, &net, &optim, &mut state, &stats, progress));
+        }
         skipped += stats.skipped();
         let m = end_epoch(
             &cfg,
@@ -575,8 +598,57 @@ pub fn train_with(
     })
 }
 
-/// The configuration to train: `cfg` for a fresh start (refusing a folder that holds a run), or
-/// on resume the run's `config.json` with the safe changes of `cfg`.
+/// How errors name the configuration handed to [`train`] (the command line and its config).
+const GIVEN: &str = "the configuration given";
+
+/// Remove what processes stopped while writing in `run` left: half-written checkpoints and the
+/// temporary files of the folders a run writes.
+fn remove_leftovers(run: &Path) -> Result<()> {
+    crate::checkpoint::remove_partial_checkpoints(run)?;
+    for dir in [
+        run.to_path_buf(),
+        run.join("best"),
+        run.join("samples"),
+        checkpoints_dir(run),
+    ] {
+        pano_data::io::remove_stale_temps(&dir)?;
+    }
+    Ok(())
+}
+
+/// Refuse a batch that cannot give each of `devices` a sample.
+fn check_split(cfg: &ExperimentConfig, devices: usize, source_name: &str) -> Result<()> {
+    if cfg.batch_size < devices {
+        return Err(TrainError::Config {
+            source_name: source_name.into(),
+            field: "batch_size".into(),
+            reason: format!(
+                "a batch of {} cannot be split across {devices} devices (one sample each at least)",
+                cfg.batch_size
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The validation before the first step (epoch 0), logged and timed for the estimate.
+fn validate_first(
+    net: &DepthNet,
+    val: &Loader,
+    run: &Path,
+    cfg: &ExperimentConfig,
+    estimate: &mut Estimate,
+) -> Result<DepthMetrics> {
+    let start = std::time::Instant::now();
+    let m = validate(&net.valid(), val, run, 0, cfg.pictures)?;
+    estimate.validation = Some(start.elapsed().as_secs_f64());
+    RunLog::epochs(run).append(&[RunLog::epoch_row(0, 0, None, &m, 0)])?;
+    eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
+    Ok(m)
+}
+
+/// The configuration to train, validated: `cfg` for a fresh start (refusing a folder that
+/// holds a run), or on resume the run's `config.json` with the safe changes of `cfg`.
 fn run_config(
     cfg: &ExperimentConfig,
     run: &Path,
@@ -590,7 +662,9 @@ fn run_config(
                 path: run.to_path_buf(),
             });
         }
-        ExperimentConfig::load(config_path)?.resumed_with(cfg, source_name)
+        let cfg = ExperimentConfig::load(config_path)?.resumed_with(cfg, source_name)?;
+        cfg.validate(source_name)?;
+        Ok(cfg)
     } else {
         if config_path.exists() && holds_progress(run)? {
             return Err(TrainError::RunExists {
@@ -675,8 +749,55 @@ struct EpochStats {
     nonfinite: usize,
     /// Samples that could not be read (with `skip_bad`).
     unreadable: usize,
-    /// The `steps.csv` rows of the steps taken.
+    /// The `steps.csv` rows of the steps taken (in this process).
     rows: Vec<String>,
+    /// Where a stop ([`stop_flag`]) ended the epoch early.
+    stopped_at: Option<EpochProgress>,
+}
+
+/// The checkpoint of a run stopped inside epoch `state.epoch + 1` ([`stop_flag`]): the steps
+/// taken logged, the model and optimiser saved with where the epoch stands; the error to
+/// return says how to go on.
+fn stop(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    net: &DepthNet,
+    optim: &ModuleOptimizer,
+    state: &mut TrainState,
+    stats: &EpochStats,
+    progress: EpochProgress,
+) -> TrainError {
+    let saved = RunLog::steps(run).append(&stats.rows).and_then(|()| {
+        state.in_epoch = Some(progress);
+        save_checkpoint(cfg, run, net, optim, state, state.epoch + 1)
+    });
+    match saved {
+        Ok(path) => TrainError::Stopped {
+            path,
+            epoch: state.epoch + 1,
+            batch: progress.batches,
+            step: state.step,
+        },
+        Err(e) => e,
+    }
+}
+
+/// Save a checkpoint of `state` (after `epoch`'s steps), refusing a non-finite model.
+fn save_checkpoint(
+    cfg: &ExperimentConfig,
+    run: &Path,
+    net: &DepthNet,
+    optim: &ModuleOptimizer,
+    state: &TrainState,
+    epoch: usize,
+) -> Result<PathBuf> {
+    if !module_is_finite(&net.valid()) {
+        return Err(TrainError::NonFiniteModel {
+            path: checkpoints_dir(run),
+            epoch,
+        });
+    }
+    save_run_checkpoint(run, net, optim, state, cfg.keep_checkpoints)
 }
 
 impl EpochStats {
@@ -686,6 +807,17 @@ impl EpochStats {
             self.loss_sum / self.steps as f64
         } else {
             f64::NAN
+        }
+    }
+
+    /// Where the epoch stands after `batches` batches.
+    fn progress(&self, batches: usize) -> EpochProgress {
+        EpochProgress {
+            batches,
+            loss_sum: self.loss_sum,
+            steps: self.steps,
+            empty: self.empty,
+            nonfinite: self.nonfinite,
         }
     }
 
@@ -706,13 +838,26 @@ fn train_epoch(
     cfg: &ExperimentConfig,
     estimate: &mut Estimate,
 ) -> Result<(DepthNet, EpochStats)> {
+    // A run stopped inside this epoch goes on from its batch, with its sums.
+    let from = state.in_epoch.take().unwrap_or_default();
     let mut progress = Progress::new(
         &format!("epoch {epoch}/{}", cfg.epochs),
-        loader.len() as u64,
+        loader.len().saturating_sub(from.batches) as u64,
     );
-    let mut stats = EpochStats::default();
+    let mut stats = EpochStats {
+        loss_sum: from.loss_sum,
+        steps: from.steps,
+        empty: from.empty,
+        nonfinite: from.nonfinite,
+        ..EpochStats::default()
+    };
     let mut batches = loader.epoch(epoch);
-    for (k, batch) in (&mut batches).enumerate() {
+    for (k, batch) in (&mut batches).enumerate().skip(from.batches) {
+        if stop_requested() {
+            stats.stopped_at = Some(stats.progress(k));
+            progress.println("stopping: writing a checkpoint of where the run is");
+            break;
+        }
         let batch = batch?;
         let Some(loss) = ShardedLoss::new(&net, &batch, devices) else {
             stats.empty += 1; // no valid pixel: no step (the reference's `losses.py::BerhuLoss` would crash here)
@@ -804,32 +949,17 @@ fn end_epoch(
     }
     write_figure(run, cfg)?;
     if epoch % cfg.save_every == 0 || epoch == cfg.epochs {
-        if !module_is_finite(&net.valid()) {
-            return Err(TrainError::NonFiniteModel {
-                path: checkpoints_dir(run),
-                epoch,
-            });
-        }
-        save_run_checkpoint(run, net, optim, state, cfg.keep_checkpoints)?;
+        save_checkpoint(cfg, run, net, optim, state, epoch)?;
     }
     Ok(m)
 }
 
-/// The best model of a run directory, or the file itself.
-pub fn checkpoint_path(path: &Path) -> PathBuf {
-    if path.is_dir() {
-        path.join("best").join("model.bpk")
-    } else {
-        path.to_path_buf()
-    }
-}
-
-/// The run directory that `path` (a run directory, or a file inside one such as
-/// `best/model.bpk`) belongs to: the nearest folder, `path` itself or up to two levels above
-/// it, holding a `config.json`.
+/// The run directory that `path` (a run directory, or a file or folder inside one such as
+/// `best/model.bpk` or `checkpoints/epoch-0003/model.bpk`) belongs to: the nearest folder,
+/// `path` itself or up to three levels above it, holding a `config.json`.
 pub fn run_of(path: &Path) -> Option<PathBuf> {
     path.ancestors()
-        .take(3)
+        .take(4)
         .find(|dir| dir.is_dir() && dir.join("config.json").is_file())
         .map(Path::to_path_buf)
 }
