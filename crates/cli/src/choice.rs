@@ -4,6 +4,7 @@
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use pano_data::{DatasetKind, Split};
+use pano_train::protocol::{PredKind, Protocol, Weight};
 
 /// `--dataset`: one of [`DatasetKind::ALL`] by name.
 pub fn dataset() -> impl TypedValueParser<Value = DatasetKind> {
@@ -21,6 +22,32 @@ pub fn split() -> impl TypedValueParser<Value = Split> {
         Split::ALL
             .into_iter()
             .find(|s| s.name() == name)
+            .expect("clap checked the name")
+    })
+}
+
+/// `--protocol`: one of [`Protocol::ALL`] by name.
+pub fn protocol() -> impl TypedValueParser<Value = Protocol> {
+    PossibleValuesParser::new(Protocol::ALL.map(|p| p.name))
+        .map(|name| Protocol::by_name(&name).expect("clap checked the name"))
+}
+
+/// `--weight`: one of [`Weight::ALL`] by name.
+pub fn weight() -> impl TypedValueParser<Value = Weight> {
+    PossibleValuesParser::new(Weight::ALL.map(Weight::name)).map(|name| {
+        Weight::ALL
+            .into_iter()
+            .find(|w| w.name() == name)
+            .expect("clap checked the name")
+    })
+}
+
+/// `--pred-kind`: one of [`PredKind::ALL`] by name.
+pub fn pred_kind() -> impl TypedValueParser<Value = PredKind> {
+    PossibleValuesParser::new(PredKind::ALL.map(PredKind::name)).map(|name| {
+        PredKind::ALL
+            .into_iter()
+            .find(|k| k.name() == name)
             .expect("clap checked the name")
     })
 }

@@ -10,6 +10,7 @@ mod info;
 mod panorama;
 mod predict;
 mod render;
+mod score;
 mod train;
 
 use clap::{Parser, Subcommand};

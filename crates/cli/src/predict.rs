@@ -17,17 +17,18 @@ use anyhow::{Context, Result, bail, ensure};
 use burn::prelude::*;
 use clap::{Args, ValueEnum};
 use pano_data::io::{DepthFormat, write_depth, write_rgb, write_through};
+use pano_data::npy::write_npy;
 use pano_data::resize::{Filter, resize};
 use pano_data::{apply_chw, colorize, normalised_chw};
 use pano_geometry::depth::MAX_DEPTH;
 use pano_geometry::{Erp, Image, SampleMap};
 use pano_model::DepthNet;
 use pano_model::weights::load_net;
-use pano_train::checkpoint::write_atomic;
 use pano_train::config::net_summary;
 use pano_train::ply::{PointCloud, write_ply};
 use pano_train::progress::Progress;
 use pano_train::run::checkpoint_path;
+use pano_train::seam::HalfTurn;
 
 use crate::backend::Backend;
 use crate::panorama::read_panorama;
@@ -85,6 +86,10 @@ pub struct PredictArgs {
     /// the network's guesses there do not end up in the point cloud. Off by default.
     #[arg(long, value_name = "DEGREES", allow_negative_numbers = true, value_parser = parse_pole_degrees)]
     mask_poles: Option<f64>,
+    /// Run each panorama also turned by half a turn of yaw and blend the two predictions, so
+    /// that the depth has no seam at the left and right borders (twice the network time).
+    #[arg(long)]
+    roll: bool,
     /// Compute backend.
     #[arg(long, value_enum, default_value_t)]
     backend: Backend,
@@ -164,26 +169,6 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
         }
     }
     Ok(files)
-}
-
-/// Write a float32 C-order `.npy` file of shape `[height, width]`.
-fn write_npy(path: &Path, depth: &Image) -> Result<()> {
-    let mut header = format!(
-        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}",
-        depth.height, depth.width
-    );
-    // Magic (6) + version (2) + length (2) + header + '\n' is padded to a multiple of 64.
-    let unpadded = 10 + header.len() + 1;
-    header.push_str(&" ".repeat(unpadded.next_multiple_of(64) - unpadded));
-    header.push('\n');
-    let mut bytes = Vec::with_capacity(10 + header.len() + 4 * depth.data.len());
-    bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
-    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    bytes.extend_from_slice(header.as_bytes());
-    for v in &depth.data {
-        bytes.extend_from_slice(&v.to_le_bytes());
-    }
-    Ok(write_atomic(path, &bytes)?)
 }
 
 /// What the stages share: sizes, the cube map and the output options.
@@ -411,17 +396,26 @@ fn panoramas(n: usize) -> String {
     }
 }
 
-/// The network's depth `[h, w]` (metres) for one input on `device`.
-fn forward(net: &DepthNet, input: NetInput, device: &Device) -> Result<Image> {
+/// The network's depth `[h, w]` (metres) for one input on `device`, blended with its half
+/// turn's if `turn` is given.
+fn forward(
+    net: &DepthNet,
+    input: NetInput,
+    turn: Option<&HalfTurn>,
+    device: &Device,
+) -> Result<Image> {
     let [h, w] = net.input_size();
     let equi = Tensor::from_data(TensorData::new(input.equi, [1, 3, h, w]), device);
-    let depth = match input.cube {
+    let mut depth = match input.cube {
         Some(cube) => {
             let cube = Tensor::from_data(TensorData::new(cube, [1, 3, h / 2, 3 * h]), device);
-            net.forward(equi, cube)
+            net.forward(equi.clone(), cube)
         }
-        None => net.forward_equi(equi),
+        None => net.forward_equi(equi.clone()),
     }; // [1, 1, h, w]
+    if let Some(turn) = turn {
+        depth = turn.blend(net, equi, depth);
+    }
     let data = depth
         .into_data()
         .convert::<f32>()
@@ -460,7 +454,10 @@ pub fn run(args: PredictArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating output folder {}", args.output.display()))?;
-    let t = run_pipeline(&files, &plan, |input| forward(&net, input, &device))?;
+    let turn = args.roll.then(|| HalfTurn::new(&net, &device));
+    let t = run_pipeline(&files, &plan, |input| {
+        forward(&net, input, turn.as_ref(), &device)
+    })?;
     let per = |s: f64| s / t.images.max(1) as f64;
     eprintln!(
         "wrote {} to {} in {:.1} s: {:.3} images/s at {}×{} (per image: loading {:.2} s, \
@@ -527,26 +524,6 @@ mod tests {
         }
         let again = expand_inputs(&[dir.join("b")]).unwrap();
         assert_eq!(again, files);
-    }
-
-    #[test]
-    fn npy_header_is_aligned_and_data_follows() {
-        let dir_tmp = temp_dir("npy");
-        let dir = dir_tmp.path().to_path_buf();
-        let path = dir.join("a.npy");
-        let depth = Image::new(2, 3, 1, vec![0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
-        write_npy(&path, &depth).unwrap();
-        let bytes = std::fs::read(&path).unwrap();
-        let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-        assert_eq!((10 + len) % 64, 0);
-        let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
-        assert!(header.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }"));
-        assert!(header.ends_with('\n'));
-        let values: Vec<f32> = bytes[10 + len..]
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
-            .collect();
-        assert_eq!(values, depth.data);
     }
 
     fn plan(dir: &Path, net_size: [usize; 2], size: OutputSize, poles: Option<f64>) -> Plan {

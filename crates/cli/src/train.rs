@@ -9,14 +9,14 @@ use clap::Args;
 use pano_data::{DatasetKind, Split};
 use pano_model::weights::load_net;
 use pano_model::{Backbone, FusionKind, NetKind};
-use pano_train::checkpoint::write_atomic;
 use pano_train::config::ExperimentConfig;
-use pano_train::metrics::DepthMetrics;
-use pano_train::run::{checkpoint_path, evaluate, loader, run_of, train_with};
+use pano_train::protocol::Protocol;
+use pano_train::run::{checkpoint_path, evaluate, loader, open_split, run_of, train_with};
 use pano_train::samples::save_sample;
 
 use crate::backend::Backend;
 use crate::choice;
+use crate::score::{ScoreArgs, Scores, score_files};
 
 /// The embedded recipes: `configs/<name>.json`.
 const RECIPES: [(&str, &str); 9] = [
@@ -291,19 +291,31 @@ pub struct EvalArgs {
     /// Which split.
     #[arg(long, value_parser = choice::split(), default_value = "test")]
     split: Split,
-    /// Scale each prediction by median(gt)/median(pred) first (`--median_align`).
+    /// Scale each prediction by median(gt)/median(pred) first (`--median_align`): the same as
+    /// `--protocol median`.
     #[arg(long)]
     median_align: bool,
+    /// Run each panorama also turned by half a turn of yaw and blend the two predictions, so
+    /// that no pixel comes mostly from a pass with its seam nearby (README, "Comparing
+    /// methods").
+    #[arg(long, conflicts_with = "predictions")]
+    roll: bool,
     /// Write RGB, ground truth and prediction pictures and PLY point clouds (`--save_samples`).
     #[arg(long)]
     save_samples: bool,
-    /// Output folder for metrics.json and samples [default: <run>/eval-<split>, or next to the
-    /// checkpoint].
+    /// Output folder for metrics.json, per_image.csv and samples [default:
+    /// <run>/eval-<split>[-<protocols>], or next to the checkpoint, or in the --predictions
+    /// folder].
     #[arg(long)]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    score: ScoreArgs,
 }
 
 pub fn run_eval(args: EvalArgs) -> Result<()> {
+    if let Some(dir) = args.score.predictions() {
+        return eval_files(&args, dir);
+    }
     let device = args.data.backend.device()?;
     let given = args
         .checkpoint
@@ -316,6 +328,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         );
     }
     let ckpt = checkpoint_path(&given);
+    let protocols = args.score.protocols(args.median_align);
     let (net_cfg, net) = load_net(&ckpt, &device)?;
     // The data settings: the run's, when evaluating a run directory or a model inside one
     // (`RUN/best/model.bpk`); else the flags.
@@ -339,12 +352,15 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         } else {
             ckpt.parent().unwrap_or(Path::new(".")).to_path_buf()
         };
-        base.join(format!("eval-{}", args.split.name()))
+        base.join(eval_folder(&args, &protocols))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let loader = loader(&cfg, args.split, &device, args.data.backend.cube_strip())?;
+    let mut scores = Scores::new(protocols, args.score.scoring());
     let mut index = 0;
-    let mean = evaluate(&net, &loader, args.median_align, |_, batch, pred| {
+    evaluate(&net, &loader, args.roll, |_, batch, pred| {
+        let name = |i: usize| loader.dataset().sample_name(batch.indices[i]);
+        scores.add_batch(batch, pred, name);
         if args.save_samples {
             for i in 0..batch.host.len() {
                 save_sample(&out.join(format!("{index:04}")), batch, pred, i)?;
@@ -353,34 +369,60 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         }
         Ok(())
     })?;
-    let metrics = mean
-        .mean()
-        .context("no test image has a valid depth pixel")?;
-    print_table(&metrics, mean.images(), &ckpt, cfg.data.dataset, args.split);
-    let json = serde_json::json!({
+    let title = format!(
+        "{}{} on {} {}",
+        ckpt.display(),
+        if args.roll { " with --roll" } else { "" },
+        cfg.data.dataset.name(),
+        args.split.name()
+    );
+    let about = serde_json::json!({
         "checkpoint": ckpt, "dataset": cfg.data.dataset.name(), "split": args.split.name(),
-        "images": mean.images(), "median_align": args.median_align, "metrics": metrics,
+        "roll": args.roll,
     });
-    let path = out.join("metrics.json");
-    write_atomic(
-        &path,
-        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
-    )?;
-    eprintln!("wrote {}", path.display());
-    Ok(())
+    scores.write(&title, about, &out)
 }
 
-#[allow(clippy::print_stdout)] // the metric table is the command's output
-fn print_table(m: &DepthMetrics, images: usize, ckpt: &Path, dataset: DatasetKind, split: Split) {
-    println!(
-        "{} on {} {} ({images} images, per-image mean)",
-        ckpt.display(),
-        dataset.name(),
-        split.name()
+/// The default output folder's name: `eval-<split>`, then the protocols unless only the
+/// reference's.
+fn eval_folder(args: &EvalArgs, protocols: &[Protocol]) -> String {
+    format!(
+        "eval-{}{}{}",
+        args.split.name(),
+        args.score.folder_tag(protocols),
+        if args.roll { "-roll" } else { "" }
+    )
+}
+
+/// `pano eval --predictions DIR`: the files in DIR against the split's ground truth at
+/// `--height` × 2·`--height`.
+fn eval_files(args: &EvalArgs, dir: &Path) -> Result<()> {
+    let mut cfg = recipe("synthetic")?;
+    cfg.data.dataset = args.data.dataset.unwrap_or(DatasetKind::Synthetic);
+    cfg.model.height = args.score.height();
+    cfg.model.width = 2 * args.score.height();
+    args.data.apply(&mut cfg);
+    cfg.validate("command line and config")?;
+    let protocols = args.score.protocols(args.median_align);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| dir.join(eval_folder(args, &protocols)));
+    let dataset = open_split(&cfg, args.split)?;
+    let mut scores = Scores::new(protocols, args.score.scoring());
+    score_files(dir, &dataset, &args.score, &mut scores)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let title = format!(
+        "{} on {} {} at {}×{}",
+        dir.display(),
+        cfg.data.dataset.name(),
+        args.split.name(),
+        cfg.model.height,
+        cfg.model.width
     );
-    println!(
-        "{}",
-        DepthMetrics::NAMES.map(|n| format!("{n:>9}")).join("")
-    );
-    println!("{}", m.values().map(|v| format!("{v:>9.4}")).join(""));
+    let about = serde_json::json!({
+        "predictions": dir, "dataset": cfg.data.dataset.name(), "split": args.split.name(),
+        "height": cfg.model.height, "width": cfg.model.width,
+    });
+    scores.write(&title, about, &out)
 }

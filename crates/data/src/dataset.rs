@@ -512,6 +512,19 @@ impl Dataset {
         }
     }
 
+    /// A name of sample `index` for tables and for finding its prediction: the RGB file's path
+    /// relative to the data path (file datasets; the path itself if it lies outside), or
+    /// `synthetic/NNNN` (the test split's scene number within the split).
+    pub fn sample_name(&self, index: usize) -> String {
+        match &self.source {
+            Source::Files { root, entries, .. } => {
+                let rgb = &entries[index % entries.len()].rgb;
+                rgb.strip_prefix(root).unwrap_or(rgb).display().to_string()
+            }
+            Source::Synthetic { count, .. } => format!("synthetic/{:04}", index % count),
+        }
+    }
+
     /// The largest training yaw roll in columns (inclusive).
     pub fn yaw_max(&self) -> usize {
         self.spec.yaw.max_columns(self.width)

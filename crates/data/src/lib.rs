@@ -41,6 +41,7 @@ mod error;
 pub mod io;
 mod loader;
 pub mod mock;
+pub mod npy;
 pub mod prepare;
 pub mod resize;
 mod rng;

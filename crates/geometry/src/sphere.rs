@@ -83,6 +83,14 @@ impl Erp {
         }
     }
 
+    /// The solid angle (steradians) of one pixel of `row`: the integral of `cos(lat)` over the
+    /// pixel, `(2π / w) · (sin(lat_top) − sin(lat_bottom))`. The pixels of the grid sum to 4π;
+    /// the ERP grid oversamples the poles by `1 / cos(lat)`, which these weights undo.
+    pub fn pixel_solid_angle(&self, row: usize) -> f64 {
+        let lat = |edge: usize| PI / 2.0 - edge as f64 * PI / self.height as f64;
+        2.0 * PI / self.width as f64 * (lat(row).sin() - lat(row + 1).sin())
+    }
+
     /// Continuous pixel coordinates `(x, y)` of a direction, with pixel centres at integers:
     /// `x = (lon/2π + 0.5)·w − 0.5`, `y = (−lat/π + 0.5)·h − 0.5` (the reference's `coor_x`,
     /// `coor_y`). `x` lies in `[−0.5, w − 0.5]`, `y` in `[−0.5, h − 0.5]`.
@@ -129,6 +137,26 @@ mod tests {
         );
         let (x, _) = erp.to_pixel(LonLat { lon: 0.0, lat: 0.0 });
         assert_eq!(x, 7.5, "lon 0 lies between columns w/2 − 1 and w/2");
+    }
+
+    #[test]
+    fn solid_angles_sum_to_the_sphere_and_follow_cos_latitude() {
+        for (h, w) in [(1, 1), (7, 14), (64, 128), (512, 1024)] {
+            let erp = Erp::new(h, w);
+            let total: f64 = (0..h).map(|r| w as f64 * erp.pixel_solid_angle(r)).sum();
+            assert!((total - 4.0 * PI).abs() < 1e-9, "{h}×{w}: {total}");
+        }
+        // A fine grid: each pixel is cos(lat) · dlon · dlat to second order.
+        let erp = Erp::new(512, 1024);
+        let cell = (PI / 512.0) * (2.0 * PI / 1024.0);
+        for row in [0, 100, 255, 256, 511] {
+            let want = erp.pixel_centre(row, 0).lat.cos() * cell;
+            let got = erp.pixel_solid_angle(row);
+            assert!(
+                (got - want).abs() < 1e-5 * want,
+                "row {row}: {got} vs {want}"
+            );
+        }
     }
 
     #[test]

@@ -11,8 +11,10 @@ pub mod optim;
 pub mod plot;
 pub mod ply;
 pub mod progress;
+pub mod protocol;
 pub mod run;
 pub mod runlog;
 pub mod samples;
+pub mod seam;
 
 pub use error::{Result, TrainError};

@@ -1,7 +1,6 @@
 //! The reference's nine depth metrics (UniFuse `metrics.py::compute_depth_metrics`), per image, and
 //! their average.
 
-use pano_geometry::depth::{MAX_DEPTH, mask_is_valid};
 use serde::{Deserialize, Serialize};
 
 /// Depths are clamped to `[MIN_DEPTH, MAX_DEPTH]` metres before the metrics, as the reference does.
@@ -80,35 +79,26 @@ impl DepthMetrics {
         }
     }
 
-    /// The metrics of one image over the pixels where the mask is valid ([`mask_is_valid`]), with
-    /// the reference's clamps (`gt, pred < 0.1 → 0.1`, `gt > 10 → 10`) and, if asked, median
-    /// alignment (`pred · median(gt)/median(pred)`, lower medians as `torch.median`). `None` if no
-    /// pixel is valid.
-    pub fn of_image(gt: &[f32], pred: &[f32], mask: &[f32], median_align: bool) -> Option<Self> {
+    /// The metrics of pairs `(gt, pred)` already clamped, each pixel weighing `weight` (the
+    /// weighted mean of each per-pixel term; all weights 1 gives the reference's plain mean, to
+    /// the bit). `None` if there is no pair or the weights sum to 0.
+    pub fn of_pairs(gt: &[f64], pred: &[f64], weight: &[f64]) -> Option<Self> {
         assert!(
-            gt.len() == pred.len() && gt.len() == mask.len(),
-            "gt, pred and mask sizes differ"
+            gt.len() == pred.len() && gt.len() == weight.len(),
+            "gt, pred and weight sizes differ"
         );
-        let (g, mut p): (Vec<f64>, Vec<f64>) = gt
-            .iter()
-            .zip(pred)
-            .zip(mask)
-            .filter(|(_, m)| mask_is_valid(**m))
-            .map(|((&g, &p), _)| {
-                let g = clamp_depth(g as f64).min(f64::from(MAX_DEPTH));
-                (g, clamp_depth(p as f64))
-            })
-            .unzip();
-        if g.is_empty() {
+        let total: f64 = weight.iter().sum();
+        if gt.is_empty() || total <= 0.0 {
             return None;
         }
-        if median_align {
-            let scale = lower_median(&mut g.clone()) / lower_median(&mut p.clone());
-            p.iter_mut().for_each(|v| *v *= scale);
-        }
-        let n = g.len() as f64;
-        let mean =
-            |f: &dyn Fn(f64, f64) -> f64| g.iter().zip(&p).map(|(&g, &p)| f(g, p)).sum::<f64>() / n;
+        let mean = |f: &dyn Fn(f64, f64) -> f64| {
+            gt.iter()
+                .zip(pred)
+                .zip(weight)
+                .map(|((&g, &p), &w)| f(g, p) * w)
+                .sum::<f64>()
+                / total
+        };
         let ratio = |g: f64, p: f64| (g / p).max(p / g);
         Some(Self {
             mae: mean(&|g, p| (g - p).abs()),
@@ -125,14 +115,8 @@ impl DepthMetrics {
 }
 
 /// The reference's `x[x < 0.1] = 0.1`: unlike `max`, a NaN stays NaN (and shows in the metrics).
-fn clamp_depth(x: f64) -> f64 {
+pub(crate) fn clamp_depth(x: f64) -> f64 {
     if x < MIN_DEPTH { MIN_DEPTH } else { x }
-}
-
-/// `torch.median`: the lower of the two middle values for an even count.
-fn lower_median(v: &mut [f64]) -> f64 {
-    let k = (v.len() - 1) / 2;
-    *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// The mean of per-image metrics: every image weighs the same, whatever its number of valid
@@ -167,6 +151,7 @@ impl MetricMean {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::protocol::Protocol;
 
     fn close(a: f64, b: f64) {
         assert!((a - b).abs() < 1e-9, "{a} vs {b}");
@@ -175,13 +160,13 @@ mod tests {
     /// A 2×2 image worked by hand: gt = [1, 2, 4, 0 (invalid)], pred = [2, 2, 3, 5].
     #[test]
     fn hand_computed_example() {
-        let m = DepthMetrics::of_image(
-            &[1.0, 2.0, 4.0, 0.0],
-            &[2.0, 2.0, 3.0, 5.0],
-            &[1.0, 1.0, 1.0, 0.0],
-            false,
-        )
-        .unwrap();
+        let m = Protocol::UNIFUSE
+            .metrics(
+                &[1.0, 2.0, 4.0, 0.0],
+                &[2.0, 2.0, 3.0, 5.0],
+                &[1.0, 1.0, 1.0, 0.0],
+            )
+            .unwrap();
         close(m.mae, (1.0 + 0.0 + 1.0) / 3.0);
         close(m.abs_rel, (1.0 + 0.0 + 0.25) / 3.0);
         close(m.sq_rel, (1.0 + 0.0 + 0.25) / 3.0);
@@ -202,7 +187,9 @@ mod tests {
     fn clamps_are_the_references() {
         // gt 0.05 → 0.1 and pred 0.02 → 0.1: a perfect match after clamping; gt 10.5 (valid
         // by mask here) → 10.
-        let m = DepthMetrics::of_image(&[0.05, 10.5], &[0.02, 10.0], &[1.0, 1.0], false).unwrap();
+        let m = Protocol::UNIFUSE
+            .metrics(&[0.05, 10.5], &[0.02, 10.0], &[1.0, 1.0])
+            .unwrap();
         close(m.mae, 0.0);
         close(m.a1, 1.0);
     }
@@ -210,14 +197,17 @@ mod tests {
     #[test]
     fn per_image_mean_differs_from_pooling() {
         // Image A: 1 pixel, error 1 m. Image B: 3 pixels, error 0.
-        let a = DepthMetrics::of_image(&[2.0], &[3.0], &[1.0], false).unwrap();
-        let b = DepthMetrics::of_image(&[2.0; 3], &[2.0; 3], &[1.0; 3], false).unwrap();
+        let a = Protocol::UNIFUSE.metrics(&[2.0], &[3.0], &[1.0]).unwrap();
+        let b = Protocol::UNIFUSE
+            .metrics(&[2.0; 3], &[2.0; 3], &[1.0; 3])
+            .unwrap();
         let mut mean = MetricMean::default();
         mean.add(&a);
         mean.add(&b);
         let per_image = mean.mean().unwrap();
-        let pooled =
-            DepthMetrics::of_image(&[2.0; 4], &[3.0, 2.0, 2.0, 2.0], &[1.0; 4], false).unwrap();
+        let pooled = Protocol::UNIFUSE
+            .metrics(&[2.0; 4], &[3.0, 2.0, 2.0, 2.0], &[1.0; 4])
+            .unwrap();
         close(per_image.mae, 0.5);
         close(pooled.mae, 0.25);
         close(per_image.rmse, 0.5);
@@ -231,22 +221,27 @@ mod tests {
         // gt medians: lower of [1, 2, 3, 4] is 2; pred [2, 4, 6, 8] lower median 4 → scale 0.5:
         // a perfect fit after alignment.
         let gt = [1.0, 2.0, 3.0, 4.0];
-        let m = DepthMetrics::of_image(&gt, &[2.0, 4.0, 6.0, 8.0], &[1.0; 4], true).unwrap();
+        let m = Protocol::MEDIAN
+            .metrics(&gt, &[2.0, 4.0, 6.0, 8.0], &[1.0; 4])
+            .unwrap();
         close(m.abs_rel, 0.0);
-        let unaligned =
-            DepthMetrics::of_image(&gt, &[2.0, 4.0, 6.0, 8.0], &[1.0; 4], false).unwrap();
+        let unaligned = Protocol::UNIFUSE
+            .metrics(&gt, &[2.0, 4.0, 6.0, 8.0], &[1.0; 4])
+            .unwrap();
         close(unaligned.abs_rel, 1.0);
     }
 
     #[test]
     fn a_nan_prediction_shows_as_nan() {
-        let m = DepthMetrics::of_image(&[1.0, 2.0], &[f32::NAN, 2.0], &[1.0, 1.0], false).unwrap();
+        let m = Protocol::UNIFUSE
+            .metrics(&[1.0, 2.0], &[f32::NAN, 2.0], &[1.0, 1.0])
+            .unwrap();
         assert!(m.abs_rel.is_nan() && m.rmse.is_nan());
     }
 
     #[test]
     fn no_valid_pixel_gives_none() {
-        assert!(DepthMetrics::of_image(&[1.0], &[1.0], &[0.0], false).is_none());
+        assert!(Protocol::UNIFUSE.metrics(&[1.0], &[1.0], &[0.0]).is_none());
         assert!(MetricMean::default().mean().is_none());
     }
 }

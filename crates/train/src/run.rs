@@ -30,8 +30,10 @@ use crate::loss::BerhuPart;
 use crate::metrics::{DepthMetrics, MetricMean};
 use crate::plot::{TrainingCurves, training_figure};
 use crate::progress::Progress;
+use crate::protocol::Protocol;
 use crate::runlog::RunLog;
 use crate::samples::save_batch_pictures;
+use crate::seam::HalfTurn;
 
 /// What a finished [`train`] reports.
 #[derive(Clone, Debug)]
@@ -119,18 +121,24 @@ pub fn loader(
 /// The mean per-image metrics of `net` on every batch of `loader`, calling `each` with every
 /// batch and its prediction read back to the host (`b·h·w` metres, for pictures). `net` and
 /// `loader` share a device without autodiff. Only the prediction comes back from the device:
-/// ground truth and mask are the batch's host copies.
+/// ground truth and mask are the batch's host copies. With `roll`, each prediction is the blend
+/// of the panorama's and its half turn's ([`HalfTurn`]).
 pub fn evaluate(
     net: &DepthNet,
     loader: &Loader,
-    median_align: bool,
+    roll: bool,
     mut each: impl FnMut(usize, &Batch, &[f32]) -> Result<()>,
 ) -> Result<MetricMean> {
     let mut mean = MetricMean::default();
     let mut progress = Progress::new("eval", loader.len() as u64);
+    let mut turn = None;
     for (k, batch) in loader.epoch(0).enumerate() {
         let batch = batch?;
-        let pred = net.forward(batch.equi.clone(), batch.cube.clone());
+        let mut pred = net.forward(batch.equi.clone(), batch.cube.clone());
+        if roll {
+            let turn = turn.get_or_insert_with(|| HalfTurn::new(net, &batch.equi.device()));
+            pred = turn.blend(net, batch.equi.clone(), pred);
+        }
         let [b, _, h, w] = pred.dims();
         let p = pred
             .into_data()
@@ -140,8 +148,7 @@ pub fn evaluate(
         let (g, m) = (&batch.host.depth, &batch.host.mask);
         for i in 0..b {
             let px = i * h * w..(i + 1) * h * w;
-            if let Some(metrics) =
-                DepthMetrics::of_image(&g[px.clone()], &p[px.clone()], &m[px], median_align)
+            if let Some(metrics) = Protocol::UNIFUSE.metrics(&g[px.clone()], &p[px.clone()], &m[px])
             {
                 mean.add(&metrics);
             }
