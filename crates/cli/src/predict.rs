@@ -22,15 +22,17 @@ use pano_data::resize::{Filter, resize};
 use pano_data::{apply_chw, colorize, normalised_chw};
 use pano_geometry::depth::MAX_DEPTH;
 use pano_geometry::{Erp, Image, SampleMap};
-use pano_model::DepthNet;
-use pano_model::weights::load_net;
+use pano_model::weights::load_net_or_state_dict;
+use pano_model::{DepthNet, NetConfig};
 use pano_train::config::net_summary;
 use pano_train::ply::{PointCloud, write_ply};
 use pano_train::progress::Progress;
+use pano_train::protocol::PredKind;
 use pano_train::run::checkpoint_path;
 use pano_train::seam::HalfTurn;
 
 use crate::backend::Backend;
+use crate::choice;
 use crate::panorama::read_panorama;
 
 /// The size of the written depth and point cloud.
@@ -86,6 +88,13 @@ pub struct PredictArgs {
     /// the network's guesses there do not end up in the point cloud. Off by default.
     #[arg(long, value_name = "DEGREES", allow_negative_numbers = true, value_parser = parse_pole_degrees)]
     mask_poles: Option<f64>,
+    /// What the network outputs: depth (metres), or disparity (written as depth 1/x, up to an
+    /// unknown scale), as Depth Anywhere's UniFuse checkpoints (README, "Comparing methods").
+    #[arg(long, value_parser = choice::pred_kind(), default_value = "depth")]
+    output_kind: PredKind,
+    /// The network's rows (width twice that) for a plain state dict, which does not say.
+    #[arg(long, default_value_t = 512)]
+    height: usize,
     /// Run each panorama also turned by half a turn of yaw and blend the two predictions, so
     /// that the depth has no seam at the left and right borders (twice the network time).
     #[arg(long)]
@@ -397,11 +406,12 @@ fn panoramas(n: usize) -> String {
 }
 
 /// The network's depth `[h, w]` (metres) for one input on `device`, blended with its half
-/// turn's if `turn` is given.
+/// turn's if `turn` is given, from an output of `kind`.
 fn forward(
     net: &DepthNet,
     input: NetInput,
     turn: Option<&HalfTurn>,
+    kind: PredKind,
     device: &Device,
 ) -> Result<Image> {
     let [h, w] = net.input_size();
@@ -421,6 +431,7 @@ fn forward(
         .convert::<f32>()
         .try_into_vec::<f32>()
         .map_err(|e| anyhow::anyhow!("reading the depth back from the device: {e:?}"))?;
+    let data = data.into_iter().map(|v| kind.depth_of(v) as f32).collect();
     Ok(Image::new(h, w, 1, data))
 }
 
@@ -435,7 +446,8 @@ pub fn run(args: PredictArgs) -> Result<()> {
         );
     }
     let device = args.backend.device()?;
-    let (config, net) = load_net(&ckpt, &device)?;
+    let plain = NetConfig::unifuse_resnet18().with_size(args.height);
+    let (config, net) = load_net_or_state_dict(&ckpt, &device, &plain)?;
     eprintln!("{}: {}", ckpt.display(), net_summary(&config));
     let net_size = net.input_size();
     let mut formats = args.format.clone();
@@ -456,7 +468,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
         .with_context(|| format!("creating output folder {}", args.output.display()))?;
     let turn = args.roll.then(|| HalfTurn::new(&net, &device));
     let t = run_pipeline(&files, &plan, |input| {
-        forward(&net, input, turn.as_ref(), &device)
+        forward(&net, input, turn.as_ref(), args.output_kind, &device)
     })?;
     let per = |s: f64| s / t.images.max(1) as f64;
     eprintln!(

@@ -49,12 +49,13 @@ pub struct ScoreArgs {
     /// 4000: Matterport3D's convention).
     #[arg(long, value_name = "UNITS", requires = "predictions", value_parser = parse_scale)]
     pred_scale: Option<f32>,
-    /// What the prediction files hold: depth, or disparity (1/d up to the fitted scale).
-    #[arg(long, value_parser = choice::pred_kind(), default_value = "depth")]
+    /// What the prediction files, or the network (`--output-kind`), hold: depth, or disparity
+    /// (1/d up to the fitted scale).
+    #[arg(long, visible_alias = "output-kind", value_parser = choice::pred_kind(), default_value = "depth")]
     pred_kind: PredKind,
-    /// With --predictions: the ground truth's rows (width twice that); predictions of another
-    /// size are resized to it bilinearly.
-    #[arg(long, default_value_t = 512, requires = "predictions")]
+    /// With --predictions, the ground truth's rows (width twice that; predictions of another
+    /// size are resized to it bilinearly); with a plain state dict, the network's.
+    #[arg(long, default_value_t = 512)]
     height: usize,
 }
 
@@ -91,7 +92,7 @@ impl ScoreArgs {
         self.predictions.as_deref()
     }
 
-    /// The ground-truth height for `--predictions`.
+    /// The ground-truth height for `--predictions`, the network's for a plain state dict.
     pub fn height(&self) -> usize {
         self.height
     }

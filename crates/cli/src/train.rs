@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use pano_data::{DatasetKind, Split};
-use pano_model::weights::load_net;
-use pano_model::{Backbone, FusionKind, NetKind};
+use pano_model::weights::load_net_or_state_dict;
+use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
 use pano_train::config::ExperimentConfig;
 use pano_train::protocol::Protocol;
 use pano_train::run::{checkpoint_path, evaluate, loader, open_split, run_of, train_with};
@@ -329,7 +329,8 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     }
     let ckpt = checkpoint_path(&given);
     let protocols = args.score.protocols(args.median_align);
-    let (net_cfg, net) = load_net(&ckpt, &device)?;
+    let plain = NetConfig::unifuse_resnet18().with_size(args.score.height());
+    let (net_cfg, net) = load_net_or_state_dict(&ckpt, &device, &plain)?;
     // The data settings: the run's, when evaluating a run directory or a model inside one
     // (`RUN/best/model.bpk`); else the flags.
     let mut cfg = if let Some(run) = run_of(&given) {

@@ -15,7 +15,8 @@
 //!   `classifier.*` and `features.18.*` are ignored.
 //! - **Our checkpoints**: Burn's burnpack format with the [`NetConfig`] as JSON in its
 //!   metadata ([`save_net`]), so [`load_net`] rebuilds the network without
-//!   flags. [`load_net`] also takes reference checkpoints.
+//!   flags. [`load_net`] also takes reference checkpoints, and [`load_net_or_state_dict`] plain
+//!   state dicts (no settings) into a network whose configuration the caller gives.
 //!
 //! # Key mapping
 //! Burn module paths follow the PyTorch attribute names, so a Burn path becomes a PyTorch key
@@ -517,6 +518,27 @@ pub fn load_net(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet), W
     let mut store = BurnpackStore::from_file(path).auto_extension(false);
     net.load_from(&mut store).map_err(read_error)?;
     Ok((config, net))
+}
+
+/// [`load_net`]; a PyTorch file without the reference's settings (a plain `state_dict` in the
+/// reference layout, such as Depth Anywhere's `UniFuse.pth`, which their `inference.py::
+/// load_model` loads with `model.load_state_dict(torch.load(path))` into UniFuse R18, CEE with
+/// SE, 512×1024) goes into a network of `plain` instead ([`load_state_dict`]).
+pub fn load_net_or_state_dict(
+    path: &Path,
+    device: &Device,
+    plain: &NetConfig,
+) -> Result<(NetConfig, DepthNet), WeightsError> {
+    match load_net(path, device) {
+        Err(WeightsError::NotReference { .. }) => {
+            let net = plain.init(device).map_err(|source| WeightsError::Config {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            Ok((plain.clone(), load_state_dict(net, path)?))
+        }
+        other => other,
+    }
 }
 
 #[cfg(test)]

@@ -174,14 +174,14 @@ impl Protocol {
             &valid.iter().map(|&i| gt(i)).collect::<Vec<_>>(),
             &valid
                 .iter()
-                .map(|&i| kind.value(image.pred[i]))
+                .map(|&i| kind.depth_of(image.pred[i]))
                 .collect::<Vec<_>>(),
             &valid.iter().map(|&i| weight(i)).collect::<Vec<_>>(),
         );
         let evaluated: Vec<f64> = image
             .pred
             .iter()
-            .map(|&p| self.finish(alignment.apply(self.fit, kind.value(p))))
+            .map(|&p| self.finish(alignment.apply(self.fit, kind.depth_of(p))))
             .collect();
         let metrics_where = |keep: &dyn Fn(usize) -> bool| {
             let (mut g, mut p, mut w) = (Vec::new(), Vec::new(), Vec::new());
@@ -241,7 +241,7 @@ impl PredKind {
     }
 
     /// The stored value as a depth (`1/v` for a disparity).
-    fn value(self, v: f32) -> f64 {
+    pub fn depth_of(self, v: f32) -> f64 {
         match self {
             PredKind::Depth => f64::from(v),
             PredKind::Disparity => 1.0 / f64::from(v),

@@ -11,10 +11,13 @@ use pano_geometry::{face_type, face_uv};
 use pano_model::fusion::{FusionConfig, FusionKind};
 use pano_model::mobilenet::InvertedResidualConfig;
 use pano_model::resnet::{BlockConfig, BlockKind};
-use pano_model::weights::{load_state_dict, load_torch_module};
+use pano_model::weights::{load_net, load_net_or_state_dict, load_state_dict, load_torch_module};
 use pano_model::{Backbone, NetConfig, NetKind};
 
-use super::{Fixture, formula_state_dict, golden_path, max_abs_diff, temp_dir, write_safetensors};
+use super::{
+    Fixture, formula_state_dict, golden_path, max_abs_diff, temp_dir, write_plain_pth,
+    write_safetensors,
+};
 
 /// Modules and C2E: README "Tolerances" (outputs are O(1)).
 const MODULE_TOLERANCE: f32 = 1e-4;
@@ -159,6 +162,53 @@ fn unifuse_resnet18_cee_se_tiny() {
     network_case(
         "unifuse_r18_cee_se_tiny",
         NetConfig::new(NetKind::UniFuse, Backbone::ResNet18),
+    );
+}
+
+/// A plain state dict in Depth Anywhere's layout (their `UniFuse.pth`: `torch.save` of the
+/// reference network's `state_dict()`, `max_depth` and the C2E grids included, no settings)
+/// predicts through pano as through PyTorch: the formula weights of the R18 CEE+SE case, at the
+/// size a flag gives (64 here; their 512 by default).
+#[test]
+fn a_plain_state_dict_in_depth_anywheres_layout() {
+    let case = "unifuse_r18_cee_se_tiny";
+    let device = Device::flex();
+    let dir_tmp = temp_dir("plain-pth");
+    let path = dir_tmp.path().join("UniFuse.pth");
+    let mut entries = formula_state_dict(case);
+    entries.push(("max_depth".into(), vec![], vec![10.0]));
+    entries.push((
+        "projectors.0.sample_grid".into(),
+        vec![1, 2, 4, 3],
+        vec![0.25; 24],
+    ));
+    write_plain_pth(&path, &entries);
+    // Not a reference checkpoint (no settings) ...
+    let err = load_net(&path, &device)
+        .err()
+        .expect("no settings")
+        .to_string();
+    assert!(err.contains("not a UniFuse reference checkpoint"), "{err}");
+    // ... but a state dict for the network the caller names.
+    let plain = NetConfig::unifuse_resnet18().with_size(64);
+    let (config, net) =
+        load_net_or_state_dict(&path, &device, &plain).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(config, plain);
+    let fx = Fixture::golden(case);
+    let depth = net.forward(
+        fx.tensor("input.equi", &device),
+        fx.tensor("input.cube", &device),
+    );
+    check(case, depth, &fx, "output.depth", NETWORK_TOLERANCE_M);
+    // A state dict of another network is refused by key, naming the file.
+    let wrong = NetConfig::unifuse_resnet18().with_size(64).with_se(false);
+    let err = load_net_or_state_dict(&path, &device, &wrong)
+        .err()
+        .expect("SE keys")
+        .to_string();
+    assert!(
+        err.contains("UniFuse.pth") && err.contains("selayer"),
+        "{err}"
     );
 }
 

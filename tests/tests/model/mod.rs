@@ -88,6 +88,74 @@ impl Fixture {
 /// One tensor to write: key, shape, row-major values.
 pub type Entry = (String, Vec<usize>, Vec<f32>);
 
+/// Write float32 tensors as a plain PyTorch state dict, the zip file `torch.save(state_dict)`
+/// writes (PyTorch ≥ 1.6): `archive/data.pkl` holds a protocol-2 pickle of an `OrderedDict` of
+/// `torch._utils._rebuild_tensor_v2(storage, offset, shape, stride, False, OrderedDict())`, each
+/// storage a persistent id `('storage', torch.FloatStorage, key, 'cpu', numel)` whose bytes are
+/// `archive/data/<key>` (the layout of `tests/golden/legacy_pth/zip.pth`, written by PyTorch).
+/// No setting besides the tensors: what Depth Anywhere ships.
+pub fn write_plain_pth(path: &Path, entries: &[Entry]) {
+    use std::io::Write;
+    fn text(pkl: &mut Vec<u8>, s: &str) {
+        pkl.push(b'X');
+        pkl.extend_from_slice(&(s.len() as u32).to_le_bytes());
+        pkl.extend_from_slice(s.as_bytes());
+    }
+    fn int(pkl: &mut Vec<u8>, v: usize) {
+        pkl.push(b'J');
+        pkl.extend_from_slice(&(v as i32).to_le_bytes());
+    }
+    fn global(pkl: &mut Vec<u8>, module: &str, name: &str) {
+        pkl.extend_from_slice(format!("c{module}\n{name}\n").as_bytes());
+    }
+    fn tuple(pkl: &mut Vec<u8>, values: &[usize]) {
+        pkl.push(b'(');
+        values.iter().for_each(|&v| int(pkl, v));
+        pkl.push(b't');
+    }
+    let mut pkl = vec![0x80, 2];
+    global(&mut pkl, "collections", "OrderedDict");
+    pkl.extend_from_slice(b")R(");
+    for (k, (key, shape, _)) in entries.iter().enumerate() {
+        text(&mut pkl, key);
+        global(&mut pkl, "torch._utils", "_rebuild_tensor_v2");
+        pkl.extend_from_slice(b"((");
+        text(&mut pkl, "storage");
+        global(&mut pkl, "torch", "FloatStorage");
+        text(&mut pkl, &k.to_string());
+        text(&mut pkl, "cpu");
+        int(&mut pkl, shape.iter().product());
+        pkl.extend_from_slice(b"tQ");
+        int(&mut pkl, 0);
+        tuple(&mut pkl, shape);
+        let strides: Vec<usize> = (0..shape.len())
+            .map(|d| shape[d + 1..].iter().product())
+            .collect();
+        tuple(&mut pkl, &strides);
+        pkl.push(0x89); // NEWFALSE: requires_grad
+        global(&mut pkl, "collections", "OrderedDict");
+        pkl.extend_from_slice(b")Rt");
+        pkl.push(b'R');
+    }
+    pkl.extend_from_slice(b"u.");
+    let file = std::fs::File::create(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut zip = zip::ZipWriter::new(file);
+    let stored =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    let mut put = |name: &str, bytes: &[u8]| {
+        zip.start_file(format!("archive/{name}"), stored).unwrap();
+        zip.write_all(bytes).unwrap();
+    };
+    put("data.pkl", &pkl);
+    put("byteorder", b"little");
+    for (k, (_, _, values)) in entries.iter().enumerate() {
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        put(&format!("data/{k}"), &bytes);
+    }
+    put("version", b"3\n");
+    zip.finish().unwrap();
+}
+
 /// Write float32 tensors as a safetensors file.
 pub fn write_safetensors(path: &Path, entries: &[Entry]) {
     let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = entries
