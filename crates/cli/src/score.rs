@@ -17,7 +17,9 @@ use pano_geometry::{Erp, Image};
 use pano_train::checkpoint::write_atomic;
 use pano_train::metrics::DepthMetrics;
 use pano_train::progress::Progress;
-use pano_train::protocol::{ImageScore, ImageView, PredKind, Protocol, Scoring, Summary, Weight};
+use pano_train::protocol::{
+    Breakdown, ImageScore, ImageView, PredKind, Protocol, Scoring, Summary, Weight,
+};
 
 use crate::choice;
 
@@ -278,14 +280,22 @@ fn print_table(title: &str, p: &Protocol, s: &Summary, scoring: &Scoring) {
     let [a, b] = s.abs_rel_ci95;
     let [c, d] = s.a1_ci95;
     println!("  95% bootstrap intervals: AbsRel [{a:.4}, {b:.4}], δ<1.25 [{c:.4}, {d:.4}]");
-    if let Some((m, n)) = &s.poles {
+    if let Some(Breakdown {
+        metrics: m,
+        images: n,
+    }) = &s.poles
+    {
         println!(
             "{}  poles |lat| > {}° ({n} images)",
             row(m),
             scoring.pole_band_deg
         );
     }
-    if let Some((m, n)) = &s.seam {
+    if let Some(Breakdown {
+        metrics: m,
+        images: n,
+    }) = &s.seam
+    {
         println!(
             "{}  seam, {}% of the width each side ({n} images)",
             row(m),

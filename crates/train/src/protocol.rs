@@ -439,6 +439,15 @@ pub struct ImageScore {
     pub seam_jump: f64,
 }
 
+/// The metrics of one band, averaged over the images with valid pixels in it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Breakdown {
+    /// Images with valid pixels in the band.
+    pub images: usize,
+    /// Their mean metrics.
+    pub metrics: DepthMetrics,
+}
+
 /// Resamples of the bootstrap intervals.
 pub const BOOTSTRAP_RESAMPLES: usize = 1000;
 
@@ -451,10 +460,10 @@ pub struct Summary {
     pub images: usize,
     /// The nine metrics.
     pub metrics: DepthMetrics,
-    /// The pole band's metrics and its number of images.
-    pub poles: Option<(DepthMetrics, usize)>,
-    /// The seam band's metrics and its number of images.
-    pub seam: Option<(DepthMetrics, usize)>,
+    /// The pole band's.
+    pub poles: Option<Breakdown>,
+    /// The seam band's.
+    pub seam: Option<Breakdown>,
     /// The mean seam-discontinuity figure.
     pub seam_jump: f64,
     /// 95 % bootstrap interval of AbsRel.
@@ -469,9 +478,12 @@ impl Summary {
         let mean_of = |part: &dyn Fn(&ImageScore) -> Option<DepthMetrics>| {
             let mut mean = crate::metrics::MetricMean::default();
             scores.iter().filter_map(part).for_each(|m| mean.add(&m));
-            mean.mean().map(|m| (m, mean.images()))
+            mean.mean().map(|metrics| Breakdown {
+                images: mean.images(),
+                metrics,
+            })
         };
-        let (metrics, images) = mean_of(&|s| Some(s.all))?;
+        let Breakdown { metrics, images } = mean_of(&|s| Some(s.all))?;
         Some(Summary {
             images,
             metrics,

@@ -184,10 +184,10 @@ fn a_plain_state_dict_in_depth_anywheres_layout() {
     ));
     write_plain_pth(&path, &entries);
     // Not a reference checkpoint (no settings) ...
-    let err = load_net(&path, &device)
-        .err()
-        .expect("no settings")
-        .to_string();
+    let Err(err) = load_net(&path, &device) else {
+        panic!("{} has no settings", path.display())
+    };
+    let err = err.to_string();
     assert!(err.contains("not a UniFuse reference checkpoint"), "{err}");
     // ... but a state dict for the network the caller names.
     let plain = NetConfig::unifuse_resnet18().with_size(64);
@@ -202,10 +202,10 @@ fn a_plain_state_dict_in_depth_anywheres_layout() {
     check(case, depth, &fx, "output.depth", NETWORK_TOLERANCE_M);
     // A state dict of another network is refused by key, naming the file.
     let wrong = NetConfig::unifuse_resnet18().with_size(64).with_se(false);
-    let err = load_net_or_state_dict(&path, &device, &wrong)
-        .err()
-        .expect("SE keys")
-        .to_string();
+    let Err(err) = load_net_or_state_dict(&path, &device, &wrong) else {
+        panic!("a state dict with SE loaded into a network without")
+    };
+    let err = err.to_string();
     assert!(
         err.contains("UniFuse.pth") && err.contains("selayer"),
         "{err}"
