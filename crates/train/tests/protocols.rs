@@ -1,6 +1,7 @@
 //! The evaluation protocols against values computed by numpy (`protocols/make_fixture.py`,
 //! from numpy primitives: `np.linalg.lstsq` for the fits, sorted cumulative weights for the
-//! median, `np.average` for the metrics) on three small images.
+//! median, `np.average` for the metrics) on three small images, and against the figures of
+//! DA²'s own alignment functions on the same images.
 
 use pano_geometry::Erp;
 use pano_train::metrics::DepthMetrics;
@@ -117,4 +118,65 @@ fn the_fixture_exercises_the_quirk_and_the_empty_seam() {
     };
     assert_ne!(find("unifuse", 0)["all"], find("unifuse-fixed", 0)["all"]);
     assert!(find("median", 2)["seam"].is_null());
+}
+
+/// DA²'s own alignment functions (EnVision-Research/DA-2 `eval/utils/alignment.py`, commit
+/// d659838, `align_depth_least_square` and `align_depth_median` with numpy), run once in a
+/// scratch environment on this fixture's images with the ground truth clamped to [0.1, 10] m:
+/// their figures. `affine` is DA²'s least squares exactly; `median` is DA²'s `np.median` where
+/// the valid count is odd (image 1, 123 pixels) and the lower median elsewhere (images 0 and 2,
+/// 110 and 96 pixels, where numpy averages the two middle values).
+#[test]
+fn alignments_match_da2s_own_functions() {
+    // (image, valid pixels, affine scale, affine shift, np.median scale)
+    let da2 = [
+        (
+            0,
+            110,
+            0.7822546920317813,
+            0.8930415683066463,
+            1.0123623758841727,
+        ),
+        (
+            1,
+            123,
+            14.388777399787292,
+            -1.4083095309454077,
+            10.289186491601708,
+        ),
+        (
+            2,
+            96,
+            0.9780380904186721,
+            0.12414562210458017,
+            1.0282615622654043,
+        ),
+    ];
+    let fixture: Value = serde_json::from_str(FIXTURE).unwrap();
+    let erp = Erp::new(8, 16);
+    for (k, valid, scale, shift, np_median) in da2 {
+        let image = &fixture["images"][k];
+        let (gt, pred, mask) = (
+            f32s(&image["gt"]),
+            f32s(&image["pred"]),
+            f32s(&image["mask"]),
+        );
+        assert_eq!(mask.iter().filter(|&&m| m > 0.5).count(), valid);
+        let view = ImageView {
+            gt: &gt,
+            pred: &pred,
+            mask: &mask,
+            erp,
+        };
+        let score = |p: Protocol| p.score(&Scoring::default(), &view).unwrap().alignment;
+        let affine = score(Protocol::AFFINE);
+        close(&format!("image {k} affine scale"), affine.scale, scale);
+        close(&format!("image {k} affine shift"), affine.shift, shift);
+        let median = score(Protocol::MEDIAN).scale;
+        if valid % 2 == 1 {
+            close(&format!("image {k} median"), median, np_median);
+        } else {
+            assert!((median - np_median).abs() > 1e-4, "image {k}: {median}");
+        }
+    }
 }
