@@ -91,7 +91,8 @@ pub fn run(args: InfoArgs) -> Result<()> {
     let device = Device::flex();
     let (config, net) = match &args.checkpoint {
         Some(path) => {
-            let (config, net, _) = load_model(path, &device)?;
+            // A plain state dict: the network Depth Anywhere's checkpoints hold, at 512×1024.
+            let (config, net, _) = load_model(path, &device, &NetConfig::unifuse_resnet18())?;
             (config, net)
         }
         None => {

@@ -11,6 +11,7 @@ mod output;
 mod panorama;
 mod predict;
 mod render;
+mod score;
 mod train;
 
 use clap::{Parser, Subcommand};

@@ -7,15 +7,16 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use pano_data::{DatasetKind, Split};
-use pano_model::{Backbone, FusionKind, NetKind};
-use pano_train::checkpoint::{load_model, write_atomic};
+use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
+use pano_train::checkpoint::load_model;
 use pano_train::config::ExperimentConfig;
-use pano_train::metrics::DepthMetrics;
-use pano_train::run::{evaluate, loader, run_of, train_with};
+use pano_train::protocol::Protocol;
+use pano_train::run::{evaluate, loader, open_split, run_of, train_with};
 use pano_train::samples::{SAMPLE_FILES, save_sample};
 
 use crate::backend::Backend;
 use crate::choice;
+use crate::score::{ScoreArgs, Scores, score_files};
 
 /// The embedded recipes: `configs/<name>.json`.
 const RECIPES: [(&str, &str); 9] = [
@@ -314,20 +315,32 @@ pub struct EvalArgs {
     /// Which split.
     #[arg(long, value_parser = choice::split(), default_value = "test")]
     split: Split,
-    /// Scale each prediction by median(gt)/median(pred) first (`--median_align`).
+    /// Scale each prediction by median(gt)/median(pred) first (`--median_align`): the same as
+    /// `--protocol median`.
     #[arg(long)]
     median_align: bool,
+    /// Run each panorama also turned by half a turn of yaw and blend the two predictions, so
+    /// that no pixel comes mostly from a pass with its seam nearby (README, "Comparing
+    /// methods").
+    #[arg(long, conflicts_with = "predictions")]
+    roll: bool,
     /// Write each image's picture (RGB, ground truth, prediction and absolute error with colour
     /// bars and its AbsRel) and PLY point clouds, a folder per image (`--save_samples`).
     #[arg(long)]
     save_samples: bool,
-    /// Output folder for metrics.json and samples [default: <run>/eval-<split> for a run or a
-    /// checkpoint inside one, else runs/eval-<dataset>-<split>].
+    /// Output folder for metrics.json, per_image.csv and samples [default:
+    /// <run>/eval-<split>[-<protocols>] for a run or a checkpoint inside one, else
+    /// runs/<dataset>-eval-<split>[-<protocols>]; or in the --predictions folder].
     #[arg(short, long, value_name = "DIR")]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    score: ScoreArgs,
 }
 
 pub fn run_eval(args: EvalArgs) -> Result<()> {
+    if let Some(dir) = args.score.predictions() {
+        return eval_files(&args, dir);
+    }
     let device = args.data.backend.device()?;
     let given = args
         .checkpoint
@@ -349,7 +362,9 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             ),
         }
     }
-    let (net_cfg, net, ckpt) = load_model(&given, &device)?;
+    let protocols = args.score.protocols(args.median_align);
+    let plain = NetConfig::unifuse_resnet18().with_size(args.score.height());
+    let (net_cfg, net, ckpt) = load_model(&given, &device, &plain)?;
     // The data settings: the run's, when evaluating a run directory or a model inside one
     // (`RUN/best/model.bpk`, `RUN/checkpoints/epoch-N`); else the flags.
     let (mut cfg, name) = if let Some(run) = run_of(&given) {
@@ -367,14 +382,21 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     cfg.batch_size = 8; // the reference's evaluate.py default
     args.data.apply(&mut cfg);
     cfg.validate(&with_flags(&name))?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| default_eval_dir(&given, &ckpt, cfg.data.dataset, args.split));
+    let out = args.out.clone().unwrap_or_else(|| {
+        default_eval_dir(
+            &given,
+            &ckpt,
+            cfg.data.dataset,
+            &eval_folder(&args, &protocols),
+        )
+    });
     let loader = loader(&cfg, args.split, &device, args.data.backend.cube_strip())?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut scores = Scores::new(protocols, args.score.scoring());
     let mut index = 0;
-    let mean = evaluate(&net, &loader, args.median_align, |_, batch, pred| {
+    evaluate(&net, &loader, args.roll, |_, batch, pred| {
+        let name = |i: usize| loader.dataset().sample_name(batch.indices[i]);
+        scores.add_batch(batch, pred, name);
         if args.save_samples {
             for i in 0..batch.host.len() {
                 let title = format!("{} image {index}", args.split.name());
@@ -384,20 +406,17 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         }
         Ok(())
     })?;
-    let metrics = mean
-        .mean()
-        .context("no test image has a valid depth pixel")?;
-    print_table(&metrics, mean.images(), &ckpt, cfg.data.dataset, args.split);
-    let json = serde_json::json!({
+    let title = format!(
+        "{}{} on {} {}",
+        ckpt.display(),
+        if args.roll { " with --roll" } else { "" },
+        cfg.data.dataset.name(),
+        args.split.name()
+    );
+    let about = serde_json::json!({
         "checkpoint": ckpt, "dataset": cfg.data.dataset.name(), "split": args.split.name(),
-        "images": mean.images(), "median_align": args.median_align, "metrics": metrics,
+        "roll": args.roll,
     });
-    let path = out.join("metrics.json");
-    write_atomic(
-        &path,
-        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
-    )?;
-    eprintln!("wrote {}", path.display());
     if args.save_samples && index > 0 {
         eprintln!(
             "wrote {index} samples to {}/0000 … {:04} (each: {SAMPLE_FILES})",
@@ -405,23 +424,66 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             index - 1
         );
     }
-    Ok(())
+    scores.write(&title, about, &out)
 }
 
-/// Where `eval` writes without `--out`: `eval-<split>` in the run folder given, or beside a
-/// file inside a run; for a checkpoint of a run (which pruning deletes),
-/// `RUN/eval-<split>-epoch-N`; for a file outside any run, `runs/eval-<dataset>-<split>`.
-fn default_eval_dir(given: &Path, ckpt: &Path, dataset: DatasetKind, split: Split) -> PathBuf {
-    // A checkpoint from outside a run (a download, maybe read-only) is never written beside.
+/// The default output folder's name: `eval-<split>`, then the protocols unless only the
+/// reference's.
+fn eval_folder(args: &EvalArgs, protocols: &[Protocol]) -> String {
+    format!(
+        "eval-{}{}{}",
+        args.split.name(),
+        args.score.folder_tag(protocols),
+        if args.roll { "-roll" } else { "" }
+    )
+}
+
+/// `pano eval --predictions DIR`: the files in DIR against the split's ground truth at
+/// `--height` × 2·`--height`.
+fn eval_files(args: &EvalArgs, dir: &Path) -> Result<()> {
+    let mut cfg = recipe("synthetic")?;
+    cfg.data.dataset = args.data.dataset.unwrap_or(DatasetKind::Synthetic);
+    cfg.model.height = args.score.height();
+    cfg.model.width = 2 * args.score.height();
+    args.data.apply(&mut cfg);
+    cfg.validate(&with_flags("the --dataset's settings"))?;
+    let protocols = args.score.protocols(args.median_align);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| dir.join(eval_folder(args, &protocols)));
+    let dataset = open_split(&cfg, args.split)?;
+    let mut scores = Scores::new(protocols, args.score.scoring());
+    score_files(dir, &dataset, &args.score, &mut scores)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let title = format!(
+        "{} on {} {} at {}×{}",
+        dir.display(),
+        cfg.data.dataset.name(),
+        args.split.name(),
+        cfg.model.height,
+        cfg.model.width
+    );
+    let about = serde_json::json!({
+        "predictions": dir, "dataset": cfg.data.dataset.name(), "split": args.split.name(),
+        "height": cfg.model.height, "width": cfg.model.width,
+    });
+    scores.write(&title, about, &out)
+}
+
+/// Where `eval` writes without `--out`: the folder `name` ([`eval_folder`]) in the run folder
+/// given, or beside a file inside a run; for a checkpoint of a run (which pruning deletes),
+/// `RUN/<name>-epoch-N`; for a file outside any run (a download, maybe read-only, is never
+/// written beside), `runs/<dataset>-<name>`.
+fn default_eval_dir(given: &Path, ckpt: &Path, dataset: DatasetKind, name: &str) -> PathBuf {
     if run_of(given).is_none() {
-        return Path::new("runs").join(format!("eval-{}-{}", dataset.name(), split.name()));
+        return Path::new("runs").join(format!("{}-{name}", dataset.name()));
     }
     let base = if given.is_dir() && !given.join("state.json").exists() {
         given
     } else {
         ckpt.parent().unwrap_or(Path::new("."))
     };
-    let name = format!("eval-{}", split.name());
     match (base.parent(), base.file_name()) {
         (Some(checkpoints), Some(epoch)) if checkpoints.ends_with("checkpoints") => checkpoints
             .parent()
@@ -429,19 +491,4 @@ fn default_eval_dir(given: &Path, ckpt: &Path, dataset: DatasetKind, split: Spli
             .join(format!("{name}-{}", epoch.to_string_lossy())),
         _ => base.join(name),
     }
-}
-
-#[allow(clippy::print_stdout)] // the metric table is the command's output
-fn print_table(m: &DepthMetrics, images: usize, ckpt: &Path, dataset: DatasetKind, split: Split) {
-    println!(
-        "{} on {} {} ({images} images, per-image mean)",
-        ckpt.display(),
-        dataset.name(),
-        split.name()
-    );
-    println!(
-        "{}",
-        DepthMetrics::NAMES.map(|n| format!("{n:>9}")).join("")
-    );
-    println!("{}", m.values().map(|v| format!("{v:>9.4}")).join(""));
 }

@@ -1028,11 +1028,12 @@ fn eval_errors_say_what_to_do_and_a_loose_checkpoint_is_evaluated_into_runs() {
     );
     assert!(run.status.success(), "{}", stderr(&run));
     assert!(
-        dir.join("runs/eval-synthetic-test/metrics.json").exists(),
+        dir.join("runs/synthetic-eval-test/metrics.json").exists(),
         "{}",
         stderr(&run)
     );
     assert!(!dir.join("eval-test").exists());
+}
 
 /// The size of a file, or of everything in a folder.
 fn size_of(path: &Path) -> u64 {

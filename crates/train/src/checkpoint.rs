@@ -26,7 +26,7 @@ use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::store::burn_pack::{self, DType};
-use pano_model::weights::load_net;
+use pano_model::weights::load_net_or_state_dict;
 use pano_model::{DepthNet, NetConfig};
 use serde::{Deserialize, Serialize};
 
@@ -520,13 +520,19 @@ fn resolve(path: &Path) -> Result<Source> {
 }
 
 /// The network to evaluate or predict with, named by a `--checkpoint` argument (see
-/// [`resolve`]), verified: a network file's checksum ([`load_net`]), a checkpoint's
-/// checksum with its run's `config.json` for the architecture, and finiteness. Returns the
-/// configuration, the network and the file it came from.
-pub fn load_model(path: &Path, device: &Device) -> Result<(NetConfig, DepthNet, PathBuf)> {
+/// [`resolve`]), verified: a network file's checksum
+/// ([`load_net`](pano_model::weights::load_net)), a checkpoint's checksum with its run's
+/// `config.json` for the architecture, and finiteness; a plain state dict (a PyTorch file without the reference's settings) goes into a network of `plain`
+/// ([`load_net_or_state_dict`]). Returns the configuration, the network and the file it came
+/// from.
+pub fn load_model(
+    path: &Path,
+    device: &Device,
+    plain: &NetConfig,
+) -> Result<(NetConfig, DepthNet, PathBuf)> {
     match resolve(path)? {
         Source::Net(file) => {
-            let (config, net) = load_net(&file, device)?;
+            let (config, net) = load_net_or_state_dict(&file, device, plain)?;
             if !module_is_finite(&net) {
                 return Err(TrainError::Damaged {
                     path: file,

@@ -13,9 +13,11 @@ pub mod picture;
 pub mod plot;
 pub mod ply;
 pub mod progress;
+pub mod protocol;
 pub mod run;
 pub mod runlog;
 pub mod samples;
+pub mod seam;
 
 pub use backward::backward;
 pub use error::{Result, TrainError};

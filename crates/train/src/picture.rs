@@ -16,8 +16,8 @@ use pano_geometry::depth::{MAX_DEPTH, mask_is_valid};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::metrics::DepthMetrics;
 use crate::plot::{FONT, render, tick_label};
+use crate::protocol::Protocol;
 use crate::samples::masked;
 
 /// Pictures narrower than this many pixels are enlarged (each pixel repeated) until they are not.
@@ -208,7 +208,8 @@ pub struct Sample<'a> {
 /// percentile with its own bar; all at a [`readable`] size.
 pub fn sample_figure(title: &str, s: Sample<'_>) -> Image {
     let gt = masked(s.gt, s.mask);
-    let abs_rel = DepthMetrics::of_image(&s.gt.data, &s.pred.data, &s.mask.data, false)
+    let abs_rel = Protocol::UNIFUSE
+        .metrics(&s.gt.data, &s.pred.data, &s.mask.data)
         .map_or("no valid pixel".into(), |m| {
             format!("AbsRel {:.3}", m.abs_rel)
         });
