@@ -1216,11 +1216,14 @@ fn a_graceful_stop_inside_an_epoch_resumes_to_the_uninterrupted_run() {
     assert!(wait_for(&mut child, || run
         .join("checkpoints/latest")
         .exists()));
-    signal(&child, "TERM");
-    // Apart, or the system merges the two into one pending signal; within the step and the
-    // checkpoint the first one waits for.
-    std::thread::sleep(std::time::Duration::from_millis(20));
-    signal(&child, "TERM");
+    // SIGTERM every 2 ms until the process ends: the first sets the stop flag, and any later
+    // one delivered after it (signals sent before the first is handled merge into one) ends the
+    // run at once, long before the step and the checkpoint the first one waits for (a single
+    // second signal after a fixed delay raced a fast step on a loaded machine).
+    while child.try_wait().unwrap().is_none() {
+        signal(&child, "TERM");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
 }
