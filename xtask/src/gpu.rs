@@ -76,7 +76,8 @@ fn cargo_command(args: &[&str]) -> Command {
     cmd
 }
 
-/// `cargo ARGS` in the GPU target directory; with `json`, the executables cargo reports.
+/// `cargo ARGS` in the GPU target directory; with `json`, the executables of the test targets
+/// cargo reports (not the binaries a test depends on).
 fn cargo(args: &[&str], json: bool) -> Result<Vec<PathBuf>> {
     let mut cmd = cargo_command(args);
     if !json {
@@ -95,6 +96,11 @@ fn cargo(args: &[&str], json: bool) -> Result<Vec<PathBuf>> {
     Ok(String::from_utf8_lossy(&out.stdout)
         .lines()
         .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|m| {
+            m["target"]["kind"]
+                .as_array()
+                .is_some_and(|kinds| kinds.iter().any(|k| k == "test"))
+        })
         .filter_map(|m| m["executable"].as_str().map(PathBuf::from))
         .collect())
 }
