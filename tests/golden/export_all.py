@@ -1,6 +1,6 @@
 """Regenerate golden fixtures: every case folder holding an export.py, or the ones named.
 
-    /root/venv-torch/bin/python tests/golden/export_all.py [case ...]
+    .venv/bin/python tests/golden/export_all.py [case ...]
 
 Each case runs in a process of its own, with this folder on the module path (for pano_ref)
 and without writing bytecode.

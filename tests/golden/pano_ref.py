@@ -14,7 +14,7 @@ behaviour fixes: the arithmetic, and the state-dict key names (as UniFuse
 
 Every `<case>/export.py` imports this file; run them through `export_all.py`, which puts this
 folder on the module path (see README.md):
-    /root/venv-torch/bin/python tests/golden/export_all.py [case ...]
+    .venv/bin/python tests/golden/export_all.py [case ...]
 `tests/benches/compare.py` (PyTorch's side of `cargo xtask bench compare`) imports it too, for
 its networks.
 """
