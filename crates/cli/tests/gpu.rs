@@ -473,7 +473,7 @@ fn weight_gradient_of_ones_counts_the_taps() {
 }
 
 /// Both gradients of the decoder's full-resolution 3×3 convolutions (16 → 16 and 16 → 1) at
-/// batch 2 × 64 × 128 and × 128 × 256 against flex. On lavapipe the weight gradient at
+/// batch 2 × 64 × 128 and × 128 × 256 against flex. On stock lavapipe the weight gradient at
 /// 128 × 256 (where Burn's wgpu autotuner picks its fallback, a direct convolution of the input
 /// by the output gradient) is 50–90 % off; the input gradient agrees.
 #[test]
