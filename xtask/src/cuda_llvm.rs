@@ -77,14 +77,7 @@ fn output(what: &str, cmd: &mut Command) -> Result<String> {
 }
 
 fn run(what: &str, cmd: &mut Command) -> Result<()> {
-    eprintln!("cuda-llvm: {what}");
-    let status = cmd
-        .status()
-        .with_context(|| format!("cuda-llvm: {what}: could not start"))?;
-    if !status.success() {
-        bail!("cuda-llvm: {what} failed ({status})");
-    }
-    Ok(())
+    crate::step("cuda-llvm", what, cmd)
 }
 
 /// `cargo xtask cuda-llvm`.

@@ -41,14 +41,7 @@ pub fn manifest() -> PathBuf {
 }
 
 fn run(what: &str, cmd: &mut Command) -> Result<()> {
-    eprintln!("lavapipe: {what}");
-    let status = cmd
-        .status()
-        .with_context(|| format!("{what}: could not start"))?;
-    if !status.success() {
-        bail!("lavapipe: {what} failed ({status})");
-    }
-    Ok(())
+    crate::step("lavapipe", what, cmd)
 }
 
 /// The programs the build needs; the error names the missing ones and the Debian command that

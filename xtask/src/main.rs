@@ -37,6 +37,18 @@ const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci|lavapipe|test-w
   gpu-check  prepare gpu-check/, the GPU check for a machine with an NVIDIA GPU
   --features F   extra Cargo features of the pano binary, e.g. wgpu or ndarray";
 
+/// Run one step of a task's build, printed as `TASK: WHAT` first; an error names both.
+pub(crate) fn step(task: &str, what: &str, cmd: &mut Command) -> Result<()> {
+    eprintln!("{task}: {what}");
+    let status = cmd
+        .status()
+        .with_context(|| format!("{task}: {what}: could not start"))?;
+    if !status.success() {
+        bail!("{task}: {what} failed ({status})");
+    }
+    Ok(())
+}
+
 fn cargo(args: &[&str]) -> Result<()> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let status = Command::new(&cargo)
