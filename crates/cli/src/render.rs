@@ -2,9 +2,11 @@
 //! colours) seen from outside, so a cloud can be checked without a 3-D viewer.
 //!
 //! A pinhole camera orbits the cloud's centre (the median of each axis) at `--yaw` degrees about
-//! the vertical and `--pitch` degrees above the horizon, far enough to see most points
-//! (the 90th percentile of their distance from the centre fits the vertical field of view).
-//! Each point is a square splat of `--point-size` pixels with a depth buffer: the nearest wins.
+//! the vertical and `--pitch` degrees above the horizon, far enough to see the room (the 98th
+//! percentile of the points' distance from the centre fits the narrower field of view).
+//! Each point is a square splat of `--point-size` pixels with a depth buffer: the nearest wins;
+//! by default the side grows as the cloud thins (`auto_point_size`), so a 64×128 prediction's
+//! 8 192 points close up into surfaces as a 512×1024 one's half million do at one pixel.
 //!
 //! A panorama's cloud is seen from its camera at the origin, so from outside the near walls and
 //! the ceiling would hide the room. The points are culled like back faces: with the surface at
@@ -48,9 +50,17 @@ pub struct RenderArgs {
     /// Draw every point (no culling of surfaces that face away from the viewer).
     #[arg(long)]
     all_points: bool,
-    /// Side of each point's square, pixels.
-    #[arg(long, default_value_t = 2, value_parser = parse_point_size)]
-    point_size: usize,
+    /// Side of each point's square, pixels [default: from the picture's pixels per point,
+    /// 1 to 12].
+    #[arg(long, value_parser = parse_point_size)]
+    point_size: Option<usize>,
+}
+
+/// The point side used without `--point-size`: about the side of the picture's share of pixels
+/// per point, `√(width · height / points)`, from 1 to 12 pixels.
+pub fn auto_point_size(width: usize, height: usize, points: usize) -> usize {
+    let share = (width * height) as f64 / points.max(1) as f64;
+    (share.sqrt().round() as usize).clamp(1, 12)
 }
 
 /// The largest point square: each point costs its square's pixels.
@@ -166,11 +176,12 @@ pub fn render(cloud: &PointCloud, view: &View) -> Image {
             .iter()
             .map(|p| dot(sub(*p, centre), sub(*p, centre)).sqrt())
             .collect::<Vec<_>>(),
-        0.9,
+        0.98,
     )
     .max(1e-3);
     let half_fov = (view.fov / 2.0).to_radians();
-    let distance = radius / half_fov.sin();
+    let half_hfov = (half_fov.tan() * w as f64 / h as f64).atan();
+    let distance = radius / half_fov.min(half_hfov).sin();
     let (yaw, pitch) = (view.yaw.to_radians(), view.pitch.to_radians());
     // Yaw 0, pitch 0: the camera on the −Z side of the centre, looking along +Z.
     let back = [
@@ -222,7 +233,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
         yaw: args.yaw,
         pitch: args.pitch,
         fov: args.fov,
-        point_size: args.point_size,
+        point_size: args
+            .point_size
+            .unwrap_or_else(|| auto_point_size(args.width, args.height, cloud.len())),
         cull: !args.all_points,
     };
     let picture = render(&cloud, &view);
@@ -319,6 +332,42 @@ mod tests {
         assert_eq!(colour_at(&open, 32, 24), [1.0, 0.0, 0.0]);
         let closed = render(&cloud, &VIEW);
         assert_eq!(colour_at(&closed, 32, 24), [0.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn the_default_point_side_fills_the_picture_s_share_per_point() {
+        // 960 × 540 = 518 400 pixels: 8 192 points get √63.3 ≈ 8, half a million get 1, a
+        // handful the cap of 12.
+        assert_eq!(auto_point_size(960, 540, 8192), 8);
+        assert_eq!(auto_point_size(960, 540, 524_288), 1);
+        assert_eq!(auto_point_size(960, 540, 10), 12);
+        assert_eq!(auto_point_size(960, 540, 0), 12);
+    }
+
+    #[test]
+    fn a_room_wider_than_tall_stays_in_a_narrow_picture() {
+        // 100 points on a unit circle in the horizontal plane, seen from the side in a picture
+        // four times taller than wide: the vertical field of view alone would put the circle's
+        // left and right ends outside; fitted to the horizontal one, every point is drawn.
+        let points: Vec<[f32; 3]> = (0..100)
+            .map(|i| {
+                let a = i as f32 * std::f32::consts::TAU / 100.0;
+                [a.cos(), 0.0, a.sin()]
+            })
+            .collect();
+        let cloud = PointCloud {
+            colours: vec![[255, 255, 255]; points.len()],
+            points,
+        };
+        let narrow = View {
+            width: 24,
+            height: 96,
+            ..VIEW
+        };
+        let img = render(&cloud, &narrow);
+        let lit = |x: usize| (0..96).any(|y| colour_at(&img, x, y) == [1.0; 3]);
+        assert!(lit(0) || lit(1), "the left end is cut off");
+        assert!(lit(22) || lit(23), "the right end is cut off");
     }
 
     #[test]

@@ -972,6 +972,37 @@ fn pano_in(dir: &Path, args: &[&str]) -> Output {
         .expect("the pano binary runs")
 }
 
+/// A training run that cannot start (no split lists in --data-path; a batch larger than the
+/// training split) says why and leaves no run folder behind, nor the `runs/` it would be in.
+#[test]
+fn a_train_that_cannot_start_leaves_no_run_folder() {
+    let tmp = temp_dir("train-refused");
+    let dir = tmp.path().to_path_buf();
+    let data = dir.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    let no_lists = [
+        "train",
+        "--dataset",
+        "matterport3d",
+        "--data-path",
+        s(&data),
+    ];
+    let too_big = ["train", "--epochs", "1", "--batch-size", "500"];
+    for (args, says) in [
+        (&no_lists[..], "matterport3d_train.txt"),
+        (&too_big[..], "--batch-size"),
+    ] {
+        let run = pano_in(&dir, args);
+        assert!(!run.status.success(), "{args:?} was accepted");
+        assert!(
+            stderr(&run).contains(says),
+            "`{says}` not in: {}",
+            stderr(&run)
+        );
+        assert!(!dir.join("runs").exists(), "{args:?} left runs/ behind");
+    }
+}
+
 /// The likeliest first errors of `eval` name their cause and what to do, and write nothing; a
 /// checkpoint from outside a run is evaluated into `runs/`, not beside the file.
 #[test]

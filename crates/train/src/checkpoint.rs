@@ -90,16 +90,47 @@ pub use pano_data::io::write_atomic;
 
 /// A claim on a run folder while a process trains in it: the OS's advisory lock on the file
 /// `RUN/lock` (holding the owner's process id). The lock ends with the process, however it
-/// ends (`kill -9` included), so a stale file never blocks a later run.
+/// ends (`kill -9` included), so a stale file never blocks a later run. A run that made its
+/// folder and fails before writing anything else leaves no folder behind: dropping the claim
+/// removes the folders it created when the run folder holds only the lock.
 #[derive(Debug)]
 pub struct RunLock {
     _file: std::fs::File,
+    /// The folders this claim created, the run folder first, then its new parents.
+    created: Vec<PathBuf>,
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let Some(run) = self.created.first() else {
+            return;
+        };
+        let only_lock = std::fs::read_dir(run).is_ok_and(|entries| {
+            entries
+                .map(|e| e.map(|e| e.file_name()))
+                .collect::<std::io::Result<Vec<_>>>()
+                .is_ok_and(|names| names == ["lock"])
+        });
+        // Best effort: what stays is only an empty folder.
+        if only_lock && std::fs::remove_file(run.join("lock")).is_ok() {
+            for dir in &self.created {
+                if std::fs::remove_dir(dir).is_err() {
+                    break;
+                }
+            }
+        }
+    }
 }
 
 impl RunLock {
     /// Claim `run` (created if needed), or fail naming the process that holds it.
     pub fn claim(run: &Path) -> Result<Self> {
         use std::io::{Read, Seek, Write};
+        let created = run
+            .ancestors()
+            .take_while(|dir| !dir.as_os_str().is_empty() && !dir.exists())
+            .map(Path::to_path_buf)
+            .collect();
         std::fs::create_dir_all(run).map_err(io_error(run))?;
         let path = run.join("lock");
         let mut file = std::fs::OpenOptions::new()
@@ -127,7 +158,10 @@ impl RunLock {
             .and_then(|()| file.rewind())
             .and_then(|()| write!(file, "{}", std::process::id()))
             .map_err(io_error(&path))?;
-        Ok(Self { _file: file })
+        Ok(Self {
+            _file: file,
+            created,
+        })
     }
 }
 
