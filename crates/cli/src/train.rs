@@ -10,8 +10,10 @@ use pano_data::{DatasetKind, Split};
 use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
 use pano_train::checkpoint::load_model;
 use pano_train::config::ExperimentConfig;
+use pano_train::evaluate::evaluate;
+use pano_train::loaders::{loader, open_split};
 use pano_train::protocol::Protocol;
-use pano_train::run::{evaluate, loader, open_split, run_of, train_with};
+use pano_train::run::{run_of, train_with};
 use pano_train::samples::{SAMPLE_FILES, save_sample};
 
 use crate::backend::Backend;

@@ -26,7 +26,9 @@ use pano_geometry::tensor::Resampler;
 use pano_model::{Backbone, DepthNet, FusionKind, NetConfig, NetKind};
 use pano_train::backward;
 use pano_train::config::ExperimentConfig;
-use pano_train::run::{ShardedLoss, init_net, loader};
+use pano_train::loaders::loader;
+use pano_train::shard::ShardedLoss;
+use pano_train::start::init_net;
 
 /// The backend under test, as named on `pano`'s command line.
 fn backend() -> String {

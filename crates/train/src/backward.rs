@@ -5,7 +5,7 @@
 //! lavapipe, stock and exact alike; doc/gpu.md, "Forward and backward queued together"). Reading
 //! a value of the forward, or synchronising the device, before `backward()` avoids it. Every
 //! backward pass of pano whose forward output is not read first goes through [`backward`];
-//! the training step reads its loss first ([`crate::run::ShardedLoss`]).
+//! the training step reads its loss first ([`crate::shard::ShardedLoss`]).
 
 use burn::prelude::*;
 use burn::tensor::Gradients;

@@ -460,7 +460,7 @@ mod tests {
             test: 16,
         };
         assert_eq!(cfg.data.synthetic, sizes);
-        // As the run folder's config.json is written (`run::prepare_folder`).
+        // As the run folder's config.json is written (`start::prepare_folder`).
         let written = serde_json::to_vec_pretty(&cfg).unwrap();
         assert_eq!(String::from_utf8(written).unwrap(), OLD_RUN_CONFIG);
         // Still three sizes, no more, no fewer.

@@ -4,8 +4,11 @@
 mod backward;
 pub mod checkpoint;
 pub mod config;
+mod epoch;
 mod error;
+pub mod evaluate;
 pub mod finite;
+pub mod loaders;
 pub mod loss;
 pub mod metrics;
 pub mod optim;
@@ -14,10 +17,13 @@ pub mod plot;
 pub mod ply;
 pub mod progress;
 pub mod protocol;
+pub mod report;
 pub mod run;
 pub mod runlog;
 pub mod samples;
 pub mod seam;
+pub mod shard;
+pub mod start;
 
 pub use backward::backward;
 pub use error::{Result, TrainError};

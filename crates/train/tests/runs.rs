@@ -297,7 +297,9 @@ fn a_start_that_failed_writing_its_first_checkpoint_is_taken_over() {
 #[test]
 fn two_devices_take_the_steps_of_one() {
     use pano_data::Split;
-    use pano_train::run::{ShardedLoss, init_net, loader};
+    use pano_train::loaders::loader;
+    use pano_train::shard::ShardedLoss;
+    use pano_train::start::init_net;
     let mut cfg = tiny_config(1);
     // The reference's rate: at tiny_config's 1e-3, Adam's ±lr first steps on gradients that
     // are rounding noise make a 64×128 MobileNetV2 chaotic within 3 steps (differences of 1e-7
