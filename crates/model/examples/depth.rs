@@ -44,7 +44,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let depth = net.forward(equi, cube); // [1, 1, h, w], metres
     let values = depth.into_data().try_into_vec::<f32>()?;
     write_npy(output, &Image::new(h, w, 1, values))?;
-    println!("{}: {h}×{w} depth in metres", output.display());
+    eprintln!("wrote {}: {h}×{w} depth in metres", output.display());
     Ok(())
 }
 
