@@ -880,7 +880,22 @@ fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
     }
 }
 
-/// The README's command table lists every command of `pano --help`, in its order, and no other.
+/// The commands `pano ARGS --help` lists, in its order, without `help`.
+fn help_commands(args: &[&str]) -> Vec<String> {
+    let help = pano(&[args, &["--help"]].concat());
+    assert!(help.status.success());
+    let help = String::from_utf8_lossy(&help.stdout).into_owned();
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| !l.trim().is_empty())
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|name| name != "help")
+        .collect()
+}
+
+/// The README's command table lists every command of `pano --help`, in its order, and no
+/// other; likewise the subcommands of `pano data --help`.
 #[test]
 fn the_readme_command_table_matches_the_cli() {
     let readme =
@@ -889,33 +904,35 @@ fn the_readme_command_table_matches_the_cli() {
         .split("\n## Commands\n")
         .nth(1)
         .expect("the README has a `## Commands` section");
-    let mut documented: Vec<String> = Vec::new();
-    for row in table.lines().skip_while(|l| !l.starts_with('|')) {
-        if !row.starts_with('|') {
-            break;
-        }
-        if let Some(rest) = row.strip_prefix("| `pano ") {
-            let name = rest.split([' ', '`']).next().unwrap().to_string();
-            if !documented.contains(&name) {
-                documented.push(name);
+    let rows: Vec<&str> = table
+        .lines()
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .collect();
+    // The first word after each `pano PREFIX` in the rows, in order, once each.
+    let documented = |prefix: &str| -> Vec<String> {
+        let mut names: Vec<String> = Vec::new();
+        for row in &rows {
+            for (i, _) in row.match_indices(prefix) {
+                let name = row[i + prefix.len()..].split([' ', '`']).next().unwrap();
+                if !names.iter().any(|n| n == name) {
+                    names.push(name.to_string());
+                }
             }
         }
-    }
-    let help = pano(&["--help"]);
-    assert!(help.status.success());
-    let help = String::from_utf8_lossy(&help.stdout).into_owned();
-    let commands: Vec<String> = help
-        .lines()
-        .skip_while(|l| !l.starts_with("Commands:"))
-        .skip(1)
-        .take_while(|l| !l.trim().is_empty())
-        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
-        .filter(|name| name != "help")
-        .collect();
-    assert!(commands.len() >= 8, "{help}");
+        names
+    };
+    let commands = help_commands(&[]);
+    assert!(commands.len() >= 8, "{commands:?}");
     assert_eq!(
-        documented, commands,
+        documented("| `pano "),
+        commands,
         "README command table vs `pano --help`"
+    );
+    assert_eq!(
+        documented("`pano data "),
+        help_commands(&["data"]),
+        "README command table vs `pano data --help`"
     );
 }
 
