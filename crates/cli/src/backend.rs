@@ -41,7 +41,7 @@ impl Backend {
         match self {
             Backend::Flex => Ok(vec![Device::flex(); n]),
             #[cfg(feature = "ndarray")]
-            #[allow(deprecated)] // the user asked for ndarray; flex is the default
+            #[allow(deprecated)] // ndarray is offered beside flex, though deprecated
             Backend::Ndarray => Ok(vec![Device::ndarray(); n]),
             #[cfg(feature = "wgpu")]
             Backend::Wgpu => Ok(match n {

@@ -645,7 +645,7 @@ fn data_parallel_across_gpu_and_flex() {
 
 #[cfg(feature = "ndarray")]
 #[test]
-#[allow(deprecated)] // ndarray is tested because the user asked for it
+#[allow(deprecated)] // ndarray is offered (though deprecated upstream), so it is tested
 fn ndarray_forward_and_training_step_match_flex() {
     let device = Device::ndarray();
     let config = tiny(NetKind::UniFuse, Backbone::ResNet18, FusionKind::Cee);

@@ -1,4 +1,4 @@
-//! The acceptance test: the reference checkpoint `../shared/fixtures/unifuse_mv2_cat_256/model.pth`
+//! End to end: the reference checkpoint `../shared/fixtures/unifuse_mv2_cat_256/model.pth`
 //! (UniFuse, MobileNetV2, Concat fusion, 256×512; PyTorch zip serialisation with the plain
 //! settings keys) reproduces the reference's `pred.npy` on `input_256.png`, as the fixture's
 //! README prescribes: RGB / 255, ImageNet normalisation, cube strip from E2C in float.
