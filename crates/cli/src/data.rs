@@ -163,6 +163,7 @@ struct SynthesizeArgs {
 
 /// Arguments of `pano data check`.
 #[derive(Args, Debug)]
+#[command(group(clap::ArgGroup::new("which").required(true).args(["list", "split"])))]
 struct CheckArgs {
     /// Dataset format.
     #[arg(long, value_parser = choice::dataset())]
@@ -172,7 +173,27 @@ struct CheckArgs {
     data_path: PathBuf,
     /// Split list (`<rgb> <depth>` per line), e.g. matterport3d_test.txt.
     #[arg(long, value_name = "FILE")]
-    list: PathBuf,
+    list: Option<PathBuf>,
+    /// Or a split by name, its list `<dataset>_<split>.txt` read from --splits.
+    #[arg(long, value_parser = choice::split())]
+    split: Option<Split>,
+    /// Folder of split lists, for --split [default: --data-path].
+    #[arg(long, value_name = "DIR", requires = "split")]
+    splits: Option<PathBuf>,
+}
+
+impl CheckArgs {
+    /// The split list to check: --list, or the list of --split in --splits.
+    fn list(&self) -> Result<PathBuf> {
+        match (&self.list, self.split) {
+            (Some(list), _) => Ok(list.clone()),
+            (None, Some(split)) => {
+                let dir = self.splits.as_ref().unwrap_or(&self.data_path);
+                Ok(self.dataset.split_list(dir, split)?)
+            }
+            (None, None) => unreachable!("clap requires --list or --split"),
+        }
+    }
 }
 
 /// Arguments of `pano data preview`.
@@ -300,14 +321,15 @@ fn check(args: CheckArgs) -> Result<()> {
         "data path {} is not a folder",
         args.data_path.display()
     );
-    let lines = std::fs::read_to_string(&args.list)
-        .with_context(|| format!("reading the split list {}", args.list.display()))?
+    let list = args.list()?;
+    let lines = std::fs::read_to_string(&list)
+        .with_context(|| format!("reading the split list {}", list.display()))?
         .lines()
         .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
         .count();
     let progress = Mutex::new(Progress::new("check", lines as u64));
     let read = || progress.lock().expect("progress lock").inc("samples read");
-    let report = pano_data::check::check(args.dataset, &args.data_path, &args.list, &read)?;
+    let report = pano_data::check::check(args.dataset, &args.data_path, &list, &read)?;
     progress
         .into_inner()
         .expect("progress lock")
@@ -321,7 +343,7 @@ fn check(args: CheckArgs) -> Result<()> {
             "{} of {} samples of {} have problems (listed above)",
             report.lines - report.ok,
             report.lines,
-            args.list.display()
+            list.display()
         );
     }
     Ok(())

@@ -57,7 +57,7 @@ const RECIPES: [(&str, &str); 9] = [
     ),
 ];
 
-/// Where `cargo xtask train` puts a run when `--run-dir` is not given: `runs/<dataset>`.
+/// Where `cargo xtask train` puts a run when `--out` is not given: `runs/<dataset>`.
 fn default_run_dir(dataset: DatasetKind) -> PathBuf {
     Path::new("runs").join(dataset.name())
 }
@@ -119,10 +119,16 @@ pub struct TrainArgs {
     /// --net].
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Run directory [default: runs/<dataset>].
-    #[arg(long)]
+    /// Run folder [default: runs/<dataset>] (`--log_dir`/`--model_name`; `--run-dir` is the
+    /// same flag).
+    #[arg(
+        short = 'o',
+        long = "out",
+        visible_alias = "run-dir",
+        value_name = "DIR"
+    )]
     run_dir: Option<PathBuf>,
-    /// Continue the run in --run-dir from its newest checkpoint (`--load_weights_dir`).
+    /// Continue the run in --out from its newest checkpoint (`--load_weights_dir`).
     #[arg(long)]
     resume: bool,
     /// Devices of --backend to split each batch across (data parallel; the reference's
@@ -217,7 +223,7 @@ fn with_flags(name: &str) -> String {
     format!("{name} (with the flags given)")
 }
 
-/// The run folder: `--run-dir`, else `runs/<dataset>`.
+/// The run folder: `--out`, else `runs/<dataset>`.
 fn run_dir(args: &TrainArgs, dataset: DatasetKind) -> PathBuf {
     args.run_dir
         .clone()

@@ -681,6 +681,33 @@ fn synthesize_and_check_a_copy_with_bad_lines_and_files() {
     ] {
         assert!(report.contains(expect), "`{expect}` not in {report}");
     }
+    // The same list by split name, from the data folder (the default of --splits); a split
+    // whose list is not there is named, with where lists come from.
+    std::fs::copy(&list, root.join("matterport3d_val.txt")).unwrap();
+    let by_name = |split: &str| {
+        pano(&[
+            "data",
+            "check",
+            "--dataset",
+            "matterport3d",
+            "--data-path",
+            s(&root),
+            "--split",
+            split,
+        ])
+    };
+    let run = by_name("val");
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stdout).contains("3_rgb.png"));
+    assert!(
+        stderr(&run).contains("4 of 5 samples of"),
+        "{}",
+        stderr(&run)
+    );
+    let err = stderr(&by_name("test"));
+    for expect in ["matterport3d_test.txt not found", "--splits DIR"] {
+        assert!(err.contains(expect), "`{expect}` not in {err}");
+    }
 }
 
 #[test]
@@ -1004,7 +1031,15 @@ fn a_train_that_cannot_start_leaves_no_run_folder() {
         "--data-path",
         s(&data),
     ];
-    let too_big = ["train", "--epochs", "1", "--batch-size", "500"];
+    let too_big = [
+        "train",
+        "--epochs",
+        "1",
+        "--batch-size",
+        "500",
+        "-o",
+        "runs/refused",
+    ];
     for (args, says) in [
         (&no_lists[..], "matterport3d_train.txt"),
         (&too_big[..], "--batch-size"),

@@ -45,6 +45,20 @@ pano_geometry::named_enum!(DatasetKind, "dataset" {
 });
 
 impl DatasetKind {
+    /// The split list of `split` in the folder of split lists `dir`, named as the reference
+    /// names them (`<dataset>_<split>.txt`), or an error saying where lists come from.
+    pub fn split_list(self, dir: &Path, split: Split) -> Result<PathBuf, DataError> {
+        let path = dir.join(format!("{}_{}.txt", self.name(), split.name()));
+        if path.is_file() {
+            Ok(path)
+        } else {
+            Err(DataError::NoSplitList {
+                path,
+                dataset: self.name().to_string(),
+            })
+        }
+    }
+
     /// What this dataset declares (UniFuse
     /// `datasets/{matterport3d,stanford2d3d,threeD60,panosuncg}.py`).
     pub fn spec(self) -> DatasetSpec {

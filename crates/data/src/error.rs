@@ -102,6 +102,18 @@ pub enum DataError {
         #[source]
         source: Box<DataError>,
     },
+    /// The split list a split's name points to is not in the folder of split lists.
+    #[error(
+        "split list {path} not found: --splits DIR names the folder holding \
+         {dataset}_{{train,val,test}}.txt (default: --data-path); the reference's lists are in \
+         alibaba/UniFuse-Unidirectional-Fusion, folder datasets/ (datasets/README.md)"
+    )]
+    NoSplitList {
+        /// Where the list was looked for.
+        path: PathBuf,
+        /// The dataset's name.
+        dataset: String,
+    },
     /// Options that cannot work together (no data path for a file dataset, a bad size, ...).
     #[error("{0}")]
     Config(String),

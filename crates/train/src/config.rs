@@ -238,7 +238,7 @@ impl ExperimentConfig {
                 source_name: source_name.into(),
                 field: refused.join(", "),
                 reason: "cannot change when resuming: the run would go on training something \
-                         else than it did so far (start a new run with another --run-dir)"
+                         else than it did so far (start a new run with another --out)"
                     .into(),
             });
         }

@@ -66,7 +66,7 @@ pub enum TrainError {
         pid: String,
     },
     /// A fresh start in a folder that holds a run.
-    #[error("{path}: already holds a run: pass --resume to continue it, or another --run-dir")]
+    #[error("{path}: already holds a run: pass --resume to continue it, or another --out")]
     RunExists {
         /// The run folder.
         path: PathBuf,

@@ -31,17 +31,9 @@ pub fn open_split(cfg: &ExperimentConfig, split: Split) -> Result<Dataset> {
                 return Err(bad("--data-path", reason));
             }
             let splits = data.splits.as_ref().unwrap_or(root);
-            let list = splits.join(format!("{}_{}.txt", kind.name(), split.name()));
-            if !list.is_file() {
-                let reason = format!(
-                    "split list {} not found: --splits DIR names the folder holding {}_{{train,\
-                     val,test}}.txt (default: --data-path); the reference's lists are in \
-                     alibaba/UniFuse-Unidirectional-Fusion, folder datasets/ (datasets/README.md)",
-                    list.display(),
-                    kind.name()
-                );
-                return Err(bad("--splits", reason));
-            }
+            let list = kind
+                .split_list(splits, split)
+                .map_err(|e| bad("--splits", e.to_string()))?;
             SplitSpec::list(split, list)
         }
     };

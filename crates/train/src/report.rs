@@ -12,14 +12,20 @@ use crate::error::Result;
 use crate::plot::{TrainingCurves, training_figure};
 use crate::runlog::RunLog;
 
-/// The name of a device's backend (`Flex`, `NdArray`, `Cube`, ...), from its dispatch variant.
+/// The name of a device's backend as `--backend` spells it (`flex`, `ndarray`, `wgpu`,
+/// `cuda`), from its dispatch variant (a GPU's is `Cube(<runtime>(...))`).
 fn backend_name(device: &Device) -> String {
     let dispatch = format!("{:?}", device.clone().without_autodiff().as_dispatch());
     dispatch
         .split(|c: char| !c.is_alphanumeric())
-        .next()
+        .find(|word| !word.is_empty() && *word != "Cube")
         .unwrap_or("?")
-        .to_string()
+        .to_lowercase()
+}
+
+/// `n` and `noun`, plural when `n` is not 1.
+fn count(n: usize, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
 }
 
 /// What a run is about to do, before its first (long) step: network, data, schedule, backend,
@@ -40,8 +46,7 @@ pub(crate) fn print_header(
     };
     eprintln!(
         "pano train  {}\n  data      {} training and {} validation panoramas{}\n  schedule  \
-         {} epochs × {steps} steps = {} steps{resumed}; validation before training and after \
-         each epoch\n  backend   {}\n  run       {} ({FIGURE}, samples/, best/model.bpk)\n  \
+         {} × {} = {}{resumed}; validation before training and after each epoch\n  backend   {}\n  run       {} ({FIGURE}, samples/, best/model.bpk)\n  \
          time      estimated after the first steps",
         cfg.summary(),
         train.dataset().len(),
@@ -51,8 +56,9 @@ pub(crate) fn print_header(
         } else {
             ""
         },
-        cfg.epochs,
-        cfg.epochs * steps,
+        count(cfg.epochs, "epoch"),
+        count(steps, "step"),
+        count(cfg.epochs * steps, "step"),
         match devices.len() {
             1 => backend_name(&devices[0]),
             n => format!(
@@ -152,3 +158,17 @@ pub(crate) fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
 
 /// The training figure in a run directory.
 pub const FIGURE: &str = "training.png";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_header_spells_the_backend_as_its_flag_and_counts_in_words() {
+        assert_eq!(backend_name(&Device::flex()), "flex");
+        assert_eq!(backend_name(&Device::flex().autodiff()), "flex");
+        assert_eq!(count(1, "step"), "1 step");
+        assert_eq!(count(100, "epoch"), "100 epochs");
+        assert_eq!(count(0, "step"), "0 steps");
+    }
+}

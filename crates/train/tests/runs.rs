@@ -231,11 +231,9 @@ fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
     too_big.batch_size = 100;
     let err = train(&too_big, &run, false, std::slice::from_ref(&device)).unwrap_err();
     assert!(err.to_string().contains("batch_size"), "{err}");
-    assert!(
-        !run.join("config.json").exists(),
-        "a failed start wrote config.json"
-    );
+    assert!(!run.exists(), "a failed start left its run folder");
     // A start that died in its first epoch (config and logs, no checkpoint) is taken over.
+    std::fs::create_dir_all(&run).unwrap();
     std::fs::write(run.join("config.json"), "{}").unwrap();
     std::fs::write(run.join("steps.csv"), "step,epoch,loss,lr\n1,1,9.0,1e-3\n").unwrap();
     let err = train(&tiny_config(1), &run, true, std::slice::from_ref(&device)).unwrap_err();
