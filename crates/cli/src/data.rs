@@ -165,14 +165,18 @@ struct SynthesizeArgs {
 #[derive(Args, Debug)]
 struct CheckArgs {
     /// Dataset format.
-    #[arg(long, value_parser = choice::dataset())]
-    dataset: DatasetKind,
+    #[arg(long, value_parser = choice::dataset(), required_unless_present = "pseudo_labels")]
+    dataset: Option<DatasetKind>,
     /// Dataset root; split-list paths are relative to it.
-    #[arg(long)]
-    data_path: PathBuf,
+    #[arg(long, required_unless_present = "pseudo_labels")]
+    data_path: Option<PathBuf>,
     /// Split list (`<rgb> <depth>` per line), e.g. matterport3d_test.txt.
-    #[arg(long, value_name = "FILE")]
-    list: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "pseudo_labels")]
+    list: Option<PathBuf>,
+    /// Check a pseudo-label folder (its `manifest.json` and every panorama, label and mask it
+    /// lists) instead of a dataset.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["dataset", "data_path", "list"])]
+    pseudo_labels: Option<PathBuf>,
 }
 
 /// Arguments of `pano data preview`.
@@ -295,19 +299,26 @@ fn prepare(args: PrepareArgs) -> Result<()> {
 }
 
 fn check(args: CheckArgs) -> Result<()> {
+    let (Some(dataset), Some(data_path), Some(list)) = (args.dataset, args.data_path, args.list)
+    else {
+        let dir = args
+            .pseudo_labels
+            .expect("clap requires a dataset or --pseudo-labels");
+        return check_pseudo(&dir);
+    };
     ensure!(
-        args.data_path.is_dir(),
+        data_path.is_dir(),
         "data path {} is not a folder",
-        args.data_path.display()
+        data_path.display()
     );
-    let lines = std::fs::read_to_string(&args.list)
-        .with_context(|| format!("reading the split list {}", args.list.display()))?
+    let lines = std::fs::read_to_string(&list)
+        .with_context(|| format!("reading the split list {}", list.display()))?
         .lines()
         .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
         .count();
     let progress = Mutex::new(Progress::new("check", lines as u64));
     let read = || progress.lock().expect("progress lock").inc("samples read");
-    let report = pano_data::check::check(args.dataset, &args.data_path, &args.list, &read)?;
+    let report = pano_data::check::check(dataset, &data_path, &list, &read)?;
     progress
         .into_inner()
         .expect("progress lock")
@@ -321,7 +332,38 @@ fn check(args: CheckArgs) -> Result<()> {
             "{} of {} samples of {} have problems (listed above)",
             report.lines - report.ok,
             report.lines,
-            args.list.display()
+            list.display()
+        );
+    }
+    Ok(())
+}
+
+/// `pano data check --pseudo-labels DIR`.
+fn check_pseudo(dir: &std::path::Path) -> Result<()> {
+    let labels = pano_data::pseudo::PseudoLabels::open(dir)?;
+    let progress = Mutex::new(Progress::new("check", labels.len() as u64));
+    let read = || {
+        progress
+            .lock()
+            .expect("progress lock")
+            .inc("panoramas read")
+    };
+    let report = pano_data::pseudo::check_pseudo(dir, &read)?;
+    progress
+        .into_inner()
+        .expect("progress lock")
+        .finish(&format!(
+            "{} of {} panoramas without a problem",
+            report.ok,
+            labels.len()
+        ));
+    writeln!(std::io::stdout().lock(), "{report}")?;
+    if report.has_problems() {
+        bail!(
+            "{} of {} pseudo-labelled panoramas of {} have problems (listed above)",
+            report.problems.len(),
+            labels.len(),
+            dir.display()
         );
     }
     Ok(())

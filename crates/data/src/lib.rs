@@ -43,6 +43,7 @@ mod loader;
 pub mod mock;
 pub mod npy;
 pub mod prepare;
+pub mod pseudo;
 pub mod resize;
 mod rng;
 pub mod split;

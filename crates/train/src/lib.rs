@@ -18,6 +18,7 @@ pub mod run;
 pub mod runlog;
 pub mod samples;
 pub mod seam;
+pub mod ssi;
 
 pub use backward::backward;
 pub use error::{Result, TrainError};
