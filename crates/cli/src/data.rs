@@ -43,6 +43,10 @@ enum DataCommand {
     /// Write rendered rooms in a dataset's file formats and layout, one per line of a split
     /// list: a stand-in copy for trying `data check`, training and evaluation without the data.
     Synthesize(SynthesizeArgs),
+    /// Write synthetic rooms with stand-in pseudo-labels made from their ground truth (per cube
+    /// face: disparity with a random scale and shift, noise, holes), in the pseudo-label folder
+    /// format that `pano train --pseudo-labels` reads.
+    SynthesizePseudo(SynthesizePseudoArgs),
     /// Make the files the reference's split lists name from an official download: the
     /// Matterport3D panoramas (stitched from skybox faces and depth views) or the Stanford2D3D
     /// RGB with filled poles. No MATLAB or Python needed.
@@ -161,6 +165,30 @@ struct SynthesizeArgs {
     force: bool,
 }
 
+/// Arguments of `pano data synthesize-pseudo`.
+#[derive(Args, Debug)]
+struct SynthesizePseudoArgs {
+    /// Output folder (created if missing).
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
+    /// Rooms to write.
+    #[arg(short = 'n', long, default_value_t = 200)]
+    count: usize,
+    /// Index of the first room. The synthetic splits of a run use rooms 0 to train + val +
+    /// test − 1 (232 by default) of its seed; start at or above that for rooms no split has.
+    #[arg(long, default_value_t = 1000)]
+    first: u64,
+    /// Scene seed (a run draws its synthetic rooms from its `seed`).
+    #[arg(long, default_value_t = 100)]
+    seed: u64,
+    /// Panorama height (width twice that; faces of half the height).
+    #[arg(long, default_value_t = 64)]
+    height: usize,
+    /// Replace an existing manifest.
+    #[arg(long)]
+    force: bool,
+}
+
 /// Arguments of `pano data check`.
 #[derive(Args, Debug)]
 struct CheckArgs {
@@ -217,6 +245,24 @@ pub fn run(args: DataArgs) -> Result<()> {
         DataCommand::Check(a) => check(a),
         DataCommand::Preview(a) => preview(a),
         DataCommand::Prepare(a) => prepare(a),
+        DataCommand::SynthesizePseudo(a) => {
+            ensure!(
+                (4..=MAX_IMAGE_HEIGHT).contains(&a.height) && a.height.is_multiple_of(2),
+                "--height must be even, from 4 to {MAX_IMAGE_HEIGHT}, got {}",
+                a.height
+            );
+            ensure!(a.count > 0, "--count must be at least 1");
+            pano_data::pseudo::synthetic::write_synthetic_pseudo(
+                &a.out, a.seed, a.first, a.count, a.height, a.force,
+            )?;
+            writeln!(
+                std::io::stderr(),
+                "wrote {} pseudo-labelled rooms under {}",
+                a.count,
+                a.out.display()
+            )?;
+            Ok(())
+        }
         DataCommand::Synthesize(a) => {
             ensure!(
                 (2..=MAX_IMAGE_HEIGHT).contains(&a.height) && a.height.is_multiple_of(2),

@@ -106,6 +106,50 @@ pub struct DataConfig {
     /// from the run's `seed`.
     #[serde(default = "synthetic_sizes")]
     pub synthetic: SyntheticSplits,
+    /// Pseudo-labelled panoramas mixed into every training batch (`pano_train::distill`)
+    /// [default: none].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pseudo: Option<PseudoConfig>,
+}
+
+/// Pseudo-labels in training (`data.pseudo`): the folder (`pano_data::pseudo`), how many
+/// pseudo-labelled panoramas go with each labelled sample, and the weight of their loss.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PseudoConfig {
+    /// The pseudo-label folder (with its `manifest.json`).
+    pub folder: PathBuf,
+    /// Pseudo-labelled panoramas per labelled sample of a batch (each batch gets
+    /// `max(1, round(batch_size · ratio))`), from 0.01 to 8.
+    #[serde(default = "one_f64")]
+    pub ratio: f64,
+    /// Weight of the pseudo-label loss against the BerHu of the labelled samples (> 0, at most
+    /// 100).
+    #[serde(default = "one_f64")]
+    pub weight: f64,
+}
+
+fn one_f64() -> f64 {
+    1.0
+}
+
+impl PseudoConfig {
+    /// The field and reason of a value out of range.
+    fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
+        if !(0.01..=8.0).contains(&self.ratio) {
+            return Err((
+                "data.pseudo.ratio",
+                format!("must be from 0.01 to 8, got {}", self.ratio),
+            ));
+        }
+        if !(self.weight > 0.0 && self.weight <= 100.0) {
+            return Err((
+                "data.pseudo.weight",
+                format!("must be above 0 and at most 100, got {}", self.weight),
+            ));
+        }
+        Ok(())
+    }
 }
 
 fn two() -> usize {
@@ -205,12 +249,12 @@ impl ExperimentConfig {
 
     /// The config a resumed run goes on with: `self` is the run's saved config, `asked` the one
     /// the command line gives. Settings that only say how to go on may change (more `epochs`,
-    /// the data's location `data.data_path`/`data.splits`, `data.workers`, `data.skip_bad`,
+    /// the data's location `data.data_path`/`data.splits`/`data.pseudo.folder`, `data.workers`, `data.skip_bad`,
     /// `skip_nonfinite`, `save_every`, `keep_checkpoints`, `pictures`); `pretrained` is ignored
     /// (the weights come from the checkpoint). Any other change would make the run train
     /// something else than it did so far, and is refused naming every such field.
     pub fn resumed_with(&self, asked: &Self, source_name: &str) -> Result<Self> {
-        const SAFE: [&str; 9] = [
+        const SAFE: [&str; 10] = [
             "save_every",
             "keep_checkpoints",
             "pictures",
@@ -220,6 +264,7 @@ impl ExperimentConfig {
             "data.splits",
             "data.workers",
             "data.skip_bad",
+            "data.pseudo.folder",
         ];
         // The cosine schedule spans the run: its length is part of what it trains.
         let epochs_safe = !matches!(self.optim.schedule, Schedule::Cosine { .. });
@@ -289,6 +334,9 @@ impl ExperimentConfig {
         ];
         for (field, value, min, max) in counts {
             check_count(value, min, max).map_err(|reason| bad(field, reason))?;
+        }
+        if let Some(p) = &self.data.pseudo {
+            p.validate().map_err(|(field, reason)| bad(field, reason))?;
         }
         if self.data.dataset == DatasetKind::Synthetic {
             let s = self.data.synthetic;

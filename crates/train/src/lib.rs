@@ -4,6 +4,7 @@
 mod backward;
 pub mod checkpoint;
 pub mod config;
+pub mod distill;
 mod error;
 pub mod finite;
 pub mod loss;

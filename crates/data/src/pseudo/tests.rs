@@ -215,3 +215,57 @@ fn check_counts_good_panoramas_and_lists_bad_ones() {
         "{text}"
     );
 }
+
+/// The synthetic teacher's labels pass the check, and each face is its true disparity up to
+/// an affine map and the ±5 % noise: the least-squares fit of the label on the true disparity
+/// leaves an r.m.s. residual under 4.5 % of the label's r.m.s. value.
+#[test]
+fn synthetic_teacher_labels_are_affine_in_the_true_face_disparity() {
+    use pano_geometry::{Interp, SampleMap, ray_to_z_factor};
+    let dir = temp_dir();
+    let (seed, first, height) = (5, 300, 16);
+    synthetic::write_synthetic_pseudo(dir.path(), seed, first, 2, height, false).unwrap();
+    let report = check_pseudo(dir.path(), &|| {}).unwrap();
+    assert!(!report.has_problems() && report.ok == 2, "{report}");
+    assert!(
+        (0.8..0.99).contains(&report.valid_fraction),
+        "{}",
+        report.valid_fraction
+    );
+    let e = synthetic::write_synthetic_pseudo(dir.path(), seed, first, 2, height, false);
+    assert!(matches!(e, Err(DataError::WouldOverwrite { .. })), "{e:?}");
+    let labels = PseudoLabels::open(dir.path()).unwrap();
+    let s = labels.load_native(1).unwrap();
+    let n = height / 2;
+    let (_, depth) = crate::synthetic::Scene::generate(seed, first + 1).render(height, 2 * height);
+    let rays = SampleMap::e2c(height, 2 * height, n, Interp::Nearest).apply(&depth);
+    let z = ray_to_z_factor(n);
+    for face in 0..6 {
+        let (mut x, mut y) = (vec![], vec![]);
+        for k in 0..n * n {
+            let at = (k / n) * 6 * n + face * n + k % n;
+            if s.valid.data[at] > 0.0 {
+                x.push(1.0 / (rays.data[at] * z[k]) as f64);
+                y.push(s.disparity.data[at] as f64);
+            }
+        }
+        let m = x.len() as f64;
+        let (mx, my) = (x.iter().sum::<f64>() / m, y.iter().sum::<f64>() / m);
+        let cov: f64 = x.iter().zip(&y).map(|(a, b)| (a - mx) * (b - my)).sum();
+        let var: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
+        let slope = cov / var;
+        let rss: f64 = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (b - my - slope * (a - mx)).powi(2))
+            .sum();
+        // Uniform ±5 % noise has a standard deviation of 2.9 % of the value.
+        let level = (y.iter().map(|b| b * b).sum::<f64>() / m).sqrt();
+        assert!(slope > 0.4 && slope < 2.1, "face {face}: scale {slope}");
+        let rms = (rss / m).sqrt();
+        assert!(
+            rms < 0.045 * level,
+            "face {face}: residual {rms}, label level {level}"
+        );
+    }
+}
