@@ -8,6 +8,7 @@
 //! cargo xtask bench geometry|model|data|prepare|train|backends|predict
 //! cargo xtask bench compare [--quick] [--only TEXT] [--threads N]   pano vs PyTorch, one table
 //! cargo xtask ci                               fmt --check, clippy -D warnings, the test suite
+//! cargo xtask distill [--seeds N] ...          labelled only vs + pseudo-labels, synthetic rooms
 //! cargo xtask lavapipe                         build an exact lavapipe (Mesa's CPU Vulkan driver)
 //! cargo xtask test-wgpu [--exact]              the GPU suite on wgpu (its own target dir)
 //! cargo xtask cuda-llvm                        install the LLVM that --features cuda links
@@ -16,6 +17,7 @@
 
 mod compare;
 mod cuda_llvm;
+mod distill;
 mod gpu;
 mod lavapipe;
 
@@ -24,12 +26,13 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci|lavapipe|test-wgpu|cuda-llvm|gpu-check> [--features F] [ARGS...]
+const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci|distill|lavapipe|test-wgpu|cuda-llvm|gpu-check> [--features F] [ARGS...]
   train   train a model (all ARGS go to `pano train`, see `cargo xtask train --help`)
   eval    evaluate a checkpoint (ARGS go to `pano eval`)
   bench   geometry | model | data | prepare | train | backends | predict (backends also builds ndarray)
           | compare: pano vs PyTorch on the same work (`cargo xtask bench compare --help`)
   ci      cargo fmt --check, cargo clippy -D warnings, and the README's test command
+  distill synthetic rooms: a small labelled set alone vs with pseudo-labelled rooms, over seeds
   lavapipe   build Mesa's CPU Vulkan driver without its shader loop limit (an exact test device)
   test-wgpu  the GPU suite on wgpu (Vulkan; lavapipe on a machine without a GPU; --exact: the
              device `lavapipe` built)
@@ -162,6 +165,9 @@ fn main() -> Result<()> {
                 }
             );
             Ok(())
+        }
+        "distill" => {
+            cargo(&["build", "--release", "-p", "pano"]).and_then(|()| distill::run(&rest))
         }
         "lavapipe" => lavapipe::build(),
         "cuda-llvm" => cuda_llvm::install(),

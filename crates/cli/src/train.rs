@@ -9,7 +9,7 @@ use clap::Args;
 use pano_data::{DatasetKind, Split};
 use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
 use pano_train::checkpoint::load_model;
-use pano_train::config::ExperimentConfig;
+use pano_train::config::{ExperimentConfig, PseudoConfig};
 use pano_train::evaluate::evaluate;
 use pano_train::loaders::{loader, open_split};
 use pano_train::protocol::Protocol;
@@ -173,6 +173,48 @@ pub struct TrainArgs {
     /// Skip (and count) a step whose loss or gradient is NaN or infinite, instead of stopping.
     #[arg(long)]
     skip_nonfinite: bool,
+    /// Pseudo-label folder (its `manifest.json`; `pano data synthesize-pseudo` or
+    /// tools/teacher.py write one) mixed into every training batch (`data.pseudo.folder`).
+    #[arg(long, value_name = "DIR")]
+    pseudo_labels: Option<PathBuf>,
+    /// Pseudo-labelled panoramas per labelled sample of a batch (`data.pseudo.ratio`) [default:
+    /// 1].
+    #[arg(long)]
+    pseudo_ratio: Option<f64>,
+    /// Weight of the pseudo-label loss (`data.pseudo.weight`) [default: 1].
+    #[arg(long)]
+    pseudo_weight: Option<f64>,
+}
+
+/// `--pseudo-labels`, `--pseudo-ratio` and `--pseudo-weight` applied to `cfg.data.pseudo`.
+fn apply_pseudo(args: &TrainArgs, cfg: &mut ExperimentConfig) -> Result<()> {
+    if let Some(dir) = &args.pseudo_labels {
+        match &mut cfg.data.pseudo {
+            Some(p) => p.folder = dir.clone(),
+            None => {
+                cfg.data.pseudo = Some(PseudoConfig {
+                    folder: dir.clone(),
+                    ratio: 1.0,
+                    weight: 1.0,
+                })
+            }
+        }
+    }
+    if args.pseudo_ratio.is_none() && args.pseudo_weight.is_none() {
+        return Ok(());
+    }
+    let Some(p) = &mut cfg.data.pseudo else {
+        bail!(
+            "--pseudo-ratio and --pseudo-weight need --pseudo-labels (or data.pseudo in the config)"
+        );
+    };
+    if let Some(r) = args.pseudo_ratio {
+        p.ratio = r;
+    }
+    if let Some(w) = args.pseudo_weight {
+        p.weight = w;
+    }
+    Ok(())
 }
 
 fn recipe(name: &str) -> Result<ExperimentConfig> {
@@ -261,6 +303,7 @@ fn train_config(args: &TrainArgs) -> Result<ExperimentConfig> {
     cfg.data.flip &= !args.no_flip;
     cfg.data.yaw &= !args.no_yaw;
     cfg.skip_nonfinite |= args.skip_nonfinite;
+    apply_pseudo(args, &mut cfg)?;
     cfg.validate(&with_flags(&name))?;
     Ok(cfg)
 }

@@ -16,10 +16,12 @@ use pano_data::{Batch, Rng, apply_chw, normalised_chw};
 use pano_geometry::SampleMap;
 use pano_model::DepthNet;
 
-use crate::Result;
+use crate::config::ExperimentConfig;
 use crate::config::PseudoConfig;
 use crate::loss::berhu;
+use crate::shard::ShardedLoss;
 use crate::ssi::{FaceDisparity, pseudo_loss};
+use crate::{Result, TrainError};
 
 /// Key of the pseudo-label draws in the run's random streams ("pseudo").
 const PSEUDO_STREAM: u64 = 0x7073_6575_646f;
@@ -186,4 +188,76 @@ impl MixedLoss {
     pub fn grads(self) -> GradientsParams {
         GradientsParams::from_grads(self.loss.backward(), &self.net)
     }
+}
+
+/// A training step's loss: labelled only (split across devices), or mixed with pseudo-labels.
+pub(crate) enum StepLoss {
+    /// BerHu of the labelled batch.
+    Labelled(ShardedLoss),
+    /// BerHu plus the weighted pseudo-label loss.
+    Mixed(MixedLoss),
+}
+
+impl StepLoss {
+    /// The loss of batch `k` of `epoch`; `None` when it has nothing to learn from.
+    pub(crate) fn new(
+        net: &DepthNet,
+        batch: &Batch,
+        devices: &[Device],
+        pseudo: Option<&PseudoFeed>,
+        (epoch, k): (usize, usize),
+    ) -> Result<Option<Self>> {
+        Ok(match pseudo {
+            None => ShardedLoss::new(net, batch, devices).map(StepLoss::Labelled),
+            Some(feed) => {
+                let pseudo = feed.batch(epoch, k)?;
+                MixedLoss::new(net, batch, &pseudo, feed).map(StepLoss::Mixed)
+            }
+        })
+    }
+
+    /// The value minimised.
+    pub(crate) fn value(&self) -> f64 {
+        match self {
+            StepLoss::Labelled(l) => l.value(),
+            StepLoss::Mixed(l) => l.value,
+        }
+    }
+
+    /// The labelled and the pseudo-label parts of a mixed step.
+    pub(crate) fn parts(&self) -> Option<(f64, f64)> {
+        match self {
+            StepLoss::Labelled(_) => None,
+            StepLoss::Mixed(l) => Some((l.supervised, l.pseudo)),
+        }
+    }
+
+    /// The gradients on `net`'s device.
+    pub(crate) fn grads(self, net: &DepthNet) -> GradientsParams {
+        match self {
+            StepLoss::Labelled(l) => l.grads(net),
+            StepLoss::Mixed(l) => l.grads(),
+        }
+    }
+}
+
+/// The run's pseudo-label feed, if `data.pseudo` is set: one training device only.
+pub(crate) fn pseudo_feed(
+    cfg: &ExperimentConfig,
+    devices: &[Device],
+    source_name: &str,
+) -> Result<Option<PseudoFeed>> {
+    let Some(p) = &cfg.data.pseudo else {
+        return Ok(None);
+    };
+    if devices.len() > 1 {
+        return Err(TrainError::Config {
+            source_name: source_name.into(),
+            field: "data.pseudo".into(),
+            reason: "pseudo-labels train on one device (--devices 1)".into(),
+        });
+    }
+    let feed = PseudoFeed::open(p, cfg.model.height, cfg.batch_size, cfg.seed, &devices[0])?;
+    feed.batch(1, 0)?; // a bad folder fails before the run's files change
+    Ok(Some(feed))
 }

@@ -12,6 +12,7 @@ use pano_model::weights::save_net;
 
 use crate::checkpoint::{EpochProgress, TrainState, checkpoints_dir, save_run_checkpoint};
 use crate::config::ExperimentConfig;
+use crate::distill::{PseudoFeed, StepLoss};
 use crate::error::{Result, TrainError};
 use crate::evaluate::validate;
 use crate::finite::{grads_are_finite, module_is_finite};
@@ -20,7 +21,6 @@ use crate::progress::Progress;
 use crate::report::{Estimate, write_figure};
 use crate::run::stop_requested;
 use crate::runlog::RunLog;
-use crate::shard::ShardedLoss;
 
 /// The validation before the first step (epoch 0), logged and timed for the estimate.
 pub(crate) fn validate_first(
@@ -53,6 +53,8 @@ pub(crate) struct EpochStats {
     unreadable: usize,
     /// The `steps.csv` rows of the steps taken (in this process).
     rows: Vec<String>,
+    /// Their `loss_parts.csv` rows (runs with pseudo-labels).
+    parts: Vec<String>,
     /// Where a stop ([`crate::run::stop_flag`]) ended the epoch early.
     pub(crate) stopped_at: Option<EpochProgress>,
 }
@@ -78,6 +80,15 @@ impl EpochStats {
         }
     }
 
+    /// Append the steps' rows to the run's logs.
+    fn append_logs(&self, run: &Path) -> Result<()> {
+        RunLog::steps(run).append(&self.rows)?;
+        if !self.parts.is_empty() {
+            RunLog::parts(run).append(&self.parts)?;
+        }
+        Ok(())
+    }
+
     /// Batches and samples passed over.
     pub(crate) fn skipped(&self) -> usize {
         self.empty + self.unreadable + self.nonfinite
@@ -90,7 +101,7 @@ pub(crate) fn train_epoch(
     mut net: DepthNet,
     optim: &mut ModuleOptimizer,
     state: &mut TrainState,
-    (loader, devices): (&Loader, &[Device]),
+    (loader, devices, pseudo): (&Loader, &[Device], Option<&PseudoFeed>),
     (epoch, lr): (usize, f64),
     cfg: &ExperimentConfig,
     estimate: &mut Estimate,
@@ -116,12 +127,12 @@ pub(crate) fn train_epoch(
             break;
         }
         let batch = batch?;
-        let Some(loss) = ShardedLoss::new(&net, &batch, devices) else {
+        let Some(loss) = StepLoss::new(&net, &batch, devices, pseudo, (epoch, k))? else {
             stats.empty += 1; // no valid pixel: no step (the reference's `losses.py::BerhuLoss` would crash here)
             progress.inc("batch without valid depth skipped");
             continue;
         };
-        let value = loss.value();
+        let (value, loss_parts) = (loss.value(), loss.parts());
         let diverged = |what| TrainError::Diverged {
             epoch,
             batch: k + 1,
@@ -153,6 +164,9 @@ pub(crate) fn train_epoch(
         stats
             .rows
             .push(RunLog::step_row(state.step, epoch, value, lr));
+        if let Some(parts) = loss_parts {
+            stats.parts.push(RunLog::parts_row(state.step, parts));
+        }
         progress.inc(&format!("loss {value:.4}"));
         if let Some(line) = estimate.step_done() {
             progress.println(&line);
@@ -184,7 +198,7 @@ pub(crate) fn end_epoch(
             stats.empty, stats.nonfinite, stats.unreadable
         );
     }
-    RunLog::steps(run).append(&stats.rows)?;
+    stats.append_logs(run)?;
     let m = validate(&net.valid(), val_loader, run, epoch, cfg.pictures)?;
     let row = RunLog::epoch_row(
         epoch,
@@ -223,7 +237,7 @@ pub(crate) fn stop(
     stats: &EpochStats,
     progress: EpochProgress,
 ) -> TrainError {
-    let saved = RunLog::steps(run).append(&stats.rows).and_then(|()| {
+    let saved = stats.append_logs(run).and_then(|()| {
         state.in_epoch = Some(progress);
         save_checkpoint(cfg, run, net, optim, state, state.epoch + 1)
     });

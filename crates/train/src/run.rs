@@ -16,6 +16,7 @@ use pano_data::{CubeStrip, Split};
 
 use crate::checkpoint::RunLock;
 use crate::config::ExperimentConfig;
+use crate::distill::pseudo_feed;
 use crate::epoch::{end_epoch, stop, train_epoch, validate_first};
 use crate::error::Result;
 use crate::loaders::loader;
@@ -102,6 +103,7 @@ pub fn train_with(
     let train_loader = loader(&cfg, Split::Train, &ad[0], cube_strip)?;
     let val_loader = loader(&cfg, Split::Val, device, cube_strip)?;
     check_one_batch(&cfg, &train_loader)?;
+    let pseudo = pseudo_feed(&cfg, &ad, &source_name)?;
     // Nothing failed: now the folder's files change.
     prepare_folder(&cfg, run, resume, &state, &config_path)?;
     print_header(&cfg, run, &train_loader, &val_loader, devices, state.epoch);
@@ -120,7 +122,7 @@ pub fn train_with(
             net,
             &mut optim,
             &mut state,
-            (&train_loader, &ad),
+            (&train_loader, &ad, pseudo.as_ref()),
             (epoch, lr),
             &cfg,
             &mut estimate,

@@ -24,6 +24,20 @@ impl RunLog {
         }
     }
 
+    /// `RUN/loss_parts.csv`: `step,supervised,pseudo`, the two parts of a step's loss in a run
+    /// with pseudo-labels (`pano_train::distill`; the pseudo part unweighted).
+    pub fn parts(run: &Path) -> Self {
+        Self {
+            path: run.join("loss_parts.csv"),
+            header: "step,supervised,pseudo".into(),
+        }
+    }
+
+    /// The row of one step's loss parts.
+    pub fn parts_row(step: u64, (supervised, pseudo): (f64, f64)) -> String {
+        format!("{step},{supervised:.6},{pseudo:.6}")
+    }
+
     /// `RUN/epochs.csv`: `epoch,step,train_loss,lr`, the metrics, `skipped`.
     pub fn epochs(run: &Path) -> Self {
         Self {
