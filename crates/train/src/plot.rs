@@ -38,6 +38,9 @@ pub struct TrainingCurves<'a> {
     pub epoch_loss: &'a [(f64, f64)],
     /// `(step, validation AbsRel)`, step 0 being the validation before training.
     pub abs_rel: &'a [(f64, f64)],
+    /// `(step, BerHu of the labelled samples)` and `(step, pseudo-label loss)` of each step of a
+    /// run with pseudo-labels (`pano_train::distill`); empty otherwise.
+    pub parts: [&'a [(f64, f64)]; 2],
 }
 
 /// The finite points, and for a log axis the positive ones.
@@ -216,7 +219,7 @@ pub fn training_figure(
             .map(|p| p.0)
             .fold(1.0f64, f64::max);
         let x = 0.0..x_max;
-        let loss = [
+        let mut loss = vec![
             Series {
                 label: "each step",
                 points: curves.step_loss.to_vec(),
@@ -230,7 +233,25 @@ pub fn training_figure(
                 marked: true,
             },
         ];
-        axes_and_panel(&top, x.clone(), "training loss (BerHu)", &loss);
+        let [labelled, pseudo] = curves.parts;
+        let name = if pseudo.is_empty() {
+            "training loss (BerHu)"
+        } else {
+            loss.push(Series {
+                label: "labelled part (BerHu)",
+                points: labelled.to_vec(),
+                colour: RGBColor(40, 150, 60),
+                marked: false,
+            });
+            loss.push(Series {
+                label: "pseudo-label part (SSI, unweighted)",
+                points: pseudo.to_vec(),
+                colour: RGBColor(150, 60, 180),
+                marked: false,
+            });
+            "training loss (BerHu + weight · SSI)"
+        };
+        axes_and_panel(&top, x.clone(), name, &loss);
         let abs_rel = [Series {
             label: "validation AbsRel (at step 0: before training)",
             points: curves.abs_rel.to_vec(),
@@ -304,6 +325,7 @@ mod tests {
             step_loss: &steps,
             epoch_loss: &epochs,
             abs_rel: &abs_rel,
+            parts: [&[], &[]],
         };
         let img = training_figure("run test", curves, W, H);
         let red = rows_with(&img, [190, 30, 20]);
@@ -338,6 +360,7 @@ mod tests {
             step_loss: &[],
             epoch_loss: &[],
             abs_rel: &[(0.0, 0.9)],
+            parts: [&[], &[]],
         };
         let img = training_figure("empty", curves, 400, 300);
         assert_eq!((img.width, img.height), (400, 300));

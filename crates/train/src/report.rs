@@ -134,6 +134,11 @@ pub(crate) fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
     let step_loss = steps.points("step", "loss")?;
     let epoch_loss = epochs.points("step", "train_loss")?;
     let abs_rel = epochs.points("step", "AbsRel")?;
+    let parts = RunLog::parts(run);
+    let (labelled, pseudo) = (
+        parts.points("step", "supervised")?,
+        parts.points("step", "pseudo")?,
+    );
     let name = run.file_name().map_or_else(
         || run.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
@@ -143,6 +148,7 @@ pub(crate) fn write_figure(run: &Path, cfg: &ExperimentConfig) -> Result<()> {
         step_loss: &step_loss,
         epoch_loss: &epoch_loss,
         abs_rel: &abs_rel,
+        parts: [&labelled, &pseudo],
     };
     let figure = training_figure(&title, curves, 1000, 640);
     Ok(write_through(&run.join(FIGURE), |tmp| {

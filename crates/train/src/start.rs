@@ -155,8 +155,10 @@ pub(crate) fn prepare_folder(
 ) -> Result<()> {
     let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
     let (steps_log, epochs_log) = (RunLog::steps(run), RunLog::epochs(run));
+    let parts_log = RunLog::parts(run);
     if resume {
         steps_log.truncate(state.step)?;
+        parts_log.truncate(state.step)?;
         epochs_log.truncate(state.epoch as u64)?;
         eprintln!(
             "resuming {} after epoch {} (step {})",
@@ -166,6 +168,7 @@ pub(crate) fn prepare_folder(
         );
     } else {
         steps_log.remove()?;
+        parts_log.remove()?;
         epochs_log.remove()?;
     }
     Ok(write_atomic(config_path, &json)?)

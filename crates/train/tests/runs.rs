@@ -355,3 +355,77 @@ fn two_devices_take_the_steps_of_one() {
         );
     }
 }
+
+fn loss_parts(run: &Path) -> Vec<(u64, f64, f64)> {
+    std::fs::read_to_string(run.join("loss_parts.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
+            (c[0] as u64, c[1], c[2])
+        })
+        .collect()
+}
+
+/// A run with pseudo-labels mixed in (one per batch of two): every step logs both parts, the
+/// step's loss is BerHu + weight · SSI, and a run resumed from its epoch-1 checkpoint takes
+/// the uninterrupted run's steps, pseudo-labelled panoramas included.
+#[test]
+fn pseudo_labels_mix_into_every_step_and_resume_exactly() {
+    let device = Device::flex();
+    let labels_tmp = tempfile::tempdir().unwrap();
+    pano_data::pseudo::synthetic::write_synthetic_pseudo(labels_tmp.path(), 9, 500, 5, 64, false)
+        .unwrap();
+    let mut cfg = tiny_config(2);
+    cfg.data.pseudo = Some(pano_train::config::PseudoConfig {
+        folder: labels_tmp.path().to_path_buf(),
+        ratio: 0.5,
+        weight: 0.5,
+    });
+    let tmp = tempfile::tempdir().unwrap();
+    let full = tmp.path().join("full");
+    train(&cfg, &full, false, std::slice::from_ref(&device)).unwrap();
+    let (steps, parts) = (step_losses(&full), loss_parts(&full));
+    assert_eq!(parts.len(), 12, "6 steps per epoch, 2 epochs");
+    for ((s, loss), (s2, sup, pseudo)) in steps.iter().zip(&parts) {
+        assert_eq!(s, s2);
+        assert!(pseudo.is_finite() && *pseudo > 0.0, "step {s}: {pseudo}");
+        assert!(
+            (loss - (sup + 0.5 * pseudo)).abs() < 1e-4,
+            "step {s}: {loss} vs {sup} + 0.5·{pseudo}"
+        );
+    }
+    let resumed = tmp.path().join("resumed");
+    std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
+    std::fs::copy(full.join("config.json"), resumed.join("config.json")).unwrap();
+    copy_dir(
+        &full.join("checkpoints/epoch-0001"),
+        &resumed.join("checkpoints/epoch-0001"),
+    );
+    std::fs::write(resumed.join("checkpoints/latest"), "epoch-0001").unwrap();
+    for log in ["steps.csv", "loss_parts.csv"] {
+        let text = std::fs::read_to_string(full.join(log)).unwrap();
+        let kept: Vec<&str> = text.lines().take(1 + 9).collect(); // 3 rows past the checkpoint
+        std::fs::write(resumed.join(log), kept.join("\n") + "\n").unwrap();
+    }
+    train(&cfg, &resumed, true, std::slice::from_ref(&device)).unwrap();
+    let again = loss_parts(&resumed);
+    assert_eq!(again.len(), 12);
+    for (a, b) in parts.iter().zip(&again) {
+        assert!(
+            a.0 == b.0 && (a.1 - b.1).abs() < 1e-5 && (a.2 - b.2).abs() < 1e-5,
+            "uninterrupted {a:?} vs resumed {b:?}"
+        );
+    }
+    // Two devices are refused with a pseudo-label folder, naming the field.
+    let err = train(
+        &cfg,
+        &tmp.path().join("two"),
+        false,
+        &[device.clone(), device],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("data.pseudo"), "{err}");
+}
