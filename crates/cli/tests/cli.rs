@@ -1227,3 +1227,69 @@ fn a_graceful_stop_inside_an_epoch_resumes_to_the_uninterrupted_run() {
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
 }
+
+/// `data synthesize-pseudo` writes a folder that `data check --pseudo-labels` passes; a label
+/// of the wrong shape is then reported by name, and `train` refuses pseudo-label options it
+/// cannot use, naming them.
+#[test]
+fn pseudo_label_folders_are_written_checked_and_refused_when_bad() {
+    let tmp = temp_dir("pseudo");
+    let dir = tmp.path().join("labels");
+    let run = pano(&[
+        "data",
+        "synthesize-pseudo",
+        "-o",
+        s(&dir),
+        "--count",
+        "3",
+        "--height",
+        "16",
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    let check = || pano(&["data", "check", "--pseudo-labels", s(&dir)]);
+    let ok = check();
+    let report = String::from_utf8_lossy(&ok.stdout).into_owned();
+    assert!(
+        ok.status.success() && report.trim_end().ends_with("OK"),
+        "{report}{}",
+        stderr(&ok)
+    );
+    pano_data::npy::write_npy(
+        &dir.join("labels/1.npy"),
+        &pano_geometry::Image::zeros(8, 16, 1),
+    )
+    .unwrap();
+    let bad = check();
+    let report = String::from_utf8_lossy(&bad.stdout).into_owned() + &stderr(&bad);
+    assert!(!bad.status.success(), "{report}");
+    for expect in [
+        "panorama 1",
+        "labels/1.npy",
+        "[n, 6n]",
+        "1 of 3 pseudo-labelled",
+    ] {
+        assert!(report.contains(expect), "`{expect}` not in {report}");
+    }
+    refused(
+        &[
+            "train",
+            "--pseudo-ratio",
+            "2",
+            "--run-dir",
+            s(&tmp.path().join("r")),
+        ],
+        &["--pseudo-ratio", "--pseudo-labels"],
+    );
+    refused(
+        &[
+            "train",
+            "--pseudo-labels",
+            s(&dir),
+            "--pseudo-weight",
+            "0",
+            "--run-dir",
+            s(&tmp.path().join("r")),
+        ],
+        &["data.pseudo.weight", "above 0"],
+    );
+}
