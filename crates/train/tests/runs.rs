@@ -45,6 +45,24 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
+/// In `resumed`, what a crash after `full`'s epoch-1 checkpoint leaves: the config, that
+/// checkpoint, and the first `rows` rows of each of `logs` (rows past the checkpoint's step
+/// must be discarded on resume).
+fn crashed_after_epoch_1(full: &Path, resumed: &Path, logs: &[&str], rows: usize) {
+    std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
+    std::fs::copy(full.join("config.json"), resumed.join("config.json")).unwrap();
+    copy_dir(
+        &full.join("checkpoints/epoch-0001"),
+        &resumed.join("checkpoints/epoch-0001"),
+    );
+    std::fs::write(resumed.join("checkpoints/latest"), "epoch-0001").unwrap();
+    for log in logs {
+        let text = std::fs::read_to_string(full.join(log)).unwrap();
+        let kept: Vec<&str> = text.lines().take(1 + rows).collect();
+        std::fs::write(resumed.join(log), kept.join("\n") + "\n").unwrap();
+    }
+}
+
 #[test]
 fn loss_falls_and_resume_continues_exactly() {
     let device = Device::flex();
@@ -62,20 +80,7 @@ fn loss_falls_and_resume_continues_exactly() {
     // checkpoint, and step rows up to some later step that must be discarded).
     let resumed_tmp = tempfile::tempdir().unwrap();
     let resumed = resumed_tmp.path().join("resumed");
-    std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
-    std::fs::copy(full.join("config.json"), resumed.join("config.json")).unwrap();
-    copy_dir(
-        &full.join("checkpoints/epoch-0001"),
-        &resumed.join("checkpoints/epoch-0001"),
-    );
-    std::fs::write(resumed.join("checkpoints/latest"), "epoch-0001").unwrap();
-    let partial: Vec<String> = std::fs::read_to_string(full.join("steps.csv"))
-        .unwrap()
-        .lines()
-        .take(1 + 8)
-        .map(String::from)
-        .collect();
-    std::fs::write(resumed.join("steps.csv"), partial.join("\n") + "\n").unwrap();
+    crashed_after_epoch_1(&full, &resumed, &["steps.csv"], 8);
 
     let err = train(
         &tiny_config(2),
@@ -397,18 +402,7 @@ fn pseudo_labels_mix_into_every_step_and_resume_exactly() {
         );
     }
     let resumed = tmp.path().join("resumed");
-    std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
-    std::fs::copy(full.join("config.json"), resumed.join("config.json")).unwrap();
-    copy_dir(
-        &full.join("checkpoints/epoch-0001"),
-        &resumed.join("checkpoints/epoch-0001"),
-    );
-    std::fs::write(resumed.join("checkpoints/latest"), "epoch-0001").unwrap();
-    for log in ["steps.csv", "loss_parts.csv"] {
-        let text = std::fs::read_to_string(full.join(log)).unwrap();
-        let kept: Vec<&str> = text.lines().take(1 + 9).collect(); // 3 rows past the checkpoint
-        std::fs::write(resumed.join(log), kept.join("\n") + "\n").unwrap();
-    }
+    crashed_after_epoch_1(&full, &resumed, &["steps.csv", "loss_parts.csv"], 9);
     train(&cfg, &resumed, true, std::slice::from_ref(&device)).unwrap();
     let again = loss_parts(&resumed);
     assert_eq!(again.len(), 12);
