@@ -194,8 +194,8 @@ impl MixedLoss {
 pub(crate) enum StepLoss {
     /// BerHu of the labelled batch.
     Labelled(ShardedLoss),
-    /// BerHu plus the weighted pseudo-label loss.
-    Mixed(MixedLoss),
+    /// BerHu plus the weighted pseudo-label loss (boxed: it holds the network).
+    Mixed(Box<MixedLoss>),
 }
 
 impl StepLoss {
@@ -211,7 +211,7 @@ impl StepLoss {
             None => ShardedLoss::new(net, batch, devices).map(StepLoss::Labelled),
             Some(feed) => {
                 let pseudo = feed.batch(epoch, k)?;
-                MixedLoss::new(net, batch, &pseudo, feed).map(StepLoss::Mixed)
+                MixedLoss::new(net, batch, &pseudo, feed).map(|l| StepLoss::Mixed(Box::new(l)))
             }
         })
     }

@@ -18,7 +18,7 @@ use crate::synthetic::Scene;
 use crate::{DataError, Rng};
 
 /// Key of these labels' random draws ("teacher").
-const TEACHER_STREAM: u64 = 0x7465_6163_6865_72;
+const TEACHER_STREAM: u64 = 0x0074_6561_6368_6572;
 
 /// Write `count` synthetic rooms `first..first + count` of scene seed `seed` at `height ×
 /// 2·height` with face pseudo-labels (see the module) into `dir`: `rgb/N.png`, `labels/N.npy`,
