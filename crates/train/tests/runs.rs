@@ -240,7 +240,9 @@ fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
         !run.join("config.json").exists(),
         "a failed start wrote config.json"
     );
+    assert!(!run.exists(), "a failed start left the folder it created");
     // A start that died in its first epoch (config and logs, no checkpoint) is taken over.
+    std::fs::create_dir_all(&run).unwrap();
     std::fs::write(run.join("config.json"), "{}").unwrap();
     std::fs::write(run.join("steps.csv"), "step,epoch,loss,lr\n1,1,9.0,1e-3\n").unwrap();
     let err = train(&tiny_config(1), &run, true, std::slice::from_ref(&device)).unwrap_err();
