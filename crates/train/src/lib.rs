@@ -4,6 +4,7 @@
 mod backward;
 pub mod checkpoint;
 pub mod config;
+pub mod distill;
 mod epoch;
 mod error;
 pub mod evaluate;
@@ -23,6 +24,7 @@ pub mod runlog;
 pub mod samples;
 pub mod seam;
 pub mod shard;
+pub mod ssi;
 pub mod start;
 
 pub use backward::backward;
