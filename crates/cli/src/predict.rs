@@ -19,18 +19,17 @@ use burn::prelude::*;
 use clap::{Args, ValueEnum};
 use pano_data::io::{DepthFormat, write_depth, write_rgb, write_through};
 use pano_data::npy::write_npy;
+use pano_data::ply::{PointCloud, write_ply};
+use pano_data::progress::Progress;
 use pano_data::resize::{Filter, resize};
 use pano_data::{DatasetKind, apply_chw, normalised_chw};
 use pano_geometry::{Erp, Image, SampleMap};
+use pano_model::seam::HalfTurn;
 use pano_model::weights::trained_on;
 use pano_model::{DepthNet, NetConfig};
 use pano_train::checkpoint::load_model;
-use pano_train::config::net_summary;
 use pano_train::picture::{DepthScale, depth_picture};
-use pano_train::ply::{PointCloud, write_ply};
-use pano_train::progress::Progress;
 use pano_train::protocol::PredKind;
-use pano_train::seam::HalfTurn;
 
 use crate::backend::Backend;
 use crate::choice;
@@ -502,7 +501,7 @@ pub fn run(args: PredictArgs) -> Result<()> {
     let on = trained_on
         .as_deref()
         .map_or(String::new(), |d| format!(", trained on {d}"));
-    eprintln!("{}: {}{on}", ckpt.display(), net_summary(&config));
+    eprintln!("{}: {}{on}", ckpt.display(), config.summary());
     if trained_on.as_deref() == Some(DatasetKind::Synthetic.name()) {
         eprintln!("{SYNTHETIC_WARNING}");
     }
@@ -561,8 +560,8 @@ pub fn run(args: PredictArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pano_data::ply::read_ply;
     use pano_data::synthetic::Scene;
-    use pano_train::ply::read_ply;
 
     fn temp_dir(name: &str) -> tempfile::TempDir {
         tempfile::Builder::new()

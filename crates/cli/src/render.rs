@@ -17,8 +17,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use pano_data::io::write_rgb;
+use pano_data::ply::{PointCloud, read_ply};
 use pano_geometry::Image;
-use pano_train::ply::{PointCloud, read_ply};
 
 use crate::output::create_parent;
 

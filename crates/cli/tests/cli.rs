@@ -7,10 +7,10 @@ use std::process::{Command, Output};
 
 use burn::prelude::Device;
 use pano_data::io::write_rgb;
+use pano_data::ply::read_ply;
 use pano_data::synthetic::Scene;
 use pano_model::weights::save_net;
 use pano_model::{Backbone, NetConfig};
-use pano_train::ply::read_ply;
 
 fn pano(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_pano"))

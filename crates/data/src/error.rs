@@ -47,6 +47,14 @@ pub enum DataError {
         /// What the file holds.
         found: String,
     },
+    /// A PLY point cloud that is not in the form [`crate::ply`] reads.
+    #[error("{path}: {reason}")]
+    Ply {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The image could not be encoded to the requested format.
     #[error("{path}: cannot write image")]
     Encode {

@@ -44,6 +44,7 @@ pub mod layers;
 pub mod mobilenet;
 pub mod net;
 pub mod resnet;
+pub mod seam;
 pub mod weights;
 
 pub use encoder::Backbone;

@@ -100,6 +100,25 @@ impl NetConfig {
         self.with_height(height).with_width(2 * height)
     }
 
+    /// One line naming the network, e.g. `UniFuse resnet18 (cee fusion, SE), 512×1024` (the
+    /// derived `Display` is the JSON form).
+    pub fn summary(&self) -> String {
+        let fusion = match self.net {
+            NetKind::UniFuse => format!(
+                " ({} fusion{})",
+                self.fusion,
+                if self.se && self.fusion == FusionKind::Cee {
+                    ", SE"
+                } else {
+                    ""
+                }
+            ),
+            NetKind::Equi => String::new(),
+        };
+        let (net, backbone, h, w) = (self.net, self.backbone, self.height, self.width);
+        format!("{net} {backbone}{fusion}, {h}×{w}")
+    }
+
     /// Check the input size.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let (h, w) = (self.height, self.width);

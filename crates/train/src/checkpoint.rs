@@ -26,6 +26,7 @@ use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::store::burn_pack::{self, DType};
+use pano_data::io::write_atomic;
 use pano_model::weights::load_net_or_state_dict;
 use pano_model::{DepthNet, NetConfig};
 use serde::{Deserialize, Serialize};
@@ -85,8 +86,6 @@ fn crc32(bytes: &[u8]) -> String {
 const MODEL_FILE: &str = "model.bpk";
 const OPTIM_FILE: &str = "optim.bpk";
 const STATE_FILE: &str = "state.json";
-
-pub use pano_data::io::write_atomic;
 
 /// A claim on a run folder while a process trains in it: the OS's advisory lock on the file
 /// `RUN/lock` (holding the owner's process id). The lock ends with the process, however it

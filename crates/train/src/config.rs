@@ -7,9 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pano_data::{DatasetKind, MAX_EPOCH_SAMPLES, MAX_WORKERS, SyntheticSplits};
-use pano_model::{
-    FusionKind, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
-};
+use pano_model::{MAX_NET_HEIGHT, NetConfig, SIZE_MULTIPLE, is_supported_height};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError, io_error};
@@ -122,30 +120,13 @@ fn synthetic_sizes() -> SyntheticSplits {
     }
 }
 
-/// One line naming a network, e.g. `UniFuse resnet18 (cee fusion, SE), 512×1024`.
-pub fn net_summary(m: &NetConfig) -> String {
-    let fusion = match m.net {
-        NetKind::UniFuse => format!(
-            " ({} fusion{})",
-            m.fusion,
-            if m.se && m.fusion == FusionKind::Cee {
-                ", SE"
-            } else {
-                ""
-            }
-        ),
-        NetKind::Equi => String::new(),
-    };
-    format!("{} {}{fusion}, {}×{}", m.net, m.backbone, m.height, m.width)
-}
-
 impl ExperimentConfig {
     /// One line naming the network and the data, e.g. `UniFuse resnet18 (cee fusion, SE),
     /// 64×128, on synthetic, batch 4`.
     pub fn summary(&self) -> String {
         format!(
             "{} on {}, batch {}",
-            net_summary(&self.model),
+            self.model.summary(),
             self.data.dataset.name(),
             self.batch_size
         )

@@ -97,14 +97,6 @@ pub enum TrainError {
         /// The epochs it trained.
         epochs: usize,
     },
-    /// A file (e.g. a PLY point cloud) is not in the form expected.
-    #[error("{path}: {reason}")]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
-    },
     /// A config file that is not the JSON of a config (a syntax error, an unknown key, a value
     /// of the wrong type); the JSON error names the line and column.
     #[error("{source_name}")]

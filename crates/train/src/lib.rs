@@ -14,14 +14,11 @@ pub mod metrics;
 pub mod optim;
 pub mod picture;
 pub mod plot;
-pub mod ply;
-pub mod progress;
 pub mod protocol;
 pub mod report;
 pub mod run;
 pub mod runlog;
 pub mod samples;
-pub mod seam;
 pub mod shard;
 pub mod start;
 

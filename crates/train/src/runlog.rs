@@ -5,9 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::checkpoint::write_atomic;
 use crate::error::{Result, io_error};
 use crate::metrics::DepthMetrics;
+use pano_data::io::write_atomic;
 
 /// One CSV log of a run folder.
 pub struct RunLog {

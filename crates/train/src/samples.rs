@@ -1,6 +1,6 @@
 //! Pictures and point clouds of predictions: the sample figure ([`crate::picture`]: RGB,
 //! ground truth, prediction and absolute error with their colour bars and the image's AbsRel)
-//! and coloured PLY point clouds ([`crate::ply`], the reference's `saver.py`).
+//! and coloured PLY point clouds ([`pano_data::ply`], the reference's `saver.py`).
 
 use std::path::Path;
 
@@ -11,7 +11,7 @@ use pano_geometry::depth::mask_is_valid;
 
 use crate::error::{Result, io_error};
 use crate::picture::{Sample, sample_figure};
-use crate::ply::{PointCloud, write_ply};
+use pano_data::ply::{PointCloud, write_ply};
 
 /// Depth pictures with the invalid pixels of `mask` shown black.
 pub fn masked(depth: &Image, mask: &Image) -> Image {
@@ -56,7 +56,10 @@ pub fn save_sample(dir: &Path, title: &str, batch: &Batch, pred: &[f32], i: usiz
         &dir.join("gt.ply"),
         &PointCloud::from_depth(&masked(&gt, &mask), &rgb),
     )?;
-    write_ply(&dir.join("pred.ply"), &PointCloud::from_depth(&p, &rgb))
+    Ok(write_ply(
+        &dir.join("pred.ply"),
+        &PointCloud::from_depth(&p, &rgb),
+    )?)
 }
 
 /// Save the sample figures of the first `n` images of a batch as `dir/{prefix}{k}.png`, titled

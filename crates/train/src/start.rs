@@ -6,12 +6,11 @@ use std::path::Path;
 use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use pano_data::Loader;
+use pano_data::io::write_atomic;
 use pano_model::DepthNet;
 use pano_model::weights::{Encoders, load_imagenet};
 
-use crate::checkpoint::{
-    TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint, write_atomic,
-};
+use crate::checkpoint::{TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint};
 use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError};
 use crate::runlog::RunLog;

@@ -6,10 +6,10 @@
 //! by `cos²(lon/2)` and the turned one by `sin²(lon/2)`: each pixel comes mostly from the pass
 //! whose seam is farthest from it, and the blend is continuous across ±180°.
 
+use crate::DepthNet;
 use burn::prelude::*;
 use pano_geometry::Erp;
 use pano_geometry::tensor::Resampler;
-use pano_model::DepthNet;
 
 /// The direct pass's weight at each column: `cos²(lon/2)` of the column centre (1 at the
 /// centre, 0 at the border; the turned pass gets the rest).

@@ -13,8 +13,8 @@ use std::path::Path;
 use pano_geometry::depth::is_measured;
 use pano_geometry::{Erp, Image};
 
-use crate::checkpoint::write_atomic;
-use crate::error::{Result, TrainError, io_error};
+use crate::DataError;
+use crate::io::write_atomic;
 
 /// Points (metres, file axes: X left, Y up, Z front) and their 8-bit RGB colours.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -78,7 +78,7 @@ const HEADER_END: &str = "end_header\n";
 
 /// Write `cloud` to `path` (through a temporary file and a rename): a vertex element with
 /// `float x, y, z` and `uchar red, green, blue`.
-pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<()> {
+pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<(), DataError> {
     let header = format!(
         "ply\nformat binary_little_endian 1.0\ncomment pano: metres, camera at the origin, \
          X left, Y up, Z front\nelement vertex {}\nproperty float x\nproperty float y\n\
@@ -94,7 +94,7 @@ pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<()> {
         }
         bytes.extend_from_slice(c);
     }
-    Ok(write_atomic(path, &bytes)?)
+    write_atomic(path, &bytes)
 }
 
 /// Byte size of a PLY scalar type, or `None` for a name PLY does not define.
@@ -111,12 +111,15 @@ fn scalar_size(ty: &str) -> Option<usize> {
 /// Read a binary little-endian PLY point cloud whose vertices have `float x, y, z` and
 /// `uchar red, green, blue` (other scalar vertex properties are skipped; a file with any
 /// element but `vertex` is refused).
-pub fn read_ply(path: &Path) -> Result<PointCloud> {
-    let bad = |reason: String| TrainError::Format {
+pub fn read_ply(path: &Path) -> Result<PointCloud, DataError> {
+    let bad = |reason: String| DataError::Ply {
         path: path.to_path_buf(),
         reason,
     };
-    let bytes = std::fs::read(path).map_err(io_error(path))?;
+    let bytes = std::fs::read(path).map_err(|cause| DataError::Io {
+        path: path.to_path_buf(),
+        cause,
+    })?;
     let end = bytes
         .windows(HEADER_END.len())
         .position(|w| w == HEADER_END.as_bytes())
