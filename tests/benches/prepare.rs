@@ -1,6 +1,6 @@
 //! `cargo xtask bench prepare` (or `cargo bench -p pano-tests --bench prepare`): one
 //! Matterport3D panorama prepared at the real sizes (18 depth views of 1280 × 1024, six skybox
-//! faces of 1024², a 2048 × 1024 output pair; the synthetic scan of `mock::matterport_raw`,
+//! faces of 1024², a 2048 × 1024 output pair; the synthetic scan of `pano_prepare::matterport3d::mock`,
 //! written once, untimed) and one Stanford2D3D pole filling at 2048 × 1024. Median of 3 runs
 //! after a warm-up; reading and decoding the inputs, stitching, encoding and writing included.
 //! Plain `std::time`; the rayon pool has one thread per CPU (`RAYON_NUM_THREADS` to change).
@@ -9,10 +9,10 @@
 
 mod common;
 
-use pano_data::mock::matterport_raw::{Rig, Sizes, write_scan};
-use pano_data::prepare::stanford2d3d::{HEIGHT, PoleMaps, WIDTH, fill_poles};
-use pano_data::prepare::{RunOptions, matterport3d};
 use pano_data::synthetic::Scene;
+use pano_prepare::matterport3d::mock::{Rig, Sizes, write_scan};
+use pano_prepare::stanford2d3d::{HEIGHT, PoleMaps, WIDTH, fill_poles};
+use pano_prepare::{RunOptions, matterport3d};
 
 fn main() {
     let threads = rayon::current_num_threads();

@@ -86,9 +86,9 @@ struct RunArgs {
 }
 
 impl RunArgs {
-    fn options(&self) -> pano_data::prepare::RunOptions {
-        let default = pano_data::prepare::RunOptions::default();
-        pano_data::prepare::RunOptions {
+    fn options(&self) -> pano_prepare::RunOptions {
+        let default = pano_prepare::RunOptions::default();
+        pano_prepare::RunOptions {
             workers: self.workers.unwrap_or(default.workers).max(1),
             skip_existing: self.skip_existing,
             skip_bad: self.skip_bad,
@@ -239,7 +239,7 @@ pub fn run(args: DataArgs) -> Result<()> {
 }
 
 fn prepare(args: PrepareArgs) -> Result<()> {
-    use pano_data::prepare::{Done, Outcome, matterport3d, stanford2d3d};
+    use pano_prepare::{Done, Outcome, matterport3d, stanford2d3d};
     let (label, summary) = match args.dataset {
         PrepareDataset::Matterport3d(a) => {
             let options = matterport3d::Options {
@@ -275,7 +275,7 @@ fn prepare(args: PrepareArgs) -> Result<()> {
         let mut p = progress.lock().expect("progress lock");
         p.inc(&format!("{} {what}", d.name));
     }
-    fn finish(progress: Mutex<Progress>, summary: &pano_data::prepare::Summary) {
+    fn finish(progress: Mutex<Progress>, summary: &pano_prepare::Summary) {
         let p = progress.into_inner().expect("progress lock");
         p.finish(&format!(
             "{} written, {} skipped, {} failed",

@@ -181,7 +181,7 @@ fn check_declared_size(path: &Path, format: &str, w: usize, h: usize) -> Result<
 
 /// Decode an image held in memory (e.g. read from a zip archive); `path` names it in errors.
 /// A JPEG without its end-of-image marker is a decode error, as for files.
-pub(crate) fn decode_bytes(path: &Path, bytes: &[u8]) -> Result<DynamicImage, DataError> {
+pub fn decode_bytes(path: &Path, bytes: &[u8]) -> Result<DynamicImage, DataError> {
     let reader = ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| io_error(path, e))?;

@@ -1,9 +1,7 @@
 //! Synthetic stand-ins for the real datasets: rendered rooms written in a dataset's exact file
 //! formats and folder layout, one per line of a split list. For trying the pipeline,
-//! `pano data check` and training scripts without the real data (`pano data synthesize`), and a
-//! raw Matterport3D scan for `pano data prepare` ([`matterport_raw`]).
-
-pub mod matterport_raw;
+//! `pano data check` and training scripts without the real data (`pano data synthesize`). (The
+//! raw Matterport3D scan that `pano data prepare` reads in tests is `pano_prepare`'s.)
 
 use std::path::Path;
 

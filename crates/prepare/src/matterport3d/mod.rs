@@ -20,6 +20,7 @@
 
 pub mod conf;
 pub mod frame;
+pub mod mock;
 pub mod project;
 pub mod raw;
 
@@ -35,11 +36,11 @@ use self::project::{
     DepthView, ErpRays, Placement, RayFactor, Rgb8, crop, matlab_uint16, stitch_depth, stitch_rgb,
 };
 use self::raw::ScanFiles;
-use crate::io::{decode_bytes, write_atomic};
-use crate::prepare::{
+use crate::{
     Done, Job, Outcome, PrepareError, RunOptions, Summary, encode_jpeg, encode_png, run_jobs,
 };
-use crate::{DataError, describe};
+use pano_data::io::{decode_bytes, write_atomic};
+use pano_data::{DataError, describe};
 
 /// Depth units per metre in Matterport3D's PNGs (input and output).
 pub const PER_METRE: f64 = 4000.0;

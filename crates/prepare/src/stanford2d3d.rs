@@ -32,12 +32,10 @@ use image::{DynamicImage, ImageBuffer, Luma, RgbImage};
 use pano_geometry::{Dir, Erp, Image};
 use rayon::prelude::*;
 
-use crate::DataError;
-use crate::io::{DepthFormat, decode_bytes, read_depth, write_atomic};
-use crate::prepare::{
-    Done, Job, Outcome, PrepareError, RunOptions, Summary, encode_png, run_jobs, telea,
-};
-use crate::resize::{Filter, resize};
+use crate::{Done, Job, Outcome, PrepareError, RunOptions, Summary, encode_png, run_jobs, telea};
+use pano_data::DataError;
+use pano_data::io::{DepthFormat, decode_bytes, read_depth, write_atomic};
+use pano_data::resize::{Filter, resize};
 
 /// The panorama size the authors' script works at.
 pub const WIDTH: usize = 2048;
@@ -515,7 +513,7 @@ mod tests {
             skip_existing: false,
             skip_bad: false,
         };
-        let err = crate::describe(&run(&jobs, &opts, &|_| {}).unwrap_err());
+        let err = pano_data::describe(&run(&jobs, &opts, &|_| {}).unwrap_err());
         assert!(
             err.starts_with("scan area_3, panorama camera_b_hall_2_frame_equirectangular_domain: ")
                 && err.ends_with("camera_b_hall_2_frame_equirectangular_domain_depth.png: missing"),

@@ -7,7 +7,7 @@
 //!
 //! Shared here: the error type (every error names the scan, the panorama and the file), the
 //! parallel runner (one panorama per worker, so memory is bounded by the worker count), the
-//! summary. Outputs are written with [`crate::io::write_atomic`] (a temporary name, then a
+//! summary. Outputs are written with [`pano_data::io::write_atomic`] (a temporary name, then a
 //! rename: an interrupted run never leaves a partial output file).
 
 pub mod matterport3d;
@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use crate::{DataError, describe};
+use pano_data::{DataError, describe};
 
 /// What can go wrong preparing a dataset. Per-panorama errors are wrapped in
 /// [`PrepareError::Panorama`], so the message names the scan, the panorama and the file.

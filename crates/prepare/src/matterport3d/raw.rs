@@ -9,8 +9,8 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
-use crate::DataError;
-use crate::prepare::PrepareError;
+use crate::PrepareError;
+use pano_data::DataError;
 
 /// The folders of a scan that stitching reads.
 pub const SKYBOX: &str = "matterport_skybox_images";

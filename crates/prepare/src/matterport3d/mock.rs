@@ -18,10 +18,10 @@ use std::path::Path;
 use image::{ImageBuffer, Luma};
 use pano_geometry::{Erp, Image};
 
-use crate::DataError;
-use crate::io::write_rgb;
-use crate::prepare::matterport3d::project::panobasic;
-use crate::synthetic::Scene;
+use super::project::panobasic;
+use pano_data::DataError;
+use pano_data::io::write_rgb;
+use pano_data::synthetic::Scene;
 
 type V3 = [f64; 3];
 

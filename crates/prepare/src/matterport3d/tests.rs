@@ -1,4 +1,4 @@
-//! End-to-end tests on a synthetic scan in the official raw layout (`mock::matterport_raw`):
+//! End-to-end tests on a synthetic scan in the official raw layout ([`super::mock`]):
 //! the stitched pair against the panorama the ray caster renders directly in the reference's
 //! panorama frame, the two depth conversions against their formulas, the raw layouts (zips
 //! included), `skip_existing`, and every bad input naming its scan, panorama and file.
@@ -9,10 +9,10 @@ use std::sync::Mutex;
 
 use pano_geometry::Image;
 
+use super::mock::{Rig, Sizes, render_panorama, write_scan};
 use super::*;
-use crate::io::{DepthFormat, read_depth, read_rgb};
-use crate::mock::matterport_raw::{Rig, Sizes, render_panorama, write_scan};
-use crate::synthetic::{Light, Scene};
+use pano_data::io::{DepthFormat, read_depth, read_rgb};
+use pano_data::synthetic::{Light, Scene};
 
 const SCAN: &str = "synthScan01";
 /// Views and faces at a quarter of Matterport's size, the panorama at 512 × 256.
@@ -533,11 +533,11 @@ fn a_conf_out_of_order_names_the_line() {
     );
 }
 
-/// The picture in `crates/data/doc/`: a furnished synthetic room's scan stitched by `prepare`,
+/// The picture in `crates/prepare/doc/`: a furnished synthetic room's scan stitched by `prepare`,
 /// RGB above the depth (Turbo, 0–8 m, no depth black). Run by hand:
 /// `cargo test --release -p pano-data -- --ignored write_doc_picture`.
 #[test]
-#[ignore = "writes crates/data/doc/matterport3d_stitched.png; run by hand"]
+#[ignore = "writes crates/prepare/doc/matterport3d_stitched.png; run by hand"]
 fn write_doc_picture() {
     let scene = Scene::generate(21, 4);
     let c = scene.camera.map(f64::from);
@@ -556,10 +556,10 @@ fn write_doc_picture() {
     let out = out_tmp.path().to_path_buf();
     prepare(&raw, &out, options(false), run_opts(false)).unwrap();
     let (rgb, depth) = read_pair(&out, uuid);
-    let depth = crate::colormap::colorize(&depth, 0.0, 8.0);
+    let depth = pano_data::colormap::colorize(&depth, 0.0, 8.0);
     let mut both = Image::zeros(2 * rgb.height, rgb.width, 3);
     both.paste(&rgb, 0, 0);
     both.paste(&depth, rgb.height, 0);
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("doc/matterport3d_stitched.png");
-    crate::io::write_rgb(&path, &both).unwrap();
+    pano_data::io::write_rgb(&path, &both).unwrap();
 }

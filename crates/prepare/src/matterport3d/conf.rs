@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::prepare::PrepareError;
+use crate::PrepareError;
 
 /// Pinhole intrinsics of one camera block (pixels; `cx`, `cy` 0-based as in OpenCV).
 #[derive(Clone, Copy, Debug, PartialEq)]
