@@ -16,6 +16,7 @@
 
 mod compare;
 mod cuda_llvm;
+mod flags;
 mod gpu;
 mod lavapipe;
 
@@ -23,6 +24,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
+
+use crate::flags::Flags;
 
 const HELP: &str = "usage: cargo xtask <train|eval|bench NAME|ci|lavapipe|test-wgpu|cuda-llvm|gpu-check> [--features F] [ARGS...]
   train   train a model (all ARGS go to `pano train`, see `cargo xtask train --help`)
@@ -73,72 +76,11 @@ fn pano_binary() -> PathBuf {
 }
 
 fn main() -> Result<()> {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let features = match args.iter().position(|a| a == "--features") {
-        Some(i) if i + 1 < args.len() => {
-            let f = args.remove(i + 1);
-            args.remove(i);
-            Some(f)
-        }
-        Some(_) => bail!("--features needs a value\n{HELP}"),
-        None => None,
-    };
-    let Some(task) = args.first().cloned() else {
-        bail!("no task given\n{HELP}");
-    };
-    let rest: Vec<&str> = args[1..].iter().map(String::as_str).collect();
-    let mut feature_args = Vec::new();
-    if let Some(f) = &features {
-        feature_args = vec!["--features", f.as_str()];
-    }
-    match task.as_str() {
-        "train" | "eval" => {
-            // Build first, with cargo's progress showing: a first build takes minutes.
-            if !pano_binary().exists() {
-                eprintln!(
-                    "building the pano binary in release mode: the first build compiles Burn \
-                     and takes about 10 minutes on 2 cores (later builds take seconds)"
-                );
-            }
-            let mut build = vec!["build", "--release", "-p", "pano"];
-            build.extend(&feature_args);
-            cargo(&build)?;
-            let mut cmd = vec!["run", "--release", "--quiet", "-p", "pano"];
-            cmd.extend(&feature_args);
-            cmd.extend(["--", task.as_str()]);
-            cmd.extend(rest);
-            cargo(&cmd)
-        }
-        "bench" => {
-            let name = match rest.as_slice() {
-                ["compare", options @ ..]
-                    if options.iter().any(|o| *o == "--help" || *o == "-h") =>
-                {
-                    eprintln!("{}", compare::HELP);
-                    return Ok(());
-                }
-                ["compare", options @ ..] => return compare::run(options, &feature_args),
-                [
-                    name @ ("geometry" | "model" | "data" | "prepare" | "train" | "backends"
-                    | "predict"),
-                ] => *name,
-                _ => bail!(
-                    "bench takes one of geometry, model, data, prepare, train, backends, predict, compare\n{HELP}"
-                ),
-            };
-            // The predict bench runs the binary, so it lives in the binary's package.
-            let package = if name == "predict" {
-                "pano"
-            } else {
-                "pano-tests"
-            };
-            let mut cmd = vec!["bench", "-p", package, "--bench", name];
-            if name == "backends" && features.is_none() {
-                cmd.extend(["--features", "ndarray"]);
-            }
-            cmd.extend(&feature_args);
-            cargo(&cmd)
-        }
+    let flags = Flags::parse(std::env::args().skip(1).collect())?;
+    let (task, rest, feature_args) = (flags.task.as_str(), flags.rest(), flags.feature_args());
+    match task {
+        "train" | "eval" => run_pano(task, &rest, &feature_args),
+        "bench" => bench(&rest, &flags),
         "ci" => {
             cargo(&["fmt", "--all", "--", "--check"])?;
             cargo(&[
@@ -165,7 +107,7 @@ fn main() -> Result<()> {
         }
         "lavapipe" => lavapipe::build(),
         "cuda-llvm" => cuda_llvm::install(),
-        "test-wgpu" => gpu::test_wgpu(&rest, features.as_deref()),
+        "test-wgpu" => gpu::test_wgpu(&rest, flags.features.as_deref()),
         "gpu-check" => gpu::gpu_check(),
         "-h" | "--help" | "help" => {
             eprintln!("{HELP}");
@@ -173,4 +115,53 @@ fn main() -> Result<()> {
         }
         other => bail!("unknown task `{other}`\n{HELP}"),
     }
+}
+
+/// `cargo xtask train|eval`: the `pano` binary built in release mode (with cargo's progress
+/// showing: a first build takes minutes), then run with `rest`.
+fn run_pano(task: &str, rest: &[&str], feature_args: &[&str]) -> Result<()> {
+    if !pano_binary().exists() {
+        eprintln!(
+            "building the pano binary in release mode: the first build compiles Burn \
+             and takes about 10 minutes on 2 cores (later builds take seconds)"
+        );
+    }
+    let mut build = vec!["build", "--release", "-p", "pano"];
+    build.extend(feature_args);
+    cargo(&build)?;
+    let mut cmd = vec!["run", "--release", "--quiet", "-p", "pano"];
+    cmd.extend(feature_args);
+    cmd.extend(["--", task]);
+    cmd.extend(rest);
+    cargo(&cmd)
+}
+
+/// `cargo xtask bench NAME`: one bench of its package, or the comparison with PyTorch.
+fn bench(rest: &[&str], flags: &Flags) -> Result<()> {
+    let feature_args = flags.feature_args();
+    let name = match rest {
+        ["compare", options @ ..] if options.iter().any(|o| *o == "--help" || *o == "-h") => {
+            eprintln!("{}", compare::HELP);
+            return Ok(());
+        }
+        ["compare", options @ ..] => return compare::run(options, &feature_args),
+        [name @ ("geometry" | "model" | "data" | "prepare" | "train" | "backends" | "predict")] => {
+            *name
+        }
+        _ => bail!(
+            "bench takes one of geometry, model, data, prepare, train, backends, predict, compare\n{HELP}"
+        ),
+    };
+    // The predict bench runs the binary, so it lives in the binary's package.
+    let package = if name == "predict" {
+        "pano"
+    } else {
+        "pano-tests"
+    };
+    let mut cmd = vec!["bench", "-p", package, "--bench", name];
+    if name == "backends" && flags.features.is_none() {
+        cmd.extend(["--features", "ndarray"]);
+    }
+    cmd.extend(&feature_args);
+    cargo(&cmd)
 }

@@ -126,46 +126,7 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, DataError> {
         .ok_or_else(|| bad("no `end_header` line: not a PLY file".into()))?;
     let header =
         std::str::from_utf8(&bytes[..end]).map_err(|_| bad("the header is not text".into()))?;
-    let mut lines = header.lines();
-    if lines.next() != Some("ply") {
-        return Err(bad("does not start with `ply`".into()));
-    }
-    let mut count = None;
-    // (name, offset, type) of each vertex property, and the record size.
-    let mut props: Vec<(String, usize, String)> = Vec::new();
-    let mut stride = 0;
-    for line in lines {
-        let words: Vec<&str> = line.split_whitespace().collect();
-        match words.as_slice() {
-            ["format", "binary_little_endian", "1.0"] => {}
-            ["format", other @ ..] => {
-                return Err(bad(format!(
-                    "format `{}`: only binary_little_endian 1.0 is read",
-                    other.join(" ")
-                )));
-            }
-            ["comment", ..] | ["obj_info", ..] => {}
-            ["element", "vertex", n] if count.is_none() => {
-                count = Some(
-                    n.parse::<usize>()
-                        .map_err(|_| bad(format!("vertex count `{n}` is not a number")))?,
-                );
-            }
-            ["element", name, ..] => {
-                return Err(bad(format!(
-                    "element `{name}`: only a single vertex element is read"
-                )));
-            }
-            ["property", ty, name] if count.is_some() => {
-                let size = scalar_size(ty)
-                    .ok_or_else(|| bad(format!("property `{name}` has unknown type `{ty}`")))?;
-                props.push((name.to_string(), stride, ty.to_string()));
-                stride += size;
-            }
-            _ => return Err(bad(format!("unexpected header line `{line}`"))),
-        }
-    }
-    let count = count.ok_or_else(|| bad("no `element vertex` line".into()))?;
+    let (count, props, stride) = parse_header(header, &bad)?;
     let offset = |name: &str, types: &[&str]| {
         props
             .iter()
@@ -199,6 +160,58 @@ pub fn read_ply(path: &Path) -> Result<PointCloud, DataError> {
         cloud.colours.push(rgb.map(|o| record[o]));
     }
     Ok(cloud)
+}
+
+/// A vertex property: its name, its byte offset in a record, its type.
+type Property = (String, usize, String);
+
+/// The vertex count, properties and record size of a PLY header (`header`, the text before
+/// `end_header`); `bad` makes the error naming the file.
+fn parse_header(
+    header: &str,
+    bad: &impl Fn(String) -> DataError,
+) -> Result<(usize, Vec<Property>, usize), DataError> {
+    let mut lines = header.lines();
+    if lines.next() != Some("ply") {
+        return Err(bad("does not start with `ply`".into()));
+    }
+    let mut count = None;
+    // (name, offset, type) of each vertex property, and the record size.
+    let mut props: Vec<Property> = Vec::new();
+    let mut stride = 0;
+    for line in lines {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["format", "binary_little_endian", "1.0"] => {}
+            ["format", other @ ..] => {
+                return Err(bad(format!(
+                    "format `{}`: only binary_little_endian 1.0 is read",
+                    other.join(" ")
+                )));
+            }
+            ["comment", ..] | ["obj_info", ..] => {}
+            ["element", "vertex", n] if count.is_none() => {
+                count = Some(
+                    n.parse::<usize>()
+                        .map_err(|_| bad(format!("vertex count `{n}` is not a number")))?,
+                );
+            }
+            ["element", name, ..] => {
+                return Err(bad(format!(
+                    "element `{name}`: only a single vertex element is read"
+                )));
+            }
+            ["property", ty, name] if count.is_some() => {
+                let size = scalar_size(ty)
+                    .ok_or_else(|| bad(format!("property `{name}` has unknown type `{ty}`")))?;
+                props.push((name.to_string(), stride, ty.to_string()));
+                stride += size;
+            }
+            _ => return Err(bad(format!("unexpected header line `{line}`"))),
+        }
+    }
+    let count = count.ok_or_else(|| bad("no `element vertex` line".into()))?;
+    Ok((count, props, stride))
 }
 
 #[cfg(test)]

@@ -182,46 +182,7 @@ pub fn inpaint(img: &mut [u8], h: usize, w: usize, c: usize, mask: &[bool], radi
             || (col + 1 < w && mask[k + 1])
     };
     let band: Vec<bool> = (0..h * w).map(|k| !mask[k] && near_hole(k)).collect();
-    let start = |heap: &mut Heap| {
-        for (k, _) in band.iter().enumerate().filter(|(_, b)| **b) {
-            heap.push(Reverse((Key(0.0), k)));
-        }
-    };
-    let t0: Vec<f32> = band.iter().map(|&b| if b { 0.0 } else { FAR }).collect();
-
-    // Outwards: minus the distance from the band, over the ring within `radius` of the hole.
-    let ring = dilate_square(mask, h, w, radius);
-    let mut out = March {
-        h,
-        w,
-        flag: (0..h * w)
-            .map(|k| {
-                if ring[k] && !mask[k] && !band[k] {
-                    Flag::Inside
-                } else {
-                    Flag::Known
-                }
-            })
-            .collect(),
-        t: t0.clone(),
-    };
-    let mut heap = Heap::new();
-    start(&mut heap);
-    for k in 0..h * w {
-        if band[k] {
-            out.flag[k] = Flag::Band;
-        }
-    }
-    out.run(&mut heap, |_, _, _| {});
-    let outside: Vec<f32> = (0..h * w)
-        .map(|k| {
-            if ring[k] && !mask[k] && out.t[k] < FAR {
-                -out.t[k]
-            } else {
-                FAR
-            }
-        })
-        .collect();
+    let outside = outside_distances(mask, &band, h, w, radius);
 
     // Inwards, filling each pixel as it is reached.
     let mut m = March {
@@ -250,46 +211,96 @@ pub fn inpaint(img: &mut [u8], h: usize, w: usize, c: usize, mask: &[bool], radi
             })
             .collect(),
     };
+    let mut heap = band_heap(&band);
+    m.run(&mut heap, |m, r, col| fill_pixel(m, img, c, radius, r, col));
+}
+
+/// The heap of a march's start: every pixel of the band at `T = 0`.
+fn band_heap(band: &[bool]) -> Heap {
     let mut heap = Heap::new();
-    start(&mut heap);
-    let reach = radius as isize;
-    m.run(&mut heap, |m, r, col| {
-        let p = r as usize * w + col as usize;
-        let t = |k: usize| m.t[k];
-        let grad_t = (
-            m.diff(r, col, (0, 1), 0.5, &t),
-            m.diff(r, col, (1, 0), 0.5, &t),
-        );
-        for ch in 0..c {
-            let (mut sum, mut total, mut jx, mut jy) = (0.0f32, 1e-20f32, 0.0f32, 0.0f32);
-            for qr in r - reach..=r + reach {
-                for qc in col - reach..=col + reach {
-                    let (rx, ry) = ((col - qc) as f32, (r - qr) as f32);
-                    let d2 = rx * rx + ry * ry;
-                    if d2 > (radius * radius) as f32 || !m.has_value(qr, qc) {
-                        continue;
-                    }
-                    let q = qr as usize * w + qc as usize;
-                    let dst = 1.0 / (d2 * d2.sqrt());
-                    let lev = 1.0 / (1.0 + (m.t[q] - m.t[p]).abs());
-                    let mut dir = rx * grad_t.0 + ry * grad_t.1;
-                    if dir.abs() <= 0.01 {
-                        dir = 1e-6;
-                    }
-                    let wgt = (dst * lev * dir).abs();
-                    let value = |k: usize| img[k * c + ch] as f32;
-                    let gx = m.diff(qr, qc, (0, 1), 2.0, &value);
-                    let gy = m.diff(qr, qc, (1, 0), 2.0, &value);
-                    sum += wgt * value(q);
-                    jx -= wgt * gx * rx;
-                    jy -= wgt * gy * ry;
-                    total += wgt;
+    for (k, _) in band.iter().enumerate().filter(|(_, b)| **b) {
+        heap.push(Reverse((Key(0.0), k)));
+    }
+    heap
+}
+
+/// Outwards: minus the distance from the band, over the ring within `radius` of the hole
+/// ([`FAR`] elsewhere).
+fn outside_distances(mask: &[bool], band: &[bool], h: usize, w: usize, radius: usize) -> Vec<f32> {
+    let t0: Vec<f32> = band.iter().map(|&b| if b { 0.0 } else { FAR }).collect();
+    let ring = dilate_square(mask, h, w, radius);
+    let mut out = March {
+        h,
+        w,
+        flag: (0..h * w)
+            .map(|k| {
+                if ring[k] && !mask[k] && !band[k] {
+                    Flag::Inside
+                } else {
+                    Flag::Known
                 }
-            }
-            let v = sum / total + (jx + jy) / ((jx * jx + jy * jy).sqrt() + 1e-20) + 0.5;
-            img[p * c + ch] = v.round_ties_even().clamp(0.0, 255.0) as u8;
+            })
+            .collect(),
+        t: t0,
+    };
+    let mut heap = band_heap(band);
+    for k in 0..h * w {
+        if band[k] {
+            out.flag[k] = Flag::Band;
         }
-    });
+    }
+    out.run(&mut heap, |_, _, _| {});
+    (0..h * w)
+        .map(|k| {
+            if ring[k] && !mask[k] && out.t[k] < FAR {
+                -out.t[k]
+            } else {
+                FAR
+            }
+        })
+        .collect()
+}
+
+/// Fill the hole pixel `(r, col)` that the inward march `m` has reached: each channel the
+/// weighted mean of the known pixels within `radius`, plus their gradient's correction.
+fn fill_pixel(m: &March, img: &mut [u8], c: usize, radius: usize, r: isize, col: isize) {
+    let w = m.w;
+    let reach = radius as isize;
+    let p = r as usize * w + col as usize;
+    let t = |k: usize| m.t[k];
+    let grad_t = (
+        m.diff(r, col, (0, 1), 0.5, &t),
+        m.diff(r, col, (1, 0), 0.5, &t),
+    );
+    for ch in 0..c {
+        let (mut sum, mut total, mut jx, mut jy) = (0.0f32, 1e-20f32, 0.0f32, 0.0f32);
+        for qr in r - reach..=r + reach {
+            for qc in col - reach..=col + reach {
+                let (rx, ry) = ((col - qc) as f32, (r - qr) as f32);
+                let d2 = rx * rx + ry * ry;
+                if d2 > (radius * radius) as f32 || !m.has_value(qr, qc) {
+                    continue;
+                }
+                let q = qr as usize * w + qc as usize;
+                let dst = 1.0 / (d2 * d2.sqrt());
+                let lev = 1.0 / (1.0 + (m.t[q] - m.t[p]).abs());
+                let mut dir = rx * grad_t.0 + ry * grad_t.1;
+                if dir.abs() <= 0.01 {
+                    dir = 1e-6;
+                }
+                let wgt = (dst * lev * dir).abs();
+                let value = |k: usize| img[k * c + ch] as f32;
+                let gx = m.diff(qr, qc, (0, 1), 2.0, &value);
+                let gy = m.diff(qr, qc, (1, 0), 2.0, &value);
+                sum += wgt * value(q);
+                jx -= wgt * gx * rx;
+                jy -= wgt * gy * ry;
+                total += wgt;
+            }
+        }
+        let v = sum / total + (jx + jy) / ((jx * jx + jy * jy).sqrt() + 1e-20) + 0.5;
+        img[p * c + ch] = v.round_ties_even().clamp(0.0, 255.0) as u8;
+    }
 }
 
 #[cfg(test)]

@@ -126,21 +126,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Conf, PrepareError> {
             }
             Some("dataset" | "depth_directory" | "color_directory") => {}
             Some("intrinsics_matrix") => {
-                let m = numbers::<9>(path, line, &fields[1..], "intrinsics_matrix")?;
-                let k = Intrinsics {
-                    fx: m[0],
-                    cx: m[2],
-                    fy: m[4],
-                    cy: m[5],
-                };
-                if !(k.fx > 0.0 && k.fy > 0.0) {
-                    return Err(conf_error(
-                        path,
-                        line,
-                        format!("focal lengths must be positive, got {} and {}", k.fx, k.fy),
-                    ));
-                }
-                intrinsics = Some((k, 0));
+                intrinsics = Some((intrinsics_line(path, line, &fields)?, 0));
                 blocks += 1;
             }
             Some("scan") => {
@@ -151,28 +137,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Conf, PrepareError> {
                         "a scan line before any intrinsics_matrix line",
                     ));
                 };
-                if fields.len() < 3 {
-                    return Err(conf_error(
-                        path,
-                        line,
-                        "expected `scan <depth file> <colour file> <16 numbers>`",
-                    ));
-                }
-                let m = numbers::<16>(path, line, &fields[3..], "pose")?;
-                let pose = std::array::from_fn(|r| std::array::from_fn(|c| m[4 * r + c]));
-                let uuid = view_name(fields[1]).map_or(fields[1], |v| v.0).to_string();
-                lines.push(Line {
-                    view: View {
-                        line,
-                        depth_file: fields[1].to_string(),
-                        color_file: fields[2].to_string(),
-                        intrinsics: *k,
-                        pose,
-                    },
-                    uuid,
-                    block: blocks,
-                    in_block: *in_block,
-                });
+                lines.push(scan_line(path, line, &fields, *k, (blocks, *in_block))?);
                 *in_block += 1;
             }
             Some(other) => {
@@ -196,7 +161,66 @@ pub fn parse(path: &Path, text: &str) -> Result<Conf, PrepareError> {
             ),
         ));
     }
-    // Group consecutive lines of one uuid; check each group's order.
+    Ok(Conf {
+        path: path.to_path_buf(),
+        panoramas: panoramas(path, &lines),
+    })
+}
+
+/// The intrinsics of an `intrinsics_matrix` line (`fields`, the line's words), checked.
+fn intrinsics_line(path: &Path, line: usize, fields: &[&str]) -> Result<Intrinsics, PrepareError> {
+    let m = numbers::<9>(path, line, &fields[1..], "intrinsics_matrix")?;
+    let k = Intrinsics {
+        fx: m[0],
+        cx: m[2],
+        fy: m[4],
+        cy: m[5],
+    };
+    if !(k.fx > 0.0 && k.fy > 0.0) {
+        return Err(conf_error(
+            path,
+            line,
+            format!("focal lengths must be positive, got {} and {}", k.fx, k.fy),
+        ));
+    }
+    Ok(k)
+}
+
+/// A `scan` line (`fields`, the line's words) with the intrinsics `k` of its block, and where
+/// it stands: (intrinsics block, index in the block).
+fn scan_line(
+    path: &Path,
+    line: usize,
+    fields: &[&str],
+    k: Intrinsics,
+    (block, in_block): (usize, usize),
+) -> Result<Line, PrepareError> {
+    if fields.len() < 3 {
+        return Err(conf_error(
+            path,
+            line,
+            "expected `scan <depth file> <colour file> <16 numbers>`",
+        ));
+    }
+    let m = numbers::<16>(path, line, &fields[3..], "pose")?;
+    let pose = std::array::from_fn(|r| std::array::from_fn(|c| m[4 * r + c]));
+    let uuid = view_name(fields[1]).map_or(fields[1], |v| v.0).to_string();
+    Ok(Line {
+        view: View {
+            line,
+            depth_file: fields[1].to_string(),
+            color_file: fields[2].to_string(),
+            intrinsics: k,
+            pose,
+        },
+        uuid,
+        block,
+        in_block,
+    })
+}
+
+/// Consecutive lines of one uuid grouped into panoramas, each group's order checked.
+fn panoramas(path: &Path, lines: &[Line]) -> Vec<(String, Result<Panorama, PrepareError>)> {
     let mut panoramas = Vec::new();
     let mut start = 0;
     while start < lines.len() {
@@ -208,10 +232,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Conf, PrepareError> {
         panoramas.push((uuid.clone(), check_group(path, &uuid, group)));
         start = end;
     }
-    Ok(Conf {
-        path: path.to_path_buf(),
-        panoramas,
-    })
+    panoramas
 }
 
 /// The 18 lines of one uuid as a [`Panorama`], or the first line that breaks the order.

@@ -143,18 +143,7 @@ pub fn plan(
             scan: scan.clone(),
             source: Box::new(e),
         };
-        let scanned = ScanFiles::locate(&root, &scan).and_then(|files| {
-            let conf_file = format!("{scan}.conf");
-            let mut store = files.camera.open()?;
-            let conf_path = store.name(&conf_file);
-            let bytes = store.read(&conf_file)?;
-            let text = String::from_utf8(bytes).map_err(|_| PrepareError::Input {
-                path: conf_path.clone(),
-                message: "not a text file".into(),
-            })?;
-            Ok((files, conf::parse(&conf_path, &text)?))
-        });
-        let (files, conf) = match scanned {
+        let (files, conf) = match read_scan(&root, &scan) {
             Ok(v) => v,
             Err(e) if skip_bad => {
                 plan.failed.push(Done {
@@ -193,6 +182,20 @@ pub fn plan(
         }
     }
     Ok(plan)
+}
+
+/// The files of `scan` under `root` and its `.conf`, parsed.
+fn read_scan(root: &Path, scan: &str) -> Result<(ScanFiles, conf::Conf), PrepareError> {
+    let files = ScanFiles::locate(root, scan)?;
+    let conf_file = format!("{scan}.conf");
+    let mut store = files.camera.open()?;
+    let conf_path = store.name(&conf_file);
+    let bytes = store.read(&conf_file)?;
+    let text = String::from_utf8(bytes).map_err(|_| PrepareError::Input {
+        path: conf_path.clone(),
+        message: "not a text file".into(),
+    })?;
+    Ok((files, conf::parse(&conf_path, &text)?))
 }
 
 /// Make every panorama of `plan` on `opts.workers` threads, calling `on_done` after each.
