@@ -348,42 +348,11 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         .checkpoint
         .clone()
         .unwrap_or_else(|| default_run_dir(args.data.dataset.unwrap_or(DatasetKind::Synthetic)));
-    if !given.exists() {
-        let dataset = args.data.dataset.unwrap_or(DatasetKind::Synthetic);
-        let train = match dataset {
-            DatasetKind::Synthetic => "`cargo xtask train`".to_string(),
-            kind => format!("`pano train --dataset {kind} --data-path DIR`"),
-        };
-        match &args.checkpoint {
-            Some(_) => bail!("checkpoint {} does not exist", given.display()),
-            None => bail!(
-                "{} does not exist: train first ({train}), or pass --checkpoint FILE (a run's \
-                 best/model.bpk, or the paper's model.pth: README.md, section \"Depth from your \
-                 own panoramas\")",
-                given.display()
-            ),
-        }
-    }
+    refuse_missing(&args, &given)?;
     let protocols = args.score.protocols(args.median_align);
     let plain = NetConfig::unifuse_resnet18().with_size(args.score.height());
     let (net_cfg, net, ckpt) = load_model(&given, &device, &plain)?;
-    // The data settings: the run's, when evaluating a run directory or a model inside one
-    // (`RUN/best/model.bpk`, `RUN/checkpoints/epoch-N`); else the flags.
-    let (mut cfg, name) = if let Some(run) = run_of(&given) {
-        let path = run.join("config.json");
-        (ExperimentConfig::load(&path)?, path.display().to_string())
-    } else {
-        let mut c = recipe("synthetic")?;
-        c.data.dataset = args
-            .data
-            .dataset
-            .context("--dataset is needed with a checkpoint file")?;
-        (c, "the --dataset's settings".to_string())
-    };
-    cfg.model = net_cfg;
-    cfg.batch_size = 8; // the reference's evaluate.py default
-    args.data.apply(&mut cfg);
-    cfg.validate(&with_flags(&name))?;
+    let cfg = eval_config(&args, &given, net_cfg)?;
     let out = args.out.clone().unwrap_or_else(|| {
         default_eval_dir(
             &given,
@@ -427,6 +396,49 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         );
     }
     scores.write(&title, about, &out)
+}
+
+/// Refuse a `--checkpoint` (or the default run) that does not exist, saying how to make one.
+fn refuse_missing(args: &EvalArgs, given: &Path) -> Result<()> {
+    if !given.exists() {
+        let dataset = args.data.dataset.unwrap_or(DatasetKind::Synthetic);
+        let train = match dataset {
+            DatasetKind::Synthetic => "`cargo xtask train`".to_string(),
+            kind => format!("`pano train --dataset {kind} --data-path DIR`"),
+        };
+        match &args.checkpoint {
+            Some(_) => bail!("checkpoint {} does not exist", given.display()),
+            None => bail!(
+                "{} does not exist: train first ({train}), or pass --checkpoint FILE (a run's \
+             best/model.bpk, or the paper's model.pth: README.md, section \"Depth from your \
+             own panoramas\")",
+                given.display()
+            ),
+        }
+    }
+    Ok(())
+}
+
+/// The configuration of an evaluation of the network `net_cfg`: the data settings of its run
+/// (when `given` is a run directory or a model inside one: `RUN/best/model.bpk`,
+/// `RUN/checkpoints/epoch-N`), else those of the flags; validated.
+fn eval_config(args: &EvalArgs, given: &Path, net_cfg: NetConfig) -> Result<ExperimentConfig> {
+    let (mut cfg, name) = if let Some(run) = run_of(given) {
+        let path = run.join("config.json");
+        (ExperimentConfig::load(&path)?, path.display().to_string())
+    } else {
+        let mut c = recipe("synthetic")?;
+        c.data.dataset = args
+            .data
+            .dataset
+            .context("--dataset is needed with a checkpoint file")?;
+        (c, "the --dataset's settings".to_string())
+    };
+    cfg.model = net_cfg;
+    cfg.batch_size = 8; // the reference's evaluate.py default
+    args.data.apply(&mut cfg);
+    cfg.validate(&with_flags(&name))?;
+    Ok(cfg)
 }
 
 /// The default output folder's name: `eval-<split>`, then the protocols unless only the

@@ -303,48 +303,9 @@ pub fn open(
         return Err(DataError::Config("repeat must be at least 1".into()));
     }
     let source = if kind == DatasetKind::Synthetic {
-        if split.list.is_some() {
-            return Err(DataError::Config(
-                "the synthetic dataset takes no split list (its splits are index ranges)".into(),
-            ));
-        }
-        let s = opts.synthetic;
-        let (first, count) = match split.split {
-            Split::Train => (0, s.train),
-            Split::Val => (s.train, s.val),
-            Split::Test => (s.train.saturating_add(s.val), s.test),
-        };
-        Source::Synthetic {
-            seed: opts.synthetic_seed,
-            first,
-            count,
-        }
+        synthetic_source(&split, opts)?
     } else {
-        let root = data_path.ok_or_else(|| {
-            DataError::Config(format!("dataset {kind} needs a data path (--data-path)"))
-        })?;
-        let list = split.list.ok_or_else(|| {
-            DataError::Config(format!(
-                "dataset {kind} needs a split list (e.g. {kind}_{}.txt)",
-                split.split.name()
-            ))
-        })?;
-        let entries = read_split(&list)?
-            .into_iter()
-            .map(|e| resolve(&spec, root, &list, e))
-            .collect::<Result<Vec<_>, _>>()?;
-        if entries.is_empty() {
-            return Err(DataError::Format {
-                path: list,
-                expected: "a split list with at least one `<rgb> <depth>` line".into(),
-                found: "no sample line".into(),
-            });
-        }
-        Source::Files {
-            root: root.to_path_buf(),
-            list,
-            entries,
-        }
+        files_source(kind, &spec, data_path, split.split, split.list)?
     };
     let count = match &source {
         Source::Files { entries, .. } => entries.len(),
@@ -366,6 +327,62 @@ pub fn open(
         width,
         repeat,
         source,
+    })
+}
+
+/// The samples of a synthetic split: an index range of rendered rooms (no split list).
+fn synthetic_source(split: &SplitSpec, opts: &OpenOptions) -> Result<Source, DataError> {
+    if split.list.is_some() {
+        return Err(DataError::Config(
+            "the synthetic dataset takes no split list (its splits are index ranges)".into(),
+        ));
+    }
+    let s = opts.synthetic;
+    let (first, count) = match split.split {
+        Split::Train => (0, s.train),
+        Split::Val => (s.train, s.val),
+        Split::Test => (s.train.saturating_add(s.val), s.test),
+    };
+    Ok(Source::Synthetic {
+        seed: opts.synthetic_seed,
+        first,
+        count,
+    })
+}
+
+/// The samples of a split of files: the lines of its split list under `data_path`, resolved
+/// to the files `spec` names.
+fn files_source(
+    kind: DatasetKind,
+    spec: &DatasetSpec,
+    data_path: Option<&Path>,
+    split: Split,
+    list: Option<PathBuf>,
+) -> Result<Source, DataError> {
+    let root = data_path.ok_or_else(|| {
+        DataError::Config(format!("dataset {kind} needs a data path (--data-path)"))
+    })?;
+    let list = list.ok_or_else(|| {
+        DataError::Config(format!(
+            "dataset {kind} needs a split list (e.g. {kind}_{}.txt)",
+            split.name()
+        ))
+    })?;
+    let entries = read_split(&list)?
+        .into_iter()
+        .map(|e| resolve(spec, root, &list, e))
+        .collect::<Result<Vec<_>, _>>()?;
+    if entries.is_empty() {
+        return Err(DataError::Format {
+            path: list,
+            expected: "a split list with at least one `<rgb> <depth>` line".into(),
+            found: "no sample line".into(),
+        });
+    }
+    Ok(Source::Files {
+        root: root.to_path_buf(),
+        list,
+        entries,
     })
 }
 
