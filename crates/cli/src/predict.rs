@@ -20,7 +20,6 @@ use clap::{Args, ValueEnum};
 use pano_data::io::{DepthFormat, write_depth, write_rgb, write_through};
 use pano_data::npy::write_npy;
 use pano_data::ply::{PointCloud, write_ply};
-use pano_data::progress::Progress;
 use pano_data::resize::{Filter, resize};
 use pano_data::{DatasetKind, apply_chw, normalised_chw};
 use pano_geometry::{Erp, Image, SampleMap};
@@ -29,6 +28,7 @@ use pano_model::weights::trained_on;
 use pano_model::{DepthNet, NetConfig};
 use pano_train::checkpoint::load_model;
 use pano_train::picture::{DepthScale, depth_picture};
+use pano_train::progress::Progress;
 use pano_train::protocol::PredKind;
 
 use crate::backend::Backend;

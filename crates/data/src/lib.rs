@@ -43,7 +43,6 @@ mod loader;
 pub mod mock;
 pub mod npy;
 pub mod ply;
-pub mod progress;
 pub mod resize;
 mod rng;
 pub mod split;

@@ -16,11 +16,11 @@ use crate::error::{Result, TrainError};
 use crate::evaluate::validate;
 use crate::finite::{grads_are_finite, module_is_finite};
 use crate::metrics::DepthMetrics;
+use crate::progress::Progress;
 use crate::report::{Estimate, write_figure};
 use crate::run::stop_requested;
 use crate::runlog::RunLog;
 use crate::shard::ShardedLoss;
-use pano_data::progress::Progress;
 
 /// The validation before the first step (epoch 0), logged and timed for the estimate.
 pub(crate) fn validate_first(

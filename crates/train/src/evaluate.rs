@@ -8,9 +8,9 @@ use pano_model::DepthNet;
 
 use crate::error::{Result, TrainError};
 use crate::metrics::{DepthMetrics, MetricMean};
+use crate::progress::Progress;
 use crate::protocol::Protocol;
 use crate::samples::save_batch_pictures;
-use pano_data::progress::Progress;
 use pano_model::seam::HalfTurn;
 
 /// The mean per-image metrics of `net` on every batch of `loader`, calling `each` with every

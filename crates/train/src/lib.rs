@@ -14,6 +14,7 @@ pub mod metrics;
 pub mod optim;
 pub mod picture;
 pub mod plot;
+pub mod progress;
 pub mod protocol;
 pub mod report;
 pub mod run;
