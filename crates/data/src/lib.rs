@@ -42,7 +42,7 @@ pub mod io;
 mod loader;
 pub mod mock;
 pub mod npy;
-pub mod prepare;
+pub mod ply;
 pub mod pseudo;
 pub mod resize;
 mod rng;

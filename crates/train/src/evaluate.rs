@@ -11,7 +11,7 @@ use crate::metrics::{DepthMetrics, MetricMean};
 use crate::progress::Progress;
 use crate::protocol::Protocol;
 use crate::samples::save_batch_pictures;
-use crate::seam::HalfTurn;
+use pano_model::seam::HalfTurn;
 
 /// The mean per-image metrics of `net` on every batch of `loader`, calling `each` with every
 /// batch and its prediction read back to the host (`b·h·w` metres, for pictures). `net` and

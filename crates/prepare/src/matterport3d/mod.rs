@@ -20,6 +20,7 @@
 
 pub mod conf;
 pub mod frame;
+pub mod mock;
 pub mod project;
 pub mod raw;
 
@@ -35,11 +36,11 @@ use self::project::{
     DepthView, ErpRays, Placement, RayFactor, Rgb8, crop, matlab_uint16, stitch_depth, stitch_rgb,
 };
 use self::raw::ScanFiles;
-use crate::io::{decode_bytes, write_atomic};
-use crate::prepare::{
+use crate::{
     Done, Job, Outcome, PrepareError, RunOptions, Summary, encode_jpeg, encode_png, run_jobs,
 };
-use crate::{DataError, describe};
+use pano_data::io::{decode_bytes, write_atomic};
+use pano_data::{DataError, describe};
 
 /// Depth units per metre in Matterport3D's PNGs (input and output).
 pub const PER_METRE: f64 = 4000.0;
@@ -142,18 +143,7 @@ pub fn plan(
             scan: scan.clone(),
             source: Box::new(e),
         };
-        let scanned = ScanFiles::locate(&root, &scan).and_then(|files| {
-            let conf_file = format!("{scan}.conf");
-            let mut store = files.camera.open()?;
-            let conf_path = store.name(&conf_file);
-            let bytes = store.read(&conf_file)?;
-            let text = String::from_utf8(bytes).map_err(|_| PrepareError::Input {
-                path: conf_path.clone(),
-                message: "not a text file".into(),
-            })?;
-            Ok((files, conf::parse(&conf_path, &text)?))
-        });
-        let (files, conf) = match scanned {
+        let (files, conf) = match read_scan(&root, &scan) {
             Ok(v) => v,
             Err(e) if skip_bad => {
                 plan.failed.push(Done {
@@ -192,6 +182,20 @@ pub fn plan(
         }
     }
     Ok(plan)
+}
+
+/// The files of `scan` under `root` and its `.conf`, parsed.
+fn read_scan(root: &Path, scan: &str) -> Result<(ScanFiles, conf::Conf), PrepareError> {
+    let files = ScanFiles::locate(root, scan)?;
+    let conf_file = format!("{scan}.conf");
+    let mut store = files.camera.open()?;
+    let conf_path = store.name(&conf_file);
+    let bytes = store.read(&conf_file)?;
+    let text = String::from_utf8(bytes).map_err(|_| PrepareError::Input {
+        path: conf_path.clone(),
+        message: "not a text file".into(),
+    })?;
+    Ok((files, conf::parse(&conf_path, &text)?))
 }
 
 /// Make every panorama of `plan` on `opts.workers` threads, calling `on_done` after each.

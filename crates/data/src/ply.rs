@@ -13,8 +13,8 @@ use std::path::Path;
 use pano_geometry::depth::is_measured;
 use pano_geometry::{Erp, Image};
 
-use crate::checkpoint::write_atomic;
-use crate::error::{Result, TrainError, io_error};
+use crate::DataError;
+use crate::io::write_atomic;
 
 /// Points (metres, file axes: X left, Y up, Z front) and their 8-bit RGB colours.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -78,7 +78,7 @@ const HEADER_END: &str = "end_header\n";
 
 /// Write `cloud` to `path` (through a temporary file and a rename): a vertex element with
 /// `float x, y, z` and `uchar red, green, blue`.
-pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<()> {
+pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<(), DataError> {
     let header = format!(
         "ply\nformat binary_little_endian 1.0\ncomment pano: metres, camera at the origin, \
          X left, Y up, Z front\nelement vertex {}\nproperty float x\nproperty float y\n\
@@ -94,7 +94,7 @@ pub fn write_ply(path: &Path, cloud: &PointCloud) -> Result<()> {
         }
         bytes.extend_from_slice(c);
     }
-    Ok(write_atomic(path, &bytes)?)
+    write_atomic(path, &bytes)
 }
 
 /// Byte size of a PLY scalar type, or `None` for a name PLY does not define.
@@ -111,58 +111,22 @@ fn scalar_size(ty: &str) -> Option<usize> {
 /// Read a binary little-endian PLY point cloud whose vertices have `float x, y, z` and
 /// `uchar red, green, blue` (other scalar vertex properties are skipped; a file with any
 /// element but `vertex` is refused).
-pub fn read_ply(path: &Path) -> Result<PointCloud> {
-    let bad = |reason: String| TrainError::Format {
+pub fn read_ply(path: &Path) -> Result<PointCloud, DataError> {
+    let bad = |reason: String| DataError::Ply {
         path: path.to_path_buf(),
         reason,
     };
-    let bytes = std::fs::read(path).map_err(io_error(path))?;
+    let bytes = std::fs::read(path).map_err(|cause| DataError::Io {
+        path: path.to_path_buf(),
+        cause,
+    })?;
     let end = bytes
         .windows(HEADER_END.len())
         .position(|w| w == HEADER_END.as_bytes())
         .ok_or_else(|| bad("no `end_header` line: not a PLY file".into()))?;
     let header =
         std::str::from_utf8(&bytes[..end]).map_err(|_| bad("the header is not text".into()))?;
-    let mut lines = header.lines();
-    if lines.next() != Some("ply") {
-        return Err(bad("does not start with `ply`".into()));
-    }
-    let mut count = None;
-    // (name, offset, type) of each vertex property, and the record size.
-    let mut props: Vec<(String, usize, String)> = Vec::new();
-    let mut stride = 0;
-    for line in lines {
-        let words: Vec<&str> = line.split_whitespace().collect();
-        match words.as_slice() {
-            ["format", "binary_little_endian", "1.0"] => {}
-            ["format", other @ ..] => {
-                return Err(bad(format!(
-                    "format `{}`: only binary_little_endian 1.0 is read",
-                    other.join(" ")
-                )));
-            }
-            ["comment", ..] | ["obj_info", ..] => {}
-            ["element", "vertex", n] if count.is_none() => {
-                count = Some(
-                    n.parse::<usize>()
-                        .map_err(|_| bad(format!("vertex count `{n}` is not a number")))?,
-                );
-            }
-            ["element", name, ..] => {
-                return Err(bad(format!(
-                    "element `{name}`: only a single vertex element is read"
-                )));
-            }
-            ["property", ty, name] if count.is_some() => {
-                let size = scalar_size(ty)
-                    .ok_or_else(|| bad(format!("property `{name}` has unknown type `{ty}`")))?;
-                props.push((name.to_string(), stride, ty.to_string()));
-                stride += size;
-            }
-            _ => return Err(bad(format!("unexpected header line `{line}`"))),
-        }
-    }
-    let count = count.ok_or_else(|| bad("no `element vertex` line".into()))?;
+    let (count, props, stride) = parse_header(header, &bad)?;
     let offset = |name: &str, types: &[&str]| {
         props
             .iter()
@@ -196,6 +160,58 @@ pub fn read_ply(path: &Path) -> Result<PointCloud> {
         cloud.colours.push(rgb.map(|o| record[o]));
     }
     Ok(cloud)
+}
+
+/// A vertex property: its name, its byte offset in a record, its type.
+type Property = (String, usize, String);
+
+/// The vertex count, properties and record size of a PLY header (`header`, the text before
+/// `end_header`); `bad` makes the error naming the file.
+fn parse_header(
+    header: &str,
+    bad: &impl Fn(String) -> DataError,
+) -> Result<(usize, Vec<Property>, usize), DataError> {
+    let mut lines = header.lines();
+    if lines.next() != Some("ply") {
+        return Err(bad("does not start with `ply`".into()));
+    }
+    let mut count = None;
+    // (name, offset, type) of each vertex property, and the record size.
+    let mut props: Vec<Property> = Vec::new();
+    let mut stride = 0;
+    for line in lines {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["format", "binary_little_endian", "1.0"] => {}
+            ["format", other @ ..] => {
+                return Err(bad(format!(
+                    "format `{}`: only binary_little_endian 1.0 is read",
+                    other.join(" ")
+                )));
+            }
+            ["comment", ..] | ["obj_info", ..] => {}
+            ["element", "vertex", n] if count.is_none() => {
+                count = Some(
+                    n.parse::<usize>()
+                        .map_err(|_| bad(format!("vertex count `{n}` is not a number")))?,
+                );
+            }
+            ["element", name, ..] => {
+                return Err(bad(format!(
+                    "element `{name}`: only a single vertex element is read"
+                )));
+            }
+            ["property", ty, name] if count.is_some() => {
+                let size = scalar_size(ty)
+                    .ok_or_else(|| bad(format!("property `{name}` has unknown type `{ty}`")))?;
+                props.push((name.to_string(), stride, ty.to_string()));
+                stride += size;
+            }
+            _ => return Err(bad(format!("unexpected header line `{line}`"))),
+        }
+    }
+    let count = count.ok_or_else(|| bad("no `element vertex` line".into()))?;
+    Ok((count, props, stride))
 }
 
 #[cfg(test)]
