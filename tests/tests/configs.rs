@@ -80,6 +80,10 @@ fn bad_configs_name_the_field() {
             good.replace("\"batch_size\": 4", "\"batch_size\": 0"),
             "batch_size",
         ),
+        (
+            good.replace("\"se\": true", "\"se\": true, \"erp_padding\": \"wrap\""),
+            "erp_padding",
+        ),
     ];
     for (k, (text, field)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad{k}.json"));

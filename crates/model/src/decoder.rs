@@ -8,6 +8,7 @@ use pano_geometry::depth::MAX_DEPTH;
 use pano_kernels::cat_channels;
 
 use crate::layers::{Conv3x3, Conv3x3Config, ConvBlock, ConvBlockConfig, upsample};
+use crate::padding::ErpPadding;
 
 /// Decoder channels `num_ch_dec` (UniFuse `networks/unifuse.py::UniFuse.__init__`), index `k` for
 /// level `k + 1`.
@@ -32,13 +33,20 @@ pub struct Decoder {
 pub struct DecoderConfig {
     /// Channels of the five skip features (`num_ch_enc`).
     pub encoder_channels: [usize; 5],
+    /// The horizontal padding of every convolution.
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
 }
 
 impl DecoderConfig {
     /// Build the decoder with PyTorch's default initialisation.
     pub fn init(&self, device: &Device) -> Decoder {
         let (enc, dec) = (self.encoder_channels, DECODER_CHANNELS);
-        let block = |i, o| ConvBlockConfig::new(i, o).init(device);
+        let block = |i, o| {
+            ConvBlockConfig::new(i, o)
+                .with_padding(self.padding)
+                .init(device)
+        };
         Decoder {
             upconv: (0..5)
                 .map(|k| block(if k == 4 { enc[4] } else { dec[k + 1] }, dec[k]))
@@ -47,7 +55,9 @@ impl DecoderConfig {
                 .map(|k| block(dec[k + 1] + enc[k], dec[k + 1]))
                 .collect(),
             deconv_0: block(dec[0], dec[0]),
-            depthconv_0: Conv3x3Config::new(dec[0], 1).init(device),
+            depthconv_0: Conv3x3Config::new(dec[0], 1)
+                .with_padding(self.padding)
+                .init(device),
         }
     }
 }

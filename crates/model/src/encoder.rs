@@ -4,6 +4,7 @@
 use burn::prelude::*;
 
 use crate::mobilenet::{MobileNetV2, MobileNetV2Config};
+use crate::padding::ErpPadding;
 use crate::resnet::{BlockKind, ResNet, ResNetConfig};
 
 /// The encoder architecture (the reference's `--num_layers`: 2 is MobileNetV2).
@@ -79,20 +80,30 @@ pub enum Encoder {
 pub struct EncoderConfig {
     /// The architecture.
     pub backbone: Backbone,
+    /// The horizontal padding (zero for the cube faces).
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
 }
 
 impl EncoderConfig {
     /// Build the encoder with torchvision's initialisation (no pretrained weights; see
     /// [`crate::weights::load_imagenet`]).
     pub fn init(&self, device: &Device) -> Encoder {
-        let resnet = |blocks, kind| Encoder::ResNet(ResNetConfig::new(blocks, kind).init(device));
+        let resnet = |blocks, kind| {
+            let config = ResNetConfig::new(blocks, kind).with_padding(self.padding);
+            Encoder::ResNet(config.init(device))
+        };
         match self.backbone {
             Backbone::ResNet18 => resnet([2, 2, 2, 2], BlockKind::Basic),
             Backbone::ResNet34 => resnet([3, 4, 6, 3], BlockKind::Basic),
             Backbone::ResNet50 => resnet([3, 4, 6, 3], BlockKind::Bottleneck),
             Backbone::ResNet101 => resnet([3, 4, 23, 3], BlockKind::Bottleneck),
             Backbone::ResNet152 => resnet([3, 8, 36, 3], BlockKind::Bottleneck),
-            Backbone::MobileNetV2 => Encoder::MobileNetV2(MobileNetV2Config::new().init(device)),
+            Backbone::MobileNetV2 => Encoder::MobileNetV2(
+                MobileNetV2Config::new()
+                    .with_padding(self.padding)
+                    .init(device),
+            ),
         }
     }
 }

@@ -2,17 +2,22 @@
 //! upsample}` (UniFuse `networks/layers.py`): no BatchNorm anywhere in the decoder.
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
+use burn::nn::{BatchNorm, BatchNormConfig, Initializer};
 use burn::prelude::*;
 use burn::tensor::module::interpolate;
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 use pano_kernels::{Conv2dExt, elu};
 
+use crate::padding::ErpPadding;
+
 /// `Conv3x3`: `ZeroPad2d(1)` then a 3×3 convolution with stride 1 (UniFuse `networks/layers.py`),
-/// i.e. a 3×3 convolution with zero padding 1. PyTorch keys: `conv.weight`, `conv.bias`.
+/// i.e. a 3×3 convolution with zero padding 1, or with the columns wrapped around
+/// ([`ErpPadding::Circular`]). PyTorch keys: `conv.weight`, `conv.bias`.
 #[derive(Module, Debug)]
 pub struct Conv3x3 {
     conv: Conv2d,
+    #[module(skip)]
+    padding: ErpPadding,
 }
 
 /// Configuration of [`Conv3x3`].
@@ -25,6 +30,9 @@ pub struct Conv3x3Config {
     /// Whether the convolution has a bias.
     #[config(default = true)]
     pub bias: bool,
+    /// The horizontal padding.
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
 }
 
 impl Conv3x3Config {
@@ -32,9 +40,10 @@ impl Conv3x3Config {
     pub fn init(&self, device: &Device) -> Conv3x3 {
         Conv3x3 {
             conv: Conv2dConfig::new([self.channels_in, self.channels_out], [3, 3])
-                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .with_padding(self.padding.conv_padding(3))
                 .with_bias(self.bias)
                 .init(device),
+            padding: self.padding,
         }
     }
 }
@@ -49,7 +58,7 @@ impl Conv3x3 {
     /// - input: `[batch, channels_in, height, width]`
     /// - output: `[batch, channels_out, height, width]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        self.conv.run(x)
+        self.conv.run(self.padding.input(&self.conv, x))
     }
 }
 
@@ -67,13 +76,18 @@ pub struct ConvBlockConfig {
     pub channels_in: usize,
     /// Output channels.
     pub channels_out: usize,
+    /// The horizontal padding.
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
 }
 
 impl ConvBlockConfig {
     /// Build the block with PyTorch's default initialisation.
     pub fn init(&self, device: &Device) -> ConvBlock {
         ConvBlock {
-            conv: Conv3x3Config::new(self.channels_in, self.channels_out).init(device),
+            conv: Conv3x3Config::new(self.channels_in, self.channels_out)
+                .with_padding(self.padding)
+                .init(device),
         }
     }
 }
@@ -112,18 +126,19 @@ pub(crate) const KAIMING_FAN_OUT: Initializer = Initializer::KaimingNormal {
     fan_out_only: true,
 };
 
-/// A bias-free encoder convolution with torchvision's initialisation and zero padding.
+/// A bias-free encoder convolution with torchvision's initialisation, padded `kernel / 2` as
+/// `padding` says (its input then comes from [`ErpPadding::input`]).
 pub(crate) fn encoder_conv(
     channels: [usize; 2],
     kernel: usize,
     stride: usize,
     groups: usize,
+    padding: ErpPadding,
     device: &Device,
 ) -> Conv2d {
-    let pad = kernel / 2;
     Conv2dConfig::new(channels, [kernel, kernel])
         .with_stride([stride, stride])
-        .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
+        .with_padding(padding.conv_padding(kernel))
         .with_groups(groups)
         .with_bias(false)
         .with_initializer(KAIMING_FAN_OUT)

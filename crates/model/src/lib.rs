@@ -28,6 +28,7 @@
 //! - [`layers`]: `Conv3x3`, `ConvBlock`, `upsample`; [`decoder`]: the shared decoder and head.
 //! - [`fusion`]: CEE (± SE), Concat, BiProj.
 //! - [`net`]: `UniFuse`, `Equi`, the [`DepthNet`] enum and [`NetConfig`].
+//! - [`padding`]: zero or circular horizontal padding of the equirectangular branch.
 //! - [`init`]: random initial weights drawn on the host.
 //! - [`weights`]: PyTorch import (reference checkpoints, torchvision ImageNet weights) and our
 //!   burnpack checkpoints.
@@ -43,6 +44,7 @@ pub mod init;
 pub mod layers;
 pub mod mobilenet;
 pub mod net;
+pub mod padding;
 pub mod resnet;
 pub mod weights;
 
@@ -51,6 +53,7 @@ pub use fusion::FusionKind;
 pub use net::{
     ConfigError, DepthNet, MAX_NET_HEIGHT, NetConfig, NetKind, SIZE_MULTIPLE, is_supported_height,
 };
+pub use padding::ErpPadding;
 pub use weights::WeightsError;
 
 /// The crate README's example, compiled and run as a doctest.

@@ -12,23 +12,33 @@ use burn::tensor::activation::relu6;
 use pano_kernels::{BatchNormExt, Conv2dExt, conv_bn};
 
 use crate::layers::{batch_norm, conv_flops, encoder_conv};
+use crate::padding::ErpPadding;
 
 /// torchvision `Conv2dNormActivation` with ReLU6 (PyTorch keys `.0` conv, `.1` BN).
 #[derive(Module, Debug)]
 pub struct ConvBnRelu6 {
     conv: Conv2d,
     bn: BatchNorm,
+    #[module(skip)]
+    padding: ErpPadding,
 }
 
 impl ConvBnRelu6 {
-    fn new(channels: [usize; 2], kernel: usize, stride: usize, groups: usize, d: &Device) -> Self {
+    fn new(
+        channels: [usize; 2],
+        [kernel, stride, groups]: [usize; 3],
+        p: ErpPadding,
+        d: &Device,
+    ) -> Self {
         Self {
-            conv: encoder_conv(channels, kernel, stride, groups, d),
+            conv: encoder_conv(channels, kernel, stride, groups, p, d),
             bn: batch_norm(channels[1], d),
+            padding: p,
         }
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = self.padding.input(&self.conv, x);
         relu6(conv_bn(&self.conv, &self.bn, x))
     }
 }
@@ -63,6 +73,9 @@ pub struct InvertedResidualConfig {
     pub stride: usize,
     /// Expansion ratio `t`.
     pub expand_ratio: usize,
+    /// The horizontal padding of the depthwise convolution.
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
 }
 
 impl InvertedResidualConfig {
@@ -73,17 +86,15 @@ impl InvertedResidualConfig {
         if self.expand_ratio != 1 {
             conv.push(IrLayer::ConvBnRelu6(ConvBnRelu6::new(
                 [self.channels_in, hidden],
-                1,
-                1,
-                1,
+                [1, 1, 1],
+                self.padding,
                 device,
             )));
         }
         conv.push(IrLayer::ConvBnRelu6(ConvBnRelu6::new(
             [hidden, hidden],
-            3,
-            self.stride,
-            hidden,
+            [3, self.stride, hidden],
+            self.padding,
             device,
         )));
         conv.push(IrLayer::Conv(encoder_conv(
@@ -91,6 +102,7 @@ impl InvertedResidualConfig {
             1,
             1,
             1,
+            self.padding,
             device,
         )));
         conv.push(IrLayer::Norm(batch_norm(self.channels_out, device)));
@@ -170,16 +182,19 @@ const STAGE_ENDS: [usize; 5] = [1, 3, 6, 13, 17];
 
 /// Configuration of [`MobileNetV2`] (the standard width-1.0 network; nothing to choose).
 #[derive(Config, Debug)]
-pub struct MobileNetV2Config {}
+pub struct MobileNetV2Config {
+    /// The horizontal padding of the 3×3 convolutions.
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
+}
 
 impl MobileNetV2Config {
     /// Build the trunk with torchvision's initialisation.
     pub fn init(&self, device: &Device) -> MobileNetV2 {
         let mut features = vec![MobileLayer::Stem(ConvBnRelu6::new(
             [3, STEM_CHANNELS],
-            3,
-            2,
-            1,
+            [3, 2, 1],
+            self.padding,
             device,
         ))];
         let mut channels = STEM_CHANNELS;
@@ -187,7 +202,9 @@ impl MobileNetV2Config {
             for i in 0..n {
                 let stride = if i == 0 { s } else { 1 };
                 features.push(MobileLayer::Block(
-                    InvertedResidualConfig::new(channels, c, stride, t).init(device),
+                    InvertedResidualConfig::new(channels, c, stride, t)
+                        .with_padding(self.padding)
+                        .init(device),
                 ));
                 channels = c;
             }

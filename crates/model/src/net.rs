@@ -9,6 +9,7 @@ use pano_geometry::tensor::Resampler;
 use crate::decoder::{Decoder, DecoderConfig};
 use crate::encoder::{Backbone, Encoder, EncoderConfig};
 use crate::fusion::{Fusion, FusionConfig, FusionKind};
+use crate::padding::ErpPadding;
 
 /// Which network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -76,6 +77,10 @@ pub struct NetConfig {
     /// Input width, `2h`.
     #[config(default = 1024)]
     pub width: usize,
+    /// The horizontal padding of the equirectangular encoder and of the decoder: zero (the
+    /// reference's) or circular (no seam at ±180°). The cube encoder pads with zeros.
+    #[config(default = "ErpPadding::Zero")]
+    pub erp_padding: ErpPadding,
 }
 
 impl NetConfig {
@@ -117,18 +122,21 @@ impl NetConfig {
     pub fn init(&self, device: &Device) -> Result<DepthNet, ConfigError> {
         self.validate()?;
         let encoder = EncoderConfig::new(self.backbone);
+        let equi_encoder = encoder.clone().with_padding(self.erp_padding);
         let channels = self.backbone.channels();
-        let decoder = DecoderConfig::new(channels).init(device);
+        let decoder = DecoderConfig::new(channels)
+            .with_padding(self.erp_padding)
+            .init(device);
         let (h, w) = (self.height, self.width);
         Ok(match self.net {
             NetKind::Equi => DepthNet::Equi(Equi {
-                equi_encoder: encoder.init(device),
+                equi_encoder: equi_encoder.init(device),
                 decoder,
                 height: h,
                 width: w,
             }),
             NetKind::UniFuse => DepthNet::UniFuse(UniFuse {
-                equi_encoder: encoder.init(device),
+                equi_encoder: equi_encoder.init(device),
                 cube_encoder: encoder.init(device),
                 fusion: channels
                     .iter()

@@ -7,9 +7,11 @@
 use burn::nn::BatchNorm;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
+use burn::tensor::ops::MaxPoolOptions;
 use pano_kernels::{add_relu, conv_bn, conv_bn_relu, max_pool_3x3_stride_2};
 
 use crate::layers::{batch_norm, conv_flops, encoder_conv};
+use crate::padding::ErpPadding;
 
 /// The residual block type of a ResNet.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -41,7 +43,7 @@ pub struct Downsample {
 impl Downsample {
     fn new(channels: [usize; 2], stride: usize, device: &Device) -> Self {
         Self {
-            conv: encoder_conv(channels, 1, stride, 1, device),
+            conv: encoder_conv(channels, 1, stride, 1, ErpPadding::Zero, device),
             bn: batch_norm(channels[1], device),
         }
     }
@@ -59,6 +61,8 @@ pub struct BasicBlock {
     conv2: Conv2d,
     bn2: BatchNorm,
     downsample: Option<Downsample>,
+    #[module(skip)]
+    padding: ErpPadding,
 }
 
 /// torchvision `Bottleneck` (v1.5).
@@ -71,6 +75,8 @@ pub struct Bottleneck {
     conv3: Conv2d,
     bn3: BatchNorm,
     downsample: Option<Downsample>,
+    #[module(skip)]
+    padding: ErpPadding,
 }
 
 /// One residual block of either kind.
@@ -94,6 +100,9 @@ pub struct BlockConfig {
     /// Basic or bottleneck.
     #[config(default = "BlockKind::Basic")]
     pub kind: BlockKind,
+    /// The horizontal padding of the 3×3 convolutions.
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
 }
 
 impl BlockConfig {
@@ -103,23 +112,25 @@ impl BlockConfig {
         let out = self.width * self.kind.expansion();
         let downsample = (self.stride != 1 || self.channels_in != out)
             .then(|| Downsample::new([self.channels_in, out], self.stride, device));
-        let (c_in, w, s) = (self.channels_in, self.width, self.stride);
+        let (c_in, w, s, p) = (self.channels_in, self.width, self.stride, self.padding);
         match self.kind {
             BlockKind::Basic => Block::Basic(BasicBlock {
-                conv1: encoder_conv([c_in, w], 3, s, 1, device),
+                conv1: encoder_conv([c_in, w], 3, s, 1, p, device),
                 bn1: batch_norm(w, device),
-                conv2: encoder_conv([w, w], 3, 1, 1, device),
+                conv2: encoder_conv([w, w], 3, 1, 1, p, device),
                 bn2: batch_norm(w, device),
                 downsample,
+                padding: p,
             }),
             BlockKind::Bottleneck => Block::Bottleneck(Bottleneck {
-                conv1: encoder_conv([c_in, w], 1, 1, 1, device),
+                conv1: encoder_conv([c_in, w], 1, 1, 1, p, device),
                 bn1: batch_norm(w, device),
-                conv2: encoder_conv([w, w], 3, s, 1, device),
+                conv2: encoder_conv([w, w], 3, s, 1, p, device),
                 bn2: batch_norm(w, device),
-                conv3: encoder_conv([w, out], 1, 1, 1, device),
+                conv3: encoder_conv([w, out], 1, 1, 1, p, device),
                 bn3: batch_norm(out, device),
                 downsample,
+                padding: p,
             }),
         }
     }
@@ -150,12 +161,13 @@ impl Block {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let (y, downsample) = match self {
             Block::Basic(b) => {
-                let y = conv_bn_relu(&b.conv1, &b.bn1, x.clone());
+                let y = conv_bn_relu(&b.conv1, &b.bn1, b.padding.input(&b.conv1, x.clone()));
+                let y = b.padding.input(&b.conv2, y);
                 (conv_bn(&b.conv2, &b.bn2, y), &b.downsample)
             }
             Block::Bottleneck(b) => {
                 let y = conv_bn_relu(&b.conv1, &b.bn1, x.clone());
-                let y = conv_bn_relu(&b.conv2, &b.bn2, y);
+                let y = conv_bn_relu(&b.conv2, &b.bn2, b.padding.input(&b.conv2, y));
                 (conv_bn(&b.conv3, &b.bn3, y), &b.downsample)
             }
         };
@@ -177,6 +189,8 @@ pub struct ResNet {
     layer2: Vec<Block>,
     layer3: Vec<Block>,
     layer4: Vec<Block>,
+    #[module(skip)]
+    padding: ErpPadding,
 }
 
 /// Configuration of a [`ResNet`] trunk.
@@ -186,6 +200,9 @@ pub struct ResNetConfig {
     pub blocks: [usize; 4],
     /// Basic or bottleneck blocks.
     pub kind: BlockKind,
+    /// The horizontal padding of the convolutions and of the stem's max pooling.
+    #[config(default = "ErpPadding::Zero")]
+    pub padding: ErpPadding,
 }
 
 /// Widths of the four stages (before expansion).
@@ -202,6 +219,7 @@ impl ResNetConfig {
                     let stride = if j == 0 && i > 0 { 2 } else { 1 };
                     let block = BlockConfig::new(channels, STAGE_WIDTHS[i], stride)
                         .with_kind(self.kind)
+                        .with_padding(self.padding)
                         .init(device);
                     channels = STAGE_WIDTHS[i] * self.kind.expansion();
                     block
@@ -209,12 +227,13 @@ impl ResNetConfig {
                 .collect()
         };
         ResNet {
-            conv1: encoder_conv([3, 64], 7, 2, 1, device),
+            conv1: encoder_conv([3, 64], 7, 2, 1, self.padding, device),
             bn1: batch_norm(64, device),
             layer1: stage(0),
             layer2: stage(1),
             layer3: stage(2),
             layer4: stage(3),
+            padding: self.padding,
         }
     }
 }
@@ -245,13 +264,29 @@ impl ResNet {
     /// - output: strides 2, 4, 8, 16, 32; channels 64, 64·e, 128·e, 256·e, 512·e with
     ///   expansion e (1 for basic blocks, 4 for bottlenecks)
     pub fn forward(&self, x: Tensor<4>) -> [Tensor<4>; 5] {
+        let x = self.padding.input(&self.conv1, x);
         let f0 = conv_bn_relu(&self.conv1, &self.bn1, x); // [b, 64, h/2, w/2]
         let run = |x: Tensor<4>, layer: &[Block]| layer.iter().fold(x, |x, b| b.forward(x));
-        let f1 = run(max_pool_3x3_stride_2(f0.clone()), &self.layer1); // [b, 64e, h/4, w/4]
+        let f1 = run(self.max_pool(f0.clone()), &self.layer1); // [b, 64e, h/4, w/4]
         let f2 = run(f1.clone(), &self.layer2); // [b, 128e, h/8, w/8]
         let f3 = run(f2.clone(), &self.layer3); // [b, 256e, h/16, w/16]
         let f4 = run(f3.clone(), &self.layer4); // [b, 512e, h/32, w/32]
         [f0, f1, f2, f3, f4]
+    }
+
+    /// The stem's 3×3 / 2 max pooling, padded 1. Its input follows a ReLU, so zero padding
+    /// equals PyTorch's `-inf` padding: with [`ErpPadding::Circular`] the wrapped columns are
+    /// put in front and only the rows are padded.
+    fn max_pool(&self, f0: Tensor<4>) -> Tensor<4> {
+        match self.padding {
+            ErpPadding::Zero => max_pool_3x3_stride_2(f0),
+            ErpPadding::Circular => burn::tensor::module::max_pool2d(
+                self.padding.columns(f0, 1),
+                MaxPoolOptions::new([3, 3])
+                    .with_stride([2, 2])
+                    .with_padding([1, 0]),
+            ),
+        }
     }
 }
 

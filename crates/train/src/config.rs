@@ -398,7 +398,7 @@ mod tests {
                 "{err}"
             );
             assert!(
-                err.contains("backbone, fusion, height, net, se, width"),
+                err.contains("backbone, erp_padding, fusion, height, net, se, width"),
                 "{err}"
             );
         }
@@ -460,9 +460,16 @@ mod tests {
             test: 16,
         };
         assert_eq!(cfg.data.synthetic, sizes);
-        // As the run folder's config.json is written (`start::prepare_folder`).
+        // As the run folder's config.json is written (`start::prepare_folder`): unchanged but
+        // for the padding, missing from older configs, written out as the zero it reads as.
         let written = serde_json::to_vec_pretty(&cfg).unwrap();
-        assert_eq!(String::from_utf8(written).unwrap(), OLD_RUN_CONFIG);
+        let with_padding = OLD_RUN_CONFIG.replacen(
+            "\"width\": 128\n",
+            "\"width\": 128,\n    \"erp_padding\": \"zero\"\n",
+            1,
+        );
+        assert_ne!(with_padding, OLD_RUN_CONFIG, "the test's edit missed");
+        assert_eq!(String::from_utf8(written).unwrap(), with_padding);
         // Still three sizes, no more, no fewer.
         let two = OLD_RUN_CONFIG.replacen("240,\n      16,\n      16", "240,\n      16", 1);
         assert_ne!(two, OLD_RUN_CONFIG, "the test's edit missed");
