@@ -4,7 +4,7 @@
 //! the files the reference's split lists name).
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail, ensure};
@@ -43,6 +43,10 @@ enum DataCommand {
     /// Write rendered rooms in a dataset's file formats and layout, one per line of a split
     /// list: a stand-in copy for trying `data check`, training and evaluation without the data.
     Synthesize(SynthesizeArgs),
+    /// Write synthetic rooms with stand-in pseudo-labels made from their ground truth (per cube
+    /// face: disparity with a random scale and shift, noise, holes), in the pseudo-label folder
+    /// format that `pano train --pseudo-labels` reads.
+    SynthesizePseudo(SynthesizePseudoArgs),
     /// Make the files the reference's split lists name from an official download: the
     /// Matterport3D panoramas (stitched from skybox faces and depth views) or the Stanford2D3D
     /// RGB with filled poles. No MATLAB or Python needed.
@@ -161,16 +165,44 @@ struct SynthesizeArgs {
     force: bool,
 }
 
+/// Arguments of `pano data synthesize-pseudo`.
+#[derive(Args, Debug)]
+struct SynthesizePseudoArgs {
+    /// Output folder (created if missing).
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
+    /// Rooms to write.
+    #[arg(short = 'n', long, default_value_t = 200)]
+    count: usize,
+    /// Index of the first room. The synthetic splits of a run use rooms 0 to train + val +
+    /// test − 1 (232 by default) of its seed; start at or above that for rooms no split has.
+    #[arg(long, default_value_t = 1000)]
+    first: u64,
+    /// Scene seed (a run draws its synthetic rooms from its `seed`).
+    #[arg(long, default_value_t = 100)]
+    seed: u64,
+    /// Panorama height (width twice that; faces of half the height).
+    #[arg(long, default_value_t = 64)]
+    height: usize,
+    /// Replace an existing manifest.
+    #[arg(long)]
+    force: bool,
+}
+
 /// Arguments of `pano data check`.
 #[derive(Args, Debug)]
-#[command(group(clap::ArgGroup::new("which").required(true).args(["list", "split"])))]
+#[command(group(
+    clap::ArgGroup::new("which")
+        .required(true)
+        .args(["list", "split", "pseudo_labels"])
+))]
 struct CheckArgs {
     /// Dataset format.
-    #[arg(long, value_parser = choice::dataset())]
-    dataset: DatasetKind,
+    #[arg(long, value_parser = choice::dataset(), required_unless_present = "pseudo_labels")]
+    dataset: Option<DatasetKind>,
     /// Dataset root; split-list paths are relative to it.
-    #[arg(long)]
-    data_path: PathBuf,
+    #[arg(long, required_unless_present = "pseudo_labels")]
+    data_path: Option<PathBuf>,
     /// Split list (`<rgb> <depth>` per line), e.g. matterport3d_test.txt.
     #[arg(long, value_name = "FILE")]
     list: Option<PathBuf>,
@@ -180,18 +212,22 @@ struct CheckArgs {
     /// Folder of split lists, for --split [default: --data-path].
     #[arg(long, value_name = "DIR", requires = "split")]
     splits: Option<PathBuf>,
+    /// Check a pseudo-label folder (its `manifest.json` and every panorama, label and mask it
+    /// lists) instead of a dataset.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["dataset", "data_path", "list", "split"])]
+    pseudo_labels: Option<PathBuf>,
 }
 
 impl CheckArgs {
     /// The split list to check: --list, or the list of --split in --splits.
-    fn list(&self) -> Result<PathBuf> {
+    fn list(&self, dataset: DatasetKind, data_path: &Path) -> Result<PathBuf> {
         match (&self.list, self.split) {
             (Some(list), _) => Ok(list.clone()),
             (None, Some(split)) => {
-                let dir = self.splits.as_ref().unwrap_or(&self.data_path);
-                Ok(self.dataset.split_list(dir, split)?)
+                let dir = self.splits.as_deref().unwrap_or(data_path);
+                Ok(dataset.split_list(dir, split)?)
             }
-            (None, None) => unreachable!("clap requires --list or --split"),
+            (None, None) => unreachable!("clap requires --list, --split or --pseudo-labels"),
         }
     }
 }
@@ -234,6 +270,24 @@ pub fn run(args: DataArgs) -> Result<()> {
         DataCommand::Check(a) => check(a),
         DataCommand::Preview(a) => preview(a),
         DataCommand::Prepare(a) => prepare(a),
+        DataCommand::SynthesizePseudo(a) => {
+            ensure!(
+                (4..=MAX_IMAGE_HEIGHT).contains(&a.height) && a.height.is_multiple_of(2),
+                "--height must be even, from 4 to {MAX_IMAGE_HEIGHT}, got {}",
+                a.height
+            );
+            ensure!(a.count > 0, "--count must be at least 1");
+            pano_data::pseudo::synthetic::write_synthetic_pseudo(
+                &a.out, a.seed, a.first, a.count, a.height, a.force,
+            )?;
+            writeln!(
+                std::io::stderr(),
+                "wrote {} pseudo-labelled rooms under {}",
+                a.count,
+                a.out.display()
+            )?;
+            Ok(())
+        }
         DataCommand::Synthesize(a) => {
             ensure!(
                 (2..=MAX_IMAGE_HEIGHT).contains(&a.height) && a.height.is_multiple_of(2),
@@ -316,12 +370,18 @@ fn prepare(args: PrepareArgs) -> Result<()> {
 }
 
 fn check(args: CheckArgs) -> Result<()> {
+    if let Some(dir) = &args.pseudo_labels {
+        return check_pseudo(dir);
+    }
+    let (Some(dataset), Some(data_path)) = (args.dataset, args.data_path.as_deref()) else {
+        unreachable!("clap requires --dataset and --data-path without --pseudo-labels")
+    };
     ensure!(
-        args.data_path.is_dir(),
+        data_path.is_dir(),
         "data path {} is not a folder",
-        args.data_path.display()
+        data_path.display()
     );
-    let list = args.list()?;
+    let list = args.list(dataset, data_path)?;
     let lines = std::fs::read_to_string(&list)
         .with_context(|| format!("reading the split list {}", list.display()))?
         .lines()
@@ -329,7 +389,7 @@ fn check(args: CheckArgs) -> Result<()> {
         .count();
     let progress = Mutex::new(Progress::new("check", lines as u64));
     let read = || progress.lock().expect("progress lock").inc("samples read");
-    let report = pano_data::check::check(args.dataset, &args.data_path, &list, &read)?;
+    let report = pano_data::check::check(dataset, data_path, &list, &read)?;
     progress
         .into_inner()
         .expect("progress lock")
@@ -344,6 +404,37 @@ fn check(args: CheckArgs) -> Result<()> {
             report.lines - report.ok,
             report.lines,
             list.display()
+        );
+    }
+    Ok(())
+}
+
+/// `pano data check --pseudo-labels DIR`.
+fn check_pseudo(dir: &Path) -> Result<()> {
+    let labels = pano_data::pseudo::PseudoLabels::open(dir)?;
+    let progress = Mutex::new(Progress::new("check", labels.len() as u64));
+    let read = || {
+        progress
+            .lock()
+            .expect("progress lock")
+            .inc("panoramas read")
+    };
+    let report = pano_data::pseudo::check_pseudo(dir, &read)?;
+    progress
+        .into_inner()
+        .expect("progress lock")
+        .finish(&format!(
+            "{} of {} panoramas without a problem",
+            report.ok,
+            labels.len()
+        ));
+    writeln!(std::io::stdout().lock(), "{report}")?;
+    if report.has_problems() {
+        bail!(
+            "{} of {} pseudo-labelled panoramas of {} have problems (listed above)",
+            report.problems.len(),
+            labels.len(),
+            dir.display()
         );
     }
     Ok(())
