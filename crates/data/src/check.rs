@@ -346,14 +346,11 @@ impl fmt::Display for CheckReport {
                 d.median
             )?;
         }
-        write!(
-            f,
-            "{}",
-            if self.has_problems() {
-                "PROBLEMS FOUND"
-            } else {
-                "OK"
-            }
-        )
+        write!(f, "{}", verdict(self.has_problems()))
     }
+}
+
+/// The last line of a check's report: whether it found a problem.
+pub(crate) fn verdict(problems: bool) -> &'static str {
+    if problems { "PROBLEMS FOUND" } else { "OK" }
 }

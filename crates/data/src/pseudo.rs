@@ -363,15 +363,7 @@ impl fmt::Display for PseudoReport {
         for (i, e) in &self.problems {
             writeln!(f, "    panorama {i}: {}", crate::describe(e))?;
         }
-        write!(
-            f,
-            "{}",
-            if self.has_problems() {
-                "PROBLEMS FOUND"
-            } else {
-                "OK"
-            }
-        )
+        write!(f, "{}", crate::check::verdict(self.has_problems()))
     }
 }
 
