@@ -13,18 +13,28 @@ use anyhow::{Context, Result, bail};
 use crate::{pano_binary, step};
 
 const HELP: &str =
-    "usage: cargo xtask distill [--seeds N] [--labelled N] [--pseudo N] [--epochs N] [--out DIR]
-  --seeds N      seeds 1..=N (default 3)
-  --labelled N   labelled training rooms (default 16)
-  --pseudo N     pseudo-labelled rooms (default 128), rooms 1000.. of each seed: in no split
-  --epochs N     epochs of both runs (default 12; batch 4, so 4 steps per 16 labelled rooms)
-  --out DIR      where the runs go (default runs/distill; replaced)";
+    "usage: cargo xtask distill [--seeds N] [--first-seed S] [--labelled N] [--repeat N]
+                           [--pseudo N] [--ratio R] [--weight W] [--epochs N] [--out DIR]
+  --seeds N       seeds S..S+N−1 (default 3)
+  --first-seed S  the first seed (default 1)
+  --labelled N    labelled training rooms (default 8)
+  --repeat N      times the labelled rooms are read per epoch (data.train_repeat, default 5;
+                  batch 4, so 10 steps per epoch with 8 rooms)
+  --pseudo N      pseudo-labelled rooms (default 128), rooms 1000.. of each seed: in no split
+  --ratio R       pseudo-labelled panoramas per labelled one in a batch (default 1)
+  --weight W      weight of the pseudo-label loss (default 1)
+  --epochs N      epochs of both runs (default 10)
+  --out DIR       where the runs go (default runs/distill; replaced)";
 
 /// Settings of the comparison.
 struct Options {
     seeds: u64,
+    first_seed: u64,
     labelled: usize,
+    repeat: usize,
     pseudo: usize,
+    ratio: f64,
+    weight: f64,
     epochs: usize,
     out: PathBuf,
 }
@@ -32,9 +42,13 @@ struct Options {
 fn parse(args: &[&str]) -> Result<Options> {
     let mut o = Options {
         seeds: 3,
-        labelled: 16,
+        first_seed: 1,
+        labelled: 8,
+        repeat: 5,
         pseudo: 128,
-        epochs: 12,
+        ratio: 1.0,
+        weight: 1.0,
+        epochs: 10,
         out: PathBuf::from("runs/distill"),
     };
     let mut k = 0;
@@ -52,9 +66,19 @@ fn parse(args: &[&str]) -> Result<Options> {
                 _ => bail!("{flag} takes a positive whole number, got `{v}`"),
             }
         };
+        let real = || -> Result<f64> {
+            match v.parse::<f64>() {
+                Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
+                _ => bail!("{flag} takes a positive number, got `{v}`"),
+            }
+        };
         match flag {
             "--seeds" => o.seeds = number()? as u64,
+            "--first-seed" => o.first_seed = number()? as u64,
             "--labelled" => o.labelled = number()?,
+            "--repeat" => o.repeat = number()?,
+            "--ratio" => o.ratio = real()?,
+            "--weight" => o.weight = real()?,
             "--pseudo" => o.pseudo = number()?,
             "--epochs" => o.epochs = number()?,
             "--out" => o.out = PathBuf::from(v),
@@ -65,8 +89,8 @@ fn parse(args: &[&str]) -> Result<Options> {
     Ok(o)
 }
 
-/// The synthetic recipe with `labelled` training rooms, 16 validation and 64 test rooms,
-/// `epochs` and `seed`.
+/// The synthetic recipe with `labelled` training rooms read `repeat` times an epoch, 16
+/// validation and 64 test rooms, `epochs` and `seed`.
 fn config(o: &Options, seed: u64) -> Result<String> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/synthetic.json");
     let text =
@@ -74,6 +98,7 @@ fn config(o: &Options, seed: u64) -> Result<String> {
     let mut c: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     c["data"]["synthetic"] = serde_json::json!([o.labelled, 16, 64]);
+    c["data"]["train_repeat"] = o.repeat.into();
     c["epochs"] = o.epochs.into();
     c["seed"] = seed.into();
     c["save_every"] = o.epochs.into();
@@ -121,7 +146,7 @@ pub fn run(args: &[&str]) -> Result<()> {
     std::fs::create_dir_all(&o.out).with_context(|| format!("creating {}", o.out.display()))?;
     let start = std::time::Instant::now();
     let (mut a, mut b) = (Vec::new(), Vec::new());
-    for seed in 1..=o.seeds {
+    for seed in o.first_seed..o.first_seed + o.seeds {
         let dir = o.out.join(format!("seed-{seed}"));
         let pseudo = dir.join("pseudo");
         let cfg = dir.join("config.json");
@@ -156,7 +181,12 @@ pub fn run(args: &[&str]) -> Result<()> {
                 .arg("--run-dir")
                 .arg(&run);
             if with_pseudo {
-                cmd.arg("--pseudo-labels").arg(&pseudo);
+                cmd.arg("--pseudo-labels").arg(&pseudo).args([
+                    "--pseudo-ratio",
+                    &o.ratio.to_string(),
+                    "--pseudo-weight",
+                    &o.weight.to_string(),
+                ]);
             }
             step(
                 "distill",
@@ -183,12 +213,16 @@ fn print_table(o: &Options, a: &[(f64, f64)], b: &[(f64, f64)], secs: f64) {
     };
     let mut out = std::io::stdout().lock();
     let text = format!(
-        "synthetic test split (64 rooms per seed), {} labelled rooms, {} epochs, seeds 1..={}, \
-         mean ± std over seeds; {:.0} s\n\
+        "synthetic test split (64 rooms per seed), {} labelled rooms × {} per epoch, {} epochs, \
+         pseudo ratio {} weight {}, seeds {}..={}, mean ± std over seeds; {:.0} s\n\
          | training | AbsRel | δ1 | per seed (AbsRel/δ1) |\n|---|---|---|---|\n{}\n{}\n",
         o.labelled,
+        o.repeat,
         o.epochs,
-        o.seeds,
+        o.ratio,
+        o.weight,
+        o.first_seed,
+        o.first_seed + o.seeds - 1,
         secs,
         row("(a) labelled only", a),
         row(&format!("(b) + {} pseudo-labelled rooms", o.pseudo), b),

@@ -33,6 +33,7 @@ use crate::io::read_rgb;
 use crate::npy::read_npy;
 use crate::resize::{Filter, resize};
 
+pub mod augment;
 pub mod synthetic;
 
 /// The manifest's file name inside a pseudo-label folder.

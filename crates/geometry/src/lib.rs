@@ -49,6 +49,7 @@ mod image;
 mod map;
 mod names;
 mod sphere;
+mod strip;
 #[cfg(feature = "tensor")]
 pub mod tensor;
 
@@ -56,3 +57,4 @@ pub use cube::{Face, dice_to_strip, face_type, face_uv, ray_to_z_factor, strip_t
 pub use image::Image;
 pub use map::{Interp, SampleMap};
 pub use sphere::{Dir, Erp, LonLat};
+pub use strip::{strip_flip, strip_yaw};

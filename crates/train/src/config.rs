@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use pano_data::{DatasetKind, MAX_EPOCH_SAMPLES, MAX_WORKERS, SyntheticSplits};
+use pano_data::{Augment, DatasetKind, MAX_EPOCH_SAMPLES, MAX_WORKERS, SyntheticSplits};
 use pano_model::{MAX_NET_HEIGHT, NetConfig, SIZE_MULTIPLE, is_supported_height};
 use serde::{Deserialize, Serialize};
 
@@ -108,6 +108,17 @@ pub struct DataConfig {
     /// [default: none].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pseudo: Option<PseudoConfig>,
+}
+
+impl DataConfig {
+    /// The training augmentation these switches turn on.
+    pub fn augment(&self) -> Augment {
+        Augment {
+            yaw: self.yaw,
+            flip: self.flip,
+            color: self.color,
+        }
+    }
 }
 
 /// Pseudo-labels in training (`data.pseudo`): the folder (`pano_data::pseudo`), how many

@@ -7,12 +7,16 @@
 //! `max(1, round(b · ratio))` pseudo-labelled panoramas; the step's loss is
 //! `BerHu(labelled) + weight · SSI(pseudo)` ([`crate::ssi`]). Which panoramas a batch gets is a
 //! function of (seed, epoch, batch) alone ([`PseudoFeed::indices`]), so a resumed run sees the
-//! same ones. The pseudo-labelled samples are not augmented.
+//! same ones. They are augmented as the labelled ones are (the config's `data.yaw`, `flip`,
+//! `color`), with their labels following the image
+//! ([`pano_data::pseudo::augment`]: face labels turn by whole quarter turns only); each
+//! sample's draw is a function of (seed, epoch, place in the epoch) too.
 
 use burn::optim::GradientsParams;
 use burn::prelude::*;
+use pano_data::pseudo::augment::pseudo_draw;
 use pano_data::pseudo::{LabelLayout, PseudoLabels};
-use pano_data::{Batch, Rng, apply_chw, normalised_chw};
+use pano_data::{Augment, Batch, Rng, apply_chw, normalised_chw};
 use pano_geometry::SampleMap;
 use pano_model::DepthNet;
 
@@ -33,6 +37,7 @@ pub struct PseudoFeed {
     seed: u64,
     weight: f32,
     height: usize,
+    augment: Augment,
     cube_map: SampleMap,
     faces: Option<FaceDisparity>,
     device: Device,
@@ -52,12 +57,12 @@ pub struct PseudoBatch {
 
 impl PseudoFeed {
     /// Open `cfg.folder` for a run at `height × 2·height` with labelled batches of
-    /// `batch_size`, on `device` (the training device).
+    /// `batch_size`, augmented by `augment`, on `device` (the training device).
     pub fn open(
         cfg: &PseudoConfig,
-        height: usize,
-        batch_size: usize,
+        (height, batch_size): (usize, usize),
         seed: u64,
+        augment: Augment,
         device: &Device,
     ) -> Result<Self> {
         let labels = PseudoLabels::open(&cfg.folder)?;
@@ -69,6 +74,7 @@ impl PseudoFeed {
             seed,
             weight: cfg.weight as f32,
             height,
+            augment,
             cube_map: SampleMap::network_e2c(height, 2 * height),
             faces,
             device: device.clone(),
@@ -91,14 +97,19 @@ impl PseudoFeed {
             .collect()
     }
 
-    /// Load batch `k` of `epoch` (see [`PseudoFeed::indices`]).
+    /// Load batch `k` of `epoch` (see [`PseudoFeed::indices`]), each panorama augmented by
+    /// the draw of its place `k · per_batch + j` in the epoch.
     pub fn batch(&self, epoch: usize, k: usize) -> Result<PseudoBatch> {
         let (h, w) = (self.height, 2 * self.height);
         let (mut equi, mut cube, mut disparity, mut valid) = (vec![], vec![], vec![], vec![]);
         let indices = self.indices(epoch, k);
+        let layout = self.labels.manifest().layout;
         let mut label_shape = [0, 0];
-        for &i in &indices {
-            let s = self.labels.load(i, h)?;
+        for (j, &i) in indices.iter().enumerate() {
+            let place = (k * self.per_batch + j) as u64;
+            let mut rng = Rng::new(&[self.seed, PSEUDO_STREAM, epoch as u64, place]);
+            let draw = pseudo_draw(&mut rng, self.augment, layout, w);
+            let s = self.labels.load(i, h)?.augmented(layout, &draw);
             let input = normalised_chw(&s.rgb);
             cube.extend(apply_chw(&self.cube_map, &input));
             equi.extend(input);
@@ -257,7 +268,8 @@ pub(crate) fn pseudo_feed(
             reason: "pseudo-labels train on one device (--devices 1)".into(),
         });
     }
-    let feed = PseudoFeed::open(p, cfg.model.height, cfg.batch_size, cfg.seed, &devices[0])?;
+    let size = (cfg.model.height, cfg.batch_size);
+    let feed = PseudoFeed::open(p, size, cfg.seed, cfg.data.augment(), &devices[0])?;
     feed.batch(1, 0)?; // a bad folder fails before the run's files change
     Ok(Some(feed))
 }

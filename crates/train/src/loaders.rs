@@ -2,8 +2,7 @@
 
 use burn::prelude::*;
 use pano_data::{
-    Augment, CubeStrip, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec,
-    open,
+    CubeStrip, Dataset, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, open,
 };
 
 use crate::config::ExperimentConfig;
@@ -73,11 +72,7 @@ pub fn loader(
         _ => LoaderConfig::eval(cfg.batch_size),
     };
     if split == Split::Train {
-        lc.augment = Augment {
-            yaw: d.yaw,
-            flip: d.flip,
-            color: d.color,
-        };
+        lc.augment = d.augment();
     }
     lc.workers = d.workers;
     lc.skip_bad = d.skip_bad;

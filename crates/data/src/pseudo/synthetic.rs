@@ -42,15 +42,12 @@ pub fn write_synthetic_pseudo(
         let path = dir.join(sub);
         std::fs::create_dir_all(&path).map_err(|cause| DataError::Io { path, cause })?;
     }
-    let n = height / 2;
-    let e2c = SampleMap::e2c(height, 2 * height, n, Interp::Nearest);
-    let z_factor = ray_to_z_factor(n);
     let mut panoramas = Vec::with_capacity(count);
     for i in 0..count {
         let index = first + i as u64;
         let (rgb, depth) = Scene::generate(seed, index).render(height, 2 * height);
         let mut rng = Rng::new(&[seed, TEACHER_STREAM, index]);
-        let (label, mask) = teacher_faces(&e2c.apply(&depth), &z_factor, &mut rng);
+        let (label, mask) = teacher_faces(&face_disparity(&depth), &mut rng);
         let entry = Entry {
             rgb: format!("rgb/{i}.png").into(),
             label: format!("labels/{i}.npy").into(),
@@ -71,17 +68,37 @@ pub fn write_synthetic_pseudo(
     write_atomic(&manifest_path, text.as_bytes())
 }
 
-/// The label and mask strips `[n, 6n]` of a ray-length strip (see the module).
-fn teacher_faces(rays: &Image, z_factor: &[f32], rng: &mut Rng) -> (Image, Image) {
-    let n = rays.height;
+/// The exact labels a perfect teacher gives for a ray-length panorama `depth` (`[h, 2h]`): per
+/// cube face (strip F R B L U D, `[h/2, 3h]`, nearest E2C samples), the disparity along the
+/// face's axis, 0 where the depth is invalid.
+pub fn face_disparity(depth: &Image) -> Image {
+    let n = depth.height / 2;
+    let rays = SampleMap::e2c(depth.height, depth.width, n, Interp::Nearest).apply(depth);
+    let z_factor = ray_to_z_factor(n);
+    let data = rays
+        .data
+        .iter()
+        .enumerate()
+        .map(|(k, &d)| {
+            let (r, c) = (k / (6 * n), k % n);
+            if is_valid_depth(d) {
+                1.0 / (d * z_factor[r * n + c])
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    Image::new(n, 6 * n, 1, data)
+}
+
+/// The label and mask strips `[n, 6n]` of an exact disparity strip (see the module).
+fn teacher_faces(exact: &Image, rng: &mut Rng) -> (Image, Image) {
+    let n = exact.height;
     let mut label = Image::zeros(n, 6 * n, 1);
     let mut mask = Image::zeros(n, 6 * n, 1);
     for face in 0..6 {
         let at = |r: usize, c: usize| r * 6 * n + face * n + c;
-        let disparity = |r: usize, c: usize| {
-            let d = rays.data[at(r, c)];
-            is_valid_depth(d).then(|| 1.0 / (d * z_factor[r * n + c]))
-        };
+        let disparity = |r: usize, c: usize| Some(exact.data[at(r, c)]).filter(|&d| d > 0.0);
         let values: Vec<f32> = (0..n * n).filter_map(|k| disparity(k / n, k % n)).collect();
         let mean = values.iter().sum::<f32>() / values.len().max(1) as f32;
         let scale = rng.range(0.5, 2.0) as f32;
