@@ -3,7 +3,8 @@
 //! only have stand-in pseudo-labels (`pano data synthesize-pseudo`: per face, disparity with a
 //! random scale and shift, noise, holes), with the same config, seed and number of steps;
 //! then evaluates both best models on the synthetic test split and prints AbsRel and δ1 as
-//! mean ± standard deviation over the seeds.
+//! mean ± standard deviation over the seeds. The defaults are those of the README's row; how
+//! they were chosen (a pilot on another seed): doc/distill.md.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
