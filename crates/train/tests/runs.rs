@@ -373,7 +373,7 @@ fn loss_parts(run: &Path) -> Vec<(u64, f64, f64)> {
 
 /// A run with pseudo-labels mixed in (one per batch of two): every step logs both parts, the
 /// step's loss is BerHu + weight · SSI, and a run resumed from its epoch-1 checkpoint takes
-/// the uninterrupted run's steps, pseudo-labelled panoramas included.
+/// the uninterrupted run's steps, pseudo-labelled panoramas and their augmentation included.
 #[test]
 fn pseudo_labels_mix_into_every_step_and_resume_exactly() {
     let device = Device::flex();
@@ -420,4 +420,59 @@ fn pseudo_labels_mix_into_every_step_and_resume_exactly() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("data.pseudo"), "{err}");
+}
+
+/// Pseudo-labelled batches are augmented by draws of (seed, epoch, batch) alone: the same batch
+/// twice is the same; against the batch without augmentation each panorama's labels are only
+/// moved (a turn or mirror of the faces: the same values, as many valid pixels), while the
+/// image and where the labels lie change.
+#[test]
+fn pseudo_batches_are_augmented_repeatably_with_labels_moved_not_resampled() {
+    use pano_data::Augment;
+    use pano_train::distill::PseudoFeed;
+    let device = Device::flex();
+    let dir = tempfile::tempdir().unwrap();
+    pano_data::pseudo::synthetic::write_synthetic_pseudo(dir.path(), 9, 500, 8, 32, false).unwrap();
+    let cfg = pano_train::config::PseudoConfig {
+        folder: dir.path().to_path_buf(),
+        ratio: 1.0,
+        weight: 1.0,
+    };
+    let feed = |aug| PseudoFeed::open(&cfg, (32, 4), 3, aug, &device).unwrap();
+    let (plain, augmented) = (feed(Augment::NONE), feed(Augment::ALL));
+    let values = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+    let (mut moved, mut jittered) = (0, 0);
+    for (epoch, k) in [(1, 0), (2, 1), (3, 0)] {
+        let (a, b) = (
+            augmented.batch(epoch, k).unwrap(),
+            augmented.batch(epoch, k).unwrap(),
+        );
+        assert_eq!(
+            values(a.equi.clone()),
+            values(b.equi),
+            "epoch {epoch} batch {k}"
+        );
+        assert_eq!(values(a.disparity.clone()), values(b.disparity));
+        let p = plain.batch(epoch, k).unwrap();
+        let (ad, pd) = (values(a.disparity), values(p.disparity));
+        let (av, pv) = (values(a.valid), values(p.valid));
+        let per = ad.len() / 4;
+        for j in 0..4 {
+            let sorted = |v: &[f32]| {
+                let mut v = v[j * per..(j + 1) * per].to_vec();
+                v.sort_by(f32::total_cmp);
+                v
+            };
+            assert_eq!(
+                sorted(&ad),
+                sorted(&pd),
+                "epoch {epoch} batch {k} panorama {j}"
+            );
+            assert_eq!(sorted(&av), sorted(&pv));
+            moved += usize::from(ad[j * per..(j + 1) * per] != pd[j * per..(j + 1) * per]);
+        }
+        jittered += usize::from(values(a.equi) != values(p.equi));
+    }
+    assert!(moved >= 6, "{moved} of 12 panoramas had their labels moved");
+    assert_eq!(jittered, 3, "every augmented batch differs in its images");
 }
