@@ -18,6 +18,7 @@ use pano_data::{
     CubeStrip, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, SyntheticSplits,
     open,
 };
+use pano_testkit::temp_dir;
 
 const H: usize = 512;
 const W: usize = 1024;
@@ -167,10 +168,7 @@ fn render_alone() {
 
 fn files(n: usize, workers: usize) {
     // Removed when it goes out of scope, also when the bench panics.
-    let root = tempfile::Builder::new()
-        .prefix("pano-bench-data-")
-        .tempdir()
-        .unwrap();
+    let root = temp_dir("bench-data");
     let opts = synthetic_opts(n);
     for (label, h) in [
         ("files 512×1024 (jpg + u16 png)", H),

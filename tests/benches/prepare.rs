@@ -10,22 +10,21 @@
 mod common;
 
 use pano_data::synthetic::Scene;
+use pano_geometry::Vec3;
 use pano_prepare::matterport3d::mock::{Rig, Sizes, write_scan};
 use pano_prepare::stanford2d3d::{HEIGHT, PoleMaps, WIDTH, fill_poles};
 use pano_prepare::{RunOptions, matterport3d};
+use pano_testkit::temp_dir;
 
 fn main() {
     let threads = rayon::current_num_threads();
     // Removed when it goes out of scope, also when the bench panics.
-    let root = tempfile::Builder::new()
-        .prefix("pano-bench-prepare-")
-        .tempdir()
-        .unwrap();
+    let root = temp_dir("bench-prepare");
     let (raw, out) = (root.path().join("raw"), root.path().join("out"));
     let mut scene = Scene::generate(5, 1);
     scene.objects.clear();
     let centre = scene.camera.map(f64::from);
-    let rig = Rig::at([centre[0], centre[2], centre[1]], 0.3, 0.01);
+    let rig = Rig::at(Vec3::new(centre.x, centre.z, centre.y), 0.3, 0.01);
     let start = std::time::Instant::now();
     write_scan(
         &raw,

@@ -15,6 +15,7 @@ use pano_geometry::Image;
 use pano_geometry::depth::is_valid_depth;
 use pano_model::weights::save_net;
 use pano_model::{Backbone, NetConfig};
+use pano_testkit::temp_dir;
 use pano_tests::{declare_exr_size, declare_jpeg_size, declare_png_size};
 use pano_train::config::ExperimentConfig;
 
@@ -42,7 +43,7 @@ where
 
 /// The bytes `write` writes to a file named `name` (for the writers that take a path).
 fn written(name: &str, write: impl FnOnce(&Path)) -> Vec<u8> {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = temp_dir("bad-files");
     let path = dir.path().join(name);
     write(&path);
     std::fs::read(path).unwrap()
@@ -468,7 +469,7 @@ fn list_line(kind: DatasetKind, rgb_ext: &str, depth_ext: &str) -> (String, Stri
 fn every_image_and_depth_reader_against_bad_files() {
     let mut failures = Vec::new();
     for row in data_rows() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("bad-files");
         let root = dir.path();
         let (rgb_name, depth_name) = list_line(row.kind, row.rgb.0, row.depth.0);
         std::fs::write(root.join(&rgb_name), &row.rgb.1).unwrap();
@@ -843,7 +844,7 @@ fn every_list_config_and_checkpoint_reader_against_bad_files() {
     ];
     let mut failures = Vec::new();
     for (case, read, name, bytes, gives) in rows {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("bad-files");
         let path = dir.path().join(name);
         std::fs::write(&path, bytes).unwrap();
         let outcome = read(&path);

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use pano_data::DatasetKind;
+use pano_testkit::temp_dir;
 use pano_train::config::ExperimentConfig;
 
 fn configs_dir() -> PathBuf {
@@ -60,10 +61,7 @@ fn paper_recipes_have_the_papers_sizes() {
 
 #[test]
 fn bad_configs_name_the_field() {
-    let dir_tmp = tempfile::Builder::new()
-        .prefix("pano-cfg-")
-        .tempdir()
-        .unwrap();
+    let dir_tmp = temp_dir("cfg");
     let dir = dir_tmp.path().to_path_buf();
     let good = std::fs::read_to_string(configs_dir().join("synthetic.json")).unwrap();
     let cases = [

@@ -9,6 +9,7 @@ use pano_data::check::check;
 use pano_data::mock::write_synthetic_copy;
 use pano_data::split::{SplitEntry, read_split, recover_3d60};
 use pano_data::{DatasetKind, OpenOptions, Split, SplitSpec, open};
+use pano_testkit::temp_dir;
 
 fn splits_dir() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/splits");
@@ -170,10 +171,7 @@ fn real_split_lists_parse_with_expected_patterns_and_counts() {
 /// corrupt one: both are reported with their split lines and the rest is counted as fine.
 #[test]
 fn data_check_reports_missing_and_corrupt_files_with_lines() {
-    let root_tmp = tempfile::Builder::new()
-        .prefix("pano-check-")
-        .tempdir()
-        .unwrap();
+    let root_tmp = temp_dir("check");
     let root = root_tmp.path().to_path_buf();
     let lines: Vec<String> = match splits_dir() {
         Some(dir) => std::fs::read_to_string(dir.join("matterport3d_test.txt"))
@@ -242,10 +240,7 @@ fn data_check_reports_missing_and_corrupt_files_with_lines() {
 /// test lists of a stand-in copy share no room, and one list gives the same rooms anywhere.
 #[test]
 fn synthesized_lists_of_other_names_share_no_room() {
-    let tmp = tempfile::Builder::new()
-        .prefix("pano-synth-lists-")
-        .tempdir()
-        .unwrap();
+    let tmp = temp_dir("synth-lists");
     let depth_of = |folder: &str, list_name: &str| {
         let root = tmp.path().join(folder);
         std::fs::create_dir_all(&root).unwrap();

@@ -17,6 +17,7 @@ use pano_data::io::write_rgb;
 use pano_data::synthetic::Scene;
 use pano_model::NetConfig;
 use pano_model::weights::save_net;
+use pano_testkit::temp_dir;
 
 const IMAGES: usize = 4;
 const HEIGHT: usize = 512;
@@ -47,10 +48,7 @@ fn predict(ckpt: &Path, inputs: &Path, out: &Path) -> (f64, String) {
 fn main() {
     pano_kernels::keep_freed_memory(); // as the `pano` binary does
     // Removed when it goes out of scope, also when the bench panics.
-    let tmp = tempfile::Builder::new()
-        .prefix("pano-bench-predict-")
-        .tempdir()
-        .unwrap();
+    let tmp = temp_dir("bench-predict");
     let dir = tmp.path();
     let (one, many) = (dir.join("one"), dir.join("many"));
     std::fs::create_dir_all(&one).unwrap();

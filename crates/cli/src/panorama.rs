@@ -80,13 +80,7 @@ pub fn read_panorama(path: &Path) -> Result<Image> {
 mod tests {
     use super::*;
     use pano_data::io::write_rgb;
-
-    fn temp_dir(name: &str) -> tempfile::TempDir {
-        tempfile::Builder::new()
-            .prefix(&format!("pano-pano-{name}-"))
-            .tempdir()
-            .expect("a temporary folder")
-    }
+    use pano_testkit::temp_dir;
 
     #[test]
     fn exr_is_exposed_clipped_and_gamma_encoded() {

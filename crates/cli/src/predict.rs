@@ -562,13 +562,7 @@ mod tests {
     use super::*;
     use pano_data::ply::read_ply;
     use pano_data::synthetic::Scene;
-
-    fn temp_dir(name: &str) -> tempfile::TempDir {
-        tempfile::Builder::new()
-            .prefix(&format!("pano-predict-{name}-"))
-            .tempdir()
-            .expect("a temporary folder")
-    }
+    use pano_testkit::temp_dir;
 
     #[test]
     fn inputs_with_one_stem_are_refused() {
@@ -641,7 +635,7 @@ mod tests {
         let cloud = read_ply(&plan.output.join("room.ply")).unwrap();
         assert_eq!(cloud.len(), 32 * 64);
         // File axes X left, Y up, Z front → room coordinates (x right) = camera + (−X, Y, Z).
-        let [sx, sy, sz] = scene.size;
+        let [sx, sy, sz]: [f32; 3] = scene.size.into();
         let c = scene.camera;
         for p in &cloud.points {
             let q = [c[0] - p[0], c[1] + p[1], c[2] + p[2]];

@@ -20,7 +20,7 @@ use anyhow::Result;
 use clap::Args;
 use pano_data::io::write_rgb;
 use pano_data::ply::{PointCloud, read_ply};
-use pano_geometry::Image;
+use pano_geometry::{Image, Vec3};
 
 use crate::output::create_parent;
 
@@ -127,25 +127,7 @@ pub struct View {
 /// Background grey of the picture.
 const BACKGROUND: f32 = 0.12;
 
-type V3 = [f64; 3];
-
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn unit(a: V3) -> V3 {
-    let n = dot(a, a).sqrt();
-    [a[0] / n, a[1] / n, a[2] / n]
-}
+type V3 = Vec3<f64>;
 
 /// The `q`-quantile of `values` (sorted in place; `values` is not empty).
 fn quantile(values: &mut [f64], q: f64) -> f64 {
@@ -163,18 +145,18 @@ pub fn render(cloud: &PointCloud, view: &View) -> Image {
         .iter()
         .zip(&cloud.colours)
         .filter(|(p, _)| p.iter().all(|v| v.is_finite()))
-        .map(|(p, c)| (p.map(f64::from), *c))
+        .map(|(p, c)| (V3::from(p.map(f64::from)), *c))
         .unzip();
     if points.is_empty() {
         return img;
     }
-    let centre: V3 = std::array::from_fn(|k| {
+    let centre = V3::from(std::array::from_fn(|k| {
         quantile(&mut points.iter().map(|p| p[k]).collect::<Vec<_>>(), 0.5)
-    });
+    }));
     let radius = quantile(
         &mut points
             .iter()
-            .map(|p| dot(sub(*p, centre), sub(*p, centre)).sqrt())
+            .map(|p| (*p - centre).norm())
             .collect::<Vec<_>>(),
         0.98,
     )
@@ -184,28 +166,28 @@ pub fn render(cloud: &PointCloud, view: &View) -> Image {
     let distance = radius / half_fov.min(half_hfov).sin();
     let (yaw, pitch) = (view.yaw.to_radians(), view.pitch.to_radians());
     // Yaw 0, pitch 0: the camera on the −Z side of the centre, looking along +Z.
-    let back = [
+    let back = V3::new(
         -pitch.cos() * yaw.sin(),
         pitch.sin(),
         -pitch.cos() * yaw.cos(),
-    ];
-    let eye: V3 = std::array::from_fn(|k| centre[k] + distance * back[k]);
-    let forward = unit(sub(centre, eye));
+    );
+    let eye = centre + back * distance;
+    let forward = (centre - eye).normalized();
     // The file frame is right-handed (X left, Y up, Z front): right = forward × up.
-    let right = unit(cross(forward, [0.0, 1.0, 0.0]));
-    let up = cross(right, forward);
+    let right = forward.cross(V3::new(0.0, 1.0, 0.0)).normalized();
+    let up = right.cross(forward);
     let focal = (h as f64 / 2.0) / half_fov.tan();
     let mut zbuf = vec![f64::INFINITY; w * h];
     let s = view.point_size as i64;
     for (p, c) in points.iter().zip(&colours) {
-        let d = sub(*p, eye);
-        let z = dot(d, forward);
+        let d = *p - eye;
+        let z = d.dot(forward);
         // p · (eye − p) = −p · d.
-        if z <= 1e-6 || (view.cull && dot(*p, d) < 0.0) {
+        if z <= 1e-6 || (view.cull && p.dot(d) < 0.0) {
             continue;
         }
-        let u = w as f64 / 2.0 + focal * dot(d, right) / z;
-        let v = h as f64 / 2.0 - focal * dot(d, up) / z;
+        let u = w as f64 / 2.0 + focal * d.dot(right) / z;
+        let v = h as f64 / 2.0 - focal * d.dot(up) / z;
         let (u0, v0) = (
             (u - s as f64 / 2.0).round() as i64,
             (v - s as f64 / 2.0).round() as i64,

@@ -3,7 +3,7 @@
 //! killed twice (`kill -9`) and resumed, against the uninterrupted run.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 
 use burn::prelude::Device;
 use pano_data::io::write_rgb;
@@ -11,29 +11,10 @@ use pano_data::ply::read_ply;
 use pano_data::synthetic::Scene;
 use pano_model::weights::save_net;
 use pano_model::{Backbone, NetConfig};
+use pano_testkit::{TempDir, temp_dir};
 
-fn pano(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pano"))
-        .args(args)
-        .output()
-        .expect("the pano binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// A temporary folder for one test, removed when dropped (also when the test panics).
-fn temp_dir(name: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("pano-cli-{name}-"))
-        .tempdir()
-        .unwrap()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+mod common;
+use common::{pano, pano_command, s, stderr};
 
 /// A randomly initialised Equi R18 at 64×128 and a 256×128 room panorama.
 fn checkpoint_and_room(dir: &Path) -> (PathBuf, PathBuf) {
@@ -748,7 +729,7 @@ const DRILL_RUN: &str = r#"{
 }"#;
 
 /// Wait (polling every millisecond) until `done` holds or `child` exits; whether `done` held.
-fn wait_for(child: &mut std::process::Child, mut done: impl FnMut() -> bool) -> bool {
+fn wait_for(child: &mut Child, mut done: impl FnMut() -> bool) -> bool {
     loop {
         if done() {
             return true;
@@ -775,36 +756,84 @@ fn weights_of(path: &Path) -> Vec<Vec<f32>> {
     collect.0
 }
 
-#[test]
-fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
-    use std::process::Stdio;
-    let tmp = temp_dir("kill-drill");
-    let dir = tmp.path().to_path_buf();
-    let config = dir.join("drill.json");
-    std::fs::write(&config, DRILL_RUN).unwrap();
-    let args = |run: &Path, resume: bool| {
-        let mut args = vec!["train", "--config", s(&config), "--run-dir", s(run)];
+/// The drill's runs in a fresh folder: [`DRILL_RUN`] written as their config, and the
+/// uninterrupted run `full` trained to the end, which every interrupted run must reproduce.
+struct Drill {
+    _tmp: TempDir,
+    dir: PathBuf,
+    config: PathBuf,
+    full: PathBuf,
+}
+
+impl Drill {
+    fn new(name: &str) -> Drill {
+        let tmp = temp_dir(name);
+        let dir = tmp.path().to_path_buf();
+        let config = dir.join("drill.json");
+        std::fs::write(&config, DRILL_RUN).unwrap();
+        let drill = Drill {
+            full: dir.join("full"),
+            _tmp: tmp,
+            dir,
+            config,
+        };
+        let run = drill.train(&drill.full, false);
+        assert!(run.status.success(), "{}", stderr(&run));
+        drill
+    }
+
+    /// `pano train` of the drill's config into `run`, with `--resume` or without.
+    fn command(&self, run: &Path, resume: bool) -> Command {
+        let mut command = pano_command();
+        command.args(["train", "--config", s(&self.config), "--run-dir", s(run)]);
         if resume {
-            args.push("--resume");
+            command.arg("--resume");
         }
-        args.into_iter().map(String::from).collect::<Vec<_>>()
-    };
-    let spawn = |run: &Path, resume: bool| {
-        Command::new(env!("CARGO_BIN_EXE_pano"))
-            .args(args(run, resume))
+        command
+    }
+
+    /// Train into `run` until the process ends.
+    fn train(&self, run: &Path, resume: bool) -> Output {
+        self.command(run, resume)
+            .output()
+            .expect("the pano binary runs")
+    }
+
+    /// Start training into `run` in the background, its stdout dropped, its stderr to `err`.
+    fn spawn(&self, run: &Path, resume: bool, err: Stdio) -> Child {
+        self.command(run, resume)
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(err)
             .spawn()
             .unwrap()
-    };
-    let full = dir.join("full");
-    let run = pano(
-        &args(&full, false)
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
-    );
-    assert!(run.status.success(), "{}", stderr(&run));
+    }
+
+    /// `run` logged what the uninterrupted run logged.
+    fn assert_logs_match(&self, run: &Path) {
+        for log in ["steps.csv", "epochs.csv"] {
+            let read = |run: &Path| std::fs::read_to_string(run.join(log)).unwrap();
+            assert_eq!(read(run), read(&self.full), "{log} differs");
+        }
+    }
+
+    /// `run`'s best model holds the uninterrupted run's tensors, bit for bit.
+    fn assert_best_matches(&self, run: &Path) {
+        let (a, b) = (
+            weights_of(&self.full.join("best/model.bpk")),
+            weights_of(&run.join("best/model.bpk")),
+        );
+        assert_eq!(a.len(), b.len());
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!(x == y, "tensor {k} of best/ differs");
+        }
+    }
+}
+
+#[test]
+fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
+    let runs = Drill::new("kill-drill");
+    let dir = &runs.dir;
+    let spawn = |run: &Path, resume: bool| runs.spawn(run, resume, Stdio::null());
 
     // 0. Killed while its first checkpoint is written (best/ written, no checkpoint yet): a
     // failed start, which `--resume` refuses and a plain `train` takes over, to the same run.
@@ -823,31 +852,18 @@ fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
         })
         .expect("no kill landed during the first checkpoint write");
     assert!(first.join("best/model.bpk").exists() && first.join("config.json").exists());
-    let run = pano(
-        &args(&first, true)
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
-    );
+    let run = runs.train(&first, true);
     let err = stderr(&run);
     assert!(!run.status.success(), "{err}");
     assert!(
         err.contains("half-written") && err.contains("start it again without --resume"),
         "{err}"
     );
-    let run = pano(
-        &args(&first, false)
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
-    );
+    let run = runs.train(&first, false);
     let err = stderr(&run);
     assert!(run.status.success(), "{err}");
     assert!(err.contains("holds no complete checkpoint"), "{err}");
-    for log in ["steps.csv", "epochs.csv"] {
-        let read = |run: &Path| std::fs::read_to_string(run.join(log)).unwrap();
-        assert_eq!(read(&first), read(&full), "{log} differs");
-    }
+    runs.assert_logs_match(&first);
 
     let drill = dir.join("drill");
     let ckpts = drill.join("checkpoints");
@@ -884,27 +900,12 @@ fn kill_drill_resumed_run_equals_the_uninterrupted_one() {
     eprintln!("killed while writing the checkpoint of epoch {hit}");
     assert_eq!(latest(), format!("epoch-{:04}", hit - 1));
     // 3. Resumed to the end.
-    let run = pano(
-        &args(&drill, true)
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
-    );
+    let run = runs.train(&drill, true);
     assert!(run.status.success(), "{}", stderr(&run));
-    for log in ["steps.csv", "epochs.csv"] {
-        let read = |run: &Path| std::fs::read_to_string(run.join(log)).unwrap();
-        assert_eq!(read(&drill), read(&full), "{log} differs");
-    }
-    let steps = std::fs::read_to_string(full.join("steps.csv")).unwrap();
+    runs.assert_logs_match(&drill);
+    let steps = std::fs::read_to_string(runs.full.join("steps.csv")).unwrap();
     assert_eq!(steps.lines().count(), 1 + 12, "{steps}");
-    let (a, b) = (
-        weights_of(&full.join("best/model.bpk")),
-        weights_of(&drill.join("best/model.bpk")),
-    );
-    assert_eq!(a.len(), b.len());
-    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
-        assert!(x == y, "tensor {k} of best/ differs");
-    }
+    runs.assert_best_matches(&drill);
 }
 
 /// The commands `pano ARGS --help` lists, in its order, without `help`.
@@ -1009,7 +1010,7 @@ fn converters_create_their_output_folders_and_say_what_they_wrote() {
 
 /// Run `pano` with `args` in the folder `dir`.
 fn pano_in(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pano"))
+    pano_command()
         .current_dir(dir)
         .args(args)
         .output()
@@ -1199,7 +1200,7 @@ fn a_disk_full_during_the_first_checkpoint_is_a_failed_start() {
 }
 
 /// Send `signal` (`INT`, `TERM`) to a child process.
-fn signal(child: &std::process::Child, signal: &str) {
+fn signal(child: &Child, signal: &str) {
     let status = Command::new("kill")
         .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
@@ -1212,34 +1213,9 @@ fn signal(child: &std::process::Child, signal: &str) {
 /// for bit. A second Ctrl-C ends the process at once.
 #[test]
 fn a_graceful_stop_inside_an_epoch_resumes_to_the_uninterrupted_run() {
-    use std::process::Stdio;
-    let tmp = temp_dir("stop");
-    let dir = tmp.path().to_path_buf();
-    let config = dir.join("drill.json");
-    std::fs::write(&config, DRILL_RUN).unwrap();
-    let args = |run: &Path, resume: bool| {
-        let mut args = vec!["train", "--config", s(&config), "--run-dir", s(run)];
-        if resume {
-            args.push("--resume");
-        }
-        args.into_iter().map(String::from).collect::<Vec<_>>()
-    };
-    let spawn = |run: &Path| {
-        Command::new(env!("CARGO_BIN_EXE_pano"))
-            .args(args(run, false))
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
-    let full = dir.join("full");
-    let run = pano(
-        &args(&full, false)
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
-    );
-    assert!(run.status.success(), "{}", stderr(&run));
+    let runs = Drill::new("stop");
+    let dir = &runs.dir;
+    let spawn = |run: &Path| runs.spawn(run, false, Stdio::piped());
 
     // Stopped some time into epoch 2 (after epoch 1's checkpoint); tried with a few delays until
     // the stop lands after a step of the epoch.
@@ -1276,22 +1252,10 @@ fn a_graceful_stop_inside_an_epoch_resumes_to_the_uninterrupted_run() {
             inside.then_some(run)
         });
     let stopped = stopped.expect("no stop landed inside an epoch");
-    let run = pano(
-        &args(&stopped, true)
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
-    );
+    let run = runs.train(&stopped, true);
     assert!(run.status.success(), "{}", stderr(&run));
-    for log in ["steps.csv", "epochs.csv"] {
-        let read = |run: &Path| std::fs::read_to_string(run.join(log)).unwrap();
-        assert_eq!(read(&stopped), read(&full), "{log} differs");
-    }
-    let (a, b) = (
-        weights_of(&full.join("best/model.bpk")),
-        weights_of(&stopped.join("best/model.bpk")),
-    );
-    assert!(a == b, "best/ differs");
+    runs.assert_logs_match(&stopped);
+    runs.assert_best_matches(&stopped);
 
     // Two signals: the second ends the run at once.
     let run = dir.join("twice");

@@ -3,31 +3,20 @@
 //! protocols; the files it writes; missing and ambiguous predictions refused by name.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use pano_data::io::{DepthFormat, read_depth, write_depth, write_rgb};
 use pano_data::npy::write_npy;
 use pano_geometry::Image;
+use pano_testkit::temp_dir;
 use serde_json::Value;
+
+mod common;
+use common::{pano, s, stderr};
 
 const H: usize = 32;
 const W: usize = 64;
 const MP3D: DepthFormat = DepthFormat::U16Png { per_metre: 4000.0 };
-
-fn pano(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pano"))
-        .args(args)
-        .output()
-        .expect("the pano binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// Two rooms in Matterport3D's layout (`a/room1.png`, `b/room2.png`, depth at 1/4000 m, a few
 /// missing pixels) and the ground truth as pano reads it back.
@@ -100,7 +89,7 @@ fn scaled(gt: &Image, f: impl Fn(f32) -> f32) -> Image {
 
 #[test]
 fn scores_a_folder_under_several_protocols() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = temp_dir("eval-predictions");
     let (data, preds) = (tmp.path().join("data"), tmp.path().join("preds"));
     let gts = dataset(&data);
     std::fs::create_dir_all(&preds).unwrap();
@@ -143,7 +132,7 @@ fn scores_a_folder_under_several_protocols() {
 
 #[test]
 fn png_millimetres_disparity_and_other_sizes() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = temp_dir("eval-predictions");
     let (data, preds) = (tmp.path().join("data"), tmp.path().join("preds"));
     let gts = dataset(&data);
     std::fs::create_dir_all(&preds).unwrap();
@@ -213,7 +202,7 @@ fn png_millimetres_disparity_and_other_sizes() {
 
 #[test]
 fn missing_and_ambiguous_predictions_are_named() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = temp_dir("eval-predictions");
     let (data, preds) = (tmp.path().join("data"), tmp.path().join("preds"));
     let gts = dataset(&data);
     std::fs::create_dir_all(preds.join("b")).unwrap();

@@ -4,7 +4,6 @@
 //! output is written as depth 1/x.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use burn::prelude::Device;
 use pano_data::io::write_rgb;
@@ -13,17 +12,10 @@ use pano_data::roll;
 use pano_data::synthetic::Scene;
 use pano_model::NetConfig;
 use pano_model::weights::save_net;
+use pano_testkit::temp_dir;
 
-fn pano(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pano"))
-        .args(args)
-        .output()
-        .expect("the pano binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+mod common;
+use common::{pano, s, stderr};
 
 /// Predict `room` and `turned` into `out` with `extra` flags; their depths, `turned`'s rolled
 /// back by half a turn.
@@ -34,11 +26,7 @@ fn depths(ckpt: &Path, dir: &Path, out: &str, extra: &[&str]) -> (Vec<f32>, Vec<
     args.extend_from_slice(&["-o", s(&out), "--format", "npy"]);
     args.extend_from_slice(extra);
     let run = pano(&args);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    assert!(run.status.success(), "{}", stderr(&run));
     let a = read_npy(&out.join("room_depth.npy")).unwrap();
     let b = read_npy(&out.join("turned_depth.npy")).unwrap();
     (a.data, roll(&b, b.width / 2).data)
@@ -53,7 +41,7 @@ fn max_diff(a: &[f32], b: &[f32]) -> f32 {
 
 #[test]
 fn the_half_turn_blend_follows_a_half_turn_and_disparity_is_inverted() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = temp_dir("roll");
     let dir = tmp.path();
     let config = NetConfig::unifuse_resnet18().with_size(64);
     let device = Device::flex();

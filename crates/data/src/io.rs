@@ -473,13 +473,11 @@ pub fn write_depth(path: &Path, depth: &Image, format: DepthFormat) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pano_testkit::temp_dir;
 
     #[test]
     fn atomic_write_leaves_no_temporary_file() {
-        let dir_tmp = tempfile::Builder::new()
-            .prefix("pano-atomic-")
-            .tempdir()
-            .unwrap();
+        let dir_tmp = temp_dir("atomic");
         let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("sub/out.bin");
         write_atomic(&path, b"abc").unwrap();
@@ -505,10 +503,7 @@ mod tests {
         ] {
             assert_eq!(temp_owner(other), None, "{other}");
         }
-        let dir_tmp = tempfile::Builder::new()
-            .prefix("pano-stale-")
-            .tempdir()
-            .unwrap();
+        let dir_tmp = temp_dir("stale");
         let dir = dir_tmp.path();
         // No process has an id this large (Linux's pid_max is at most 2^22); pid 1 always runs.
         let dead = ".room_depth_mm.4000000000.tmp.png";
@@ -534,10 +529,7 @@ mod tests {
 
     #[test]
     fn png_round_trip_and_clear_errors() {
-        let dir_tmp = tempfile::Builder::new()
-            .prefix("pano-io-")
-            .tempdir()
-            .unwrap();
+        let dir_tmp = temp_dir("io");
         let dir = dir_tmp.path().to_path_buf();
         let img = Image::new(2, 3, 3, (0..18).map(|k| k as f32 / 17.0).collect());
         let path = dir.join("a.png");
@@ -559,13 +551,7 @@ mod tests {
 #[cfg(test)]
 mod depth_tests {
     use super::*;
-
-    fn temp_dir(tag: &str) -> tempfile::TempDir {
-        tempfile::Builder::new()
-            .prefix(&format!("pano-depth-{tag}-"))
-            .tempdir()
-            .expect("a temporary folder")
-    }
+    use pano_testkit::temp_dir;
 
     /// Matterport3D: uint16 4000 → 1 m, 65535 → 16.38375 m; Stanford: 512 → 1 m.
     #[test]

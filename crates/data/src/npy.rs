@@ -118,6 +118,7 @@ pub fn read_npy(path: &Path) -> Result<Image, DataError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pano_testkit::temp_dir;
 
     /// A header as numpy 2.x writes it for `np.save(f, np.zeros((2, 3), '<f8'))`, with the
     /// values 0.5, 1, …, 3 after it.
@@ -137,7 +138,7 @@ mod tests {
 
     #[test]
     fn float32_round_trip_and_float64_reads() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("npy");
         let path = dir.path().join("d.npy");
         let img = Image::new(2, 4, 1, vec![0.5, 1.0, 2.0, 4.0, 8.0, 9.5, 0.0, 0.25]);
         write_npy(&path, &img).unwrap();
@@ -150,7 +151,7 @@ mod tests {
 
     #[test]
     fn the_written_header_is_numpys_and_aligned() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("npy");
         let path = dir.path().join("a.npy");
         let depth = Image::new(2, 3, 1, vec![0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
         write_npy(&path, &depth).unwrap();
@@ -170,7 +171,7 @@ mod tests {
 
     #[test]
     fn bad_files_name_what_they_hold() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("npy");
         let path = dir.path().join("d.npy");
         let cases: [(Vec<u8>, &str); 4] = [
             (b"PK\x03\x04 not npy".to_vec(), "magic"),

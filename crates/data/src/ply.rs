@@ -217,14 +217,12 @@ fn parse_header(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pano_testkit::{TempDir, temp_dir};
 
     /// A fresh temporary folder (removed when dropped, even if the test panics) and the path
     /// of `cloud.ply` in it.
-    fn temp(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
-        let dir = tempfile::Builder::new()
-            .prefix(&format!("pano-ply-{name}-"))
-            .tempdir()
-            .unwrap();
+    fn temp(name: &str) -> (TempDir, std::path::PathBuf) {
+        let dir = temp_dir(&format!("ply-{name}"));
         let path = dir.path().join("cloud.ply");
         (dir, path)
     }

@@ -114,6 +114,7 @@ pub struct ResolvedEntry {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pano_testkit::temp_dir;
 
     #[test]
     fn lines_parse_and_malformed_lines_name_file_and_line() {
@@ -137,10 +138,7 @@ mod tests {
 
     #[test]
     fn read_split_stops_at_the_first_bad_line() {
-        let dir_tmp = tempfile::Builder::new()
-            .prefix("pano-split-")
-            .tempdir()
-            .unwrap();
+        let dir_tmp = temp_dir("split");
         let dir = dir_tmp.path().to_path_buf();
         let path = dir.join("s.txt");
         std::fs::write(&path, "a b\nc\n").unwrap();

@@ -8,17 +8,10 @@ use burn::prelude::*;
 use image::{ImageBuffer, Luma, RgbImage};
 use pano_geometry::depth::is_valid_depth;
 use pano_geometry::{Image, Interp, SampleMap};
+use pano_testkit::temp_dir;
 
 use crate::io::{DepthFormat, write_depth, write_rgb};
 use crate::*;
-
-/// A fresh folder per test.
-fn temp_dir(tag: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("pano-data-{tag}-"))
-        .tempdir()
-        .expect("a temporary folder")
-}
 
 /// A colourful RGB test image with 8-bit levels (PNG stores it exactly).
 fn pattern(h: usize, w: usize, seed: usize) -> Image {

@@ -42,6 +42,8 @@
 //!   chosen face with `align_corners = true` and border clamping; faces never blend (UniFuse
 //!   `networks/layers.py::Cube2Equirec`).
 //! * Depth in a cubemap face can be ray length or z-depth; [`ray_to_z_factor`] converts.
+//! * [`Vec3`] is the one 3-vector of the workspace (directions, points, axes, the synthetic
+//!   rooms' `f32` rays and colours); [`Dir`] is a `Vec3<f64>`.
 
 mod cube;
 pub mod depth;
@@ -51,8 +53,10 @@ mod names;
 mod sphere;
 #[cfg(feature = "tensor")]
 pub mod tensor;
+mod vec3;
 
 pub use cube::{Face, dice_to_strip, face_type, face_uv, ray_to_z_factor, strip_to_dice};
 pub use image::Image;
 pub use map::{Interp, SampleMap};
 pub use sphere::{Dir, Erp, LonLat};
+pub use vec3::{Scalar, Vec3};

@@ -3,16 +3,10 @@
 
 use std::f64::consts::PI;
 
+use crate::vec3::Vec3;
+
 /// A direction in the reference's frame: `x` right, `y` up, `z` front. Not necessarily unit length.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Dir {
-    /// Right.
-    pub x: f64,
-    /// Up.
-    pub y: f64,
-    /// Front.
-    pub z: f64,
-}
+pub type Dir = Vec3<f64>;
 
 /// Longitude and latitude in radians: `lon = 0` is front, `+π/2` right; `lat = +π/2` is up.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -29,16 +23,6 @@ impl Dir {
         LonLat {
             lon: self.x.atan2(self.z),
             lat: self.y.atan2(self.x.hypot(self.z)),
-        }
-    }
-
-    /// This direction scaled to unit length.
-    pub fn normalized(self) -> Dir {
-        let n = (self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
-        Dir {
-            x: self.x / n,
-            y: self.y / n,
-            z: self.z / n,
         }
     }
 }
@@ -167,9 +151,7 @@ mod tests {
         let step = erp.pixel_centre(8, 1).dir();
         let a = erp.pixel_centre(8, 0).dir();
         let b = erp.pixel_centre(8, 31).dir();
-        let dist = |p: Dir, q: Dir| {
-            ((p.x - q.x).powi(2) + (p.y - q.y).powi(2) + (p.z - q.z).powi(2)).sqrt()
-        };
+        let dist = |p: Dir, q: Dir| (p - q).norm();
         assert!((dist(a, b) - dist(a, step)).abs() < 1e-12);
         assert!(a.z < 0.0 && b.z < 0.0 && a.x < 0.0 && b.x > 0.0);
     }

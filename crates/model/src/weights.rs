@@ -638,6 +638,7 @@ pub fn load_net_or_state_dict(
 mod tests {
     use super::*;
     use burn::tensor::Distribution;
+    use pano_testkit::temp_dir;
 
     #[test]
     fn our_checkpoints_carry_their_config() {
@@ -646,7 +647,7 @@ mod tests {
             .with_fusion(FusionKind::BiProj)
             .with_size(64);
         let net = config.init(&device).unwrap();
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("weights");
         let path = dir.path().join("net.bpk");
         save_net(&net, &config, None, &path).unwrap();
         assert_eq!(trained_on(&path).unwrap(), None, "an older checkpoint");
@@ -677,7 +678,7 @@ mod tests {
         let device = Device::flex();
         let config = NetConfig::equi(Backbone::ResNet18).with_size(64);
         let net = config.init(&device).unwrap();
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("weights");
         let path = dir.path().join("net.bpk");
         save_net(&net, &config, None, &path).unwrap();
         let weight = net.collect(None, None, false)[0].to_bytes().unwrap();
@@ -706,7 +707,7 @@ mod tests {
 
     #[test]
     fn a_missing_file_is_an_io_error_naming_it() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("weights");
         let path = dir.path().join("does-not-exist.pth");
         let err = load_net(&path, &Device::flex()).unwrap_err();
         assert!(matches!(err, WeightsError::Io { .. }), "{err:?}");

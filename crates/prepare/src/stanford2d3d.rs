@@ -396,6 +396,7 @@ impl PanoramaJob {
 mod tests {
     use super::*;
     use pano_geometry::LonLat;
+    use pano_testkit::temp_dir;
 
     /// The latitude (degrees) of the top edge of an ERP row.
     fn row_top_latitude(row: usize) -> f64 {
@@ -485,10 +486,7 @@ mod tests {
     /// with `skip_bad` the others are still made.
     #[test]
     fn official_layout_to_the_lists_layout() {
-        let root_tmp = tempfile::Builder::new()
-            .prefix("pano-s2d3d-")
-            .tempdir()
-            .unwrap();
+        let root_tmp = temp_dir("s2d3d");
         let root = root_tmp.path().to_path_buf();
         let (raw, out) = (root.join("raw"), root.join("out"));
         let pano = raw.join("area_3/pano");

@@ -595,15 +595,9 @@ pub fn load_model(
 mod tests {
     use burn::nn::{Linear, LinearConfig};
     use burn::prelude::*;
+    use pano_testkit::temp_dir;
 
     use super::*;
-
-    fn temp_dir(name: &str) -> tempfile::TempDir {
-        tempfile::Builder::new()
-            .prefix(&format!("pano-ckpt-{name}-"))
-            .tempdir()
-            .expect("a temporary folder")
-    }
 
     #[test]
     fn checkpoint_round_trip_and_truncated_file_is_refused() {

@@ -153,6 +153,7 @@ impl RunLog {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pano_testkit::temp_dir;
 
     #[test]
     fn headers_are_the_on_disk_format() {
@@ -177,7 +178,7 @@ mod tests {
 
     #[test]
     fn torn_rows_are_dropped_and_columns_found_by_name() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = temp_dir("runlog");
         let log = RunLog::steps(dir.path());
         std::fs::write(
             dir.path().join("steps.csv"),

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use burn::prelude::*;
+use pano_testkit::temp_dir;
 use pano_train::config::ExperimentConfig;
 use pano_train::run::train;
 
@@ -66,7 +67,7 @@ fn crashed_after_epoch_1(full: &Path, resumed: &Path, logs: &[&str], rows: usize
 #[test]
 fn loss_falls_and_resume_continues_exactly() {
     let device = Device::flex();
-    let full_tmp = tempfile::tempdir().unwrap();
+    let full_tmp = temp_dir("train-run");
     let full = full_tmp.path().join("full");
     let summary = train(&tiny_config(2), &full, false, std::slice::from_ref(&device)).unwrap();
     let losses = step_losses(&full);
@@ -78,7 +79,7 @@ fn loss_falls_and_resume_continues_exactly() {
 
     // Interrupt after epoch 1: keep what a crash after that checkpoint leaves (the config, the
     // checkpoint, and step rows up to some later step that must be discarded).
-    let resumed_tmp = tempfile::tempdir().unwrap();
+    let resumed_tmp = temp_dir("train-run");
     let resumed = resumed_tmp.path().join("resumed");
     crashed_after_epoch_1(&full, &resumed, &["steps.csv"], 8);
 
@@ -129,7 +130,7 @@ fn best_is_finite(run: &Path) -> bool {
 #[test]
 fn divergence_stops_the_run_and_keeps_the_last_finite_model() {
     let device = Device::flex();
-    let run_tmp = tempfile::tempdir().unwrap();
+    let run_tmp = temp_dir("train-run");
     let run = run_tmp.path().join("diverge");
     let err = train(
         &diverging_config(),
@@ -158,7 +159,7 @@ fn divergence_stops_the_run_and_keeps_the_last_finite_model() {
 #[test]
 fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
     let device = Device::flex();
-    let run_tmp = tempfile::tempdir().unwrap();
+    let run_tmp = temp_dir("train-run");
     let run = run_tmp.path().join("diverge-skip");
     let mut cfg = diverging_config();
     cfg.skip_nonfinite = true;
@@ -189,7 +190,7 @@ fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
 #[test]
 fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained() {
     let device = Device::flex();
-    let run_tmp = tempfile::tempdir().unwrap();
+    let run_tmp = temp_dir("train-run");
     let run = run_tmp.path().join("resume-rules");
     train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
     let steps = std::fs::read(run.join("steps.csv")).unwrap();
@@ -230,7 +231,7 @@ fn resume_applies_safe_changes_refuses_the_others_and_does_not_reread_pretrained
 #[test]
 fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
     let device = Device::flex();
-    let run_tmp = tempfile::tempdir().unwrap();
+    let run_tmp = temp_dir("train-run");
     let run = run_tmp.path().join("retry");
     let mut too_big = tiny_config(1);
     too_big.batch_size = 100;
@@ -261,7 +262,7 @@ fn a_failed_start_is_retryable_and_a_held_folder_is_refused() {
 #[test]
 fn a_start_that_failed_writing_its_first_checkpoint_is_taken_over() {
     let device = Device::flex();
-    let run_tmp = tempfile::tempdir().unwrap();
+    let run_tmp = temp_dir("train-run");
     let run = run_tmp.path().join("first-checkpoint");
     train(&tiny_config(1), &run, false, std::slice::from_ref(&device)).unwrap();
     let steps = std::fs::read(run.join("steps.csv")).unwrap();
@@ -377,7 +378,7 @@ fn loss_parts(run: &Path) -> Vec<(u64, f64, f64)> {
 #[test]
 fn pseudo_labels_mix_into_every_step_and_resume_exactly() {
     let device = Device::flex();
-    let labels_tmp = tempfile::tempdir().unwrap();
+    let labels_tmp = temp_dir("train-run");
     pano_data::pseudo::synthetic::write_synthetic_pseudo(labels_tmp.path(), 9, 500, 5, 64, false)
         .unwrap();
     let mut cfg = tiny_config(2);
@@ -386,7 +387,7 @@ fn pseudo_labels_mix_into_every_step_and_resume_exactly() {
         ratio: 0.5,
         weight: 0.5,
     });
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = temp_dir("train-run");
     let full = tmp.path().join("full");
     train(&cfg, &full, false, std::slice::from_ref(&device)).unwrap();
     let (steps, parts) = (step_losses(&full), loss_parts(&full));

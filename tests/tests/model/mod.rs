@@ -12,6 +12,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
+pub use pano_testkit::temp_dir;
 
 /// The repository root (the `tests` crate sits in it).
 pub fn repo_root() -> PathBuf {
@@ -24,14 +25,6 @@ pub fn repo_root() -> PathBuf {
 /// `tests/golden/<case>/<file>`.
 pub fn golden_path(case: &str, file: &str) -> PathBuf {
     repo_root().join("tests/golden").join(case).join(file)
-}
-
-/// A fresh temporary folder for one test.
-pub fn temp_dir(name: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("pano-model-{name}-"))
-        .tempdir()
-        .expect("a temporary folder")
 }
 
 /// The float32 tensors of a safetensors file, by name.

@@ -4,17 +4,11 @@
 use std::path::Path;
 
 use pano_geometry::Image;
+use pano_testkit::{TempDir, temp_dir};
 
 use super::*;
 use crate::io::write_rgb;
 use crate::npy::write_npy;
-
-fn temp_dir() -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix("pano-data-pseudo-")
-        .tempdir()
-        .expect("a temporary folder")
-}
 
 fn map(h: usize, w: usize, f: impl Fn(usize) -> f32) -> Image {
     Image::new(h, w, 1, (0..h * w).map(f).collect())
@@ -22,8 +16,8 @@ fn map(h: usize, w: usize, f: impl Fn(usize) -> f32) -> Image {
 
 /// A folder of two panoramas (8×16 RGB) with face labels `[4, 24]`: depth `1 + k/100` at pixel
 /// `k`, the first with a mask that drops every third pixel. Returns the folder.
-fn good_folder() -> tempfile::TempDir {
-    let dir = temp_dir();
+fn good_folder() -> TempDir {
+    let dir = temp_dir("data-pseudo");
     let root = dir.path();
     std::fs::create_dir_all(root.join("rgb")).unwrap();
     std::fs::create_dir_all(root.join("labels")).unwrap();
@@ -186,7 +180,7 @@ fn a_panorama_that_is_not_two_to_one_is_named() {
 
 #[test]
 fn bad_manifests_are_named_with_what_was_expected() {
-    let dir = temp_dir();
+    let dir = temp_dir("data-pseudo");
     let e = PseudoLabels::open(dir.path()).unwrap_err();
     assert!(e.is_missing_file() && message(&e).contains(MANIFEST));
     write_manifest(dir.path(), "height", "faces", "[]");
@@ -222,7 +216,7 @@ fn check_counts_good_panoramas_and_lists_bad_ones() {
 #[test]
 fn synthetic_teacher_labels_are_affine_in_the_true_face_disparity() {
     use pano_geometry::{Interp, SampleMap, ray_to_z_factor};
-    let dir = temp_dir();
+    let dir = temp_dir("data-pseudo");
     let (seed, first, height) = (5, 300, 16);
     synthetic::write_synthetic_pseudo(dir.path(), seed, first, 2, height, false).unwrap();
     let report = check_pseudo(dir.path(), &|| {}).unwrap();

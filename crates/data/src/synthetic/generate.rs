@@ -43,24 +43,24 @@ impl Scene {
 /// A box room whose diagonal is at most [`MAX_ROOM_DIAGONAL`].
 fn room_size(rng: &mut Rng) -> V3 {
     loop {
-        let s = [
+        let s = V3::new(
             uniform_f32(rng, 2.5, 7.5),
             uniform_f32(rng, 2.4, 3.4),
             uniform_f32(rng, 2.5, 7.5),
-        ];
-        if dot(s, s).sqrt() <= MAX_ROOM_DIAGONAL {
+        );
+        if s.norm() <= MAX_ROOM_DIAGONAL {
             return s;
         }
     }
 }
 
 /// The camera: away from the walls, at a person's or a tripod's height.
-fn camera_position(rng: &mut Rng, [sx, sy, sz]: V3) -> V3 {
-    [
-        uniform_f32(rng, 0.6, (sx - 0.6) as f64),
-        uniform_f32(rng, 0.9, (sy - 0.5).min(1.9) as f64),
-        uniform_f32(rng, 0.6, (sz - 0.6) as f64),
-    ]
+fn camera_position(rng: &mut Rng, size: V3) -> V3 {
+    V3::new(
+        uniform_f32(rng, 0.6, (size.x - 0.6) as f64),
+        uniform_f32(rng, 0.9, (size.y - 0.5).min(1.9) as f64),
+        uniform_f32(rng, 0.6, (size.z - 0.6) as f64),
+    )
 }
 
 /// Walls (one of them, sometimes, an accent wall), floor and ceiling.
@@ -109,7 +109,7 @@ fn furniture(rng: &mut Rng, size: V3, camera: V3) -> Vec<Object> {
         };
         let clear = pieces.iter().all(|p| {
             let (c, r) = p.footprint();
-            (c[0] - camera[0]).hypot(c[1] - camera[2]) > r + 0.35
+            (c[0] - camera.x).hypot(c[1] - camera.z) > r + 0.35
         });
         if clear {
             objects.extend(pieces.into_iter().map(|shape| Object { shape, material }));
@@ -127,17 +127,17 @@ fn piece_of_furniture(
     yaw: f32,
     against_wall: bool,
 ) -> Option<Vec<Shape>> {
-    let sy = size[1];
+    let sy = size.y;
     Some(if kind < 0.45 {
         // Cabinet, bed, sofa, shelf: a box on the floor.
-        let half = [
+        let half = V3::new(
             uniform_f32(rng, 0.2, 1.0),
             uniform_f32(rng, 0.15, 0.9_f64.min((sy as f64 - 0.2) / 2.0)),
             uniform_f32(rng, 0.2, 0.6),
-        ];
-        let (x, z) = place(rng, size, half[0].hypot(half[2]), against_wall)?;
+        );
+        let (x, z) = place(rng, size, half.x.hypot(half.z), against_wall)?;
         vec![Shape::Box {
-            centre: [x, half[1], z],
+            centre: V3::new(x, half.y, z),
             half,
             yaw,
         }]
@@ -176,8 +176,8 @@ fn table(rng: &mut Rng, size: V3, yaw: f32) -> Option<Vec<Shape>> {
     let (x, z) = place(rng, size, hx.hypot(hz), false)?;
     let (s, c) = yaw.sin_cos();
     let mut v = vec![Shape::Box {
-        centre: [x, top - 0.02, z],
-        half: [hx, 0.02, hz],
+        centre: V3::new(x, top - 0.02, z),
+        half: V3::new(hx, 0.02, hz),
         yaw,
     }];
     for (lx, lz) in [(-1.0f32, -1.0f32), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
@@ -185,8 +185,8 @@ fn table(rng: &mut Rng, size: V3, yaw: f32) -> Option<Vec<Shape>> {
         // Box frame → world: rotate by +yaw.
         let (wx, wz) = (c * ax + s * az, -s * ax + c * az);
         v.push(Shape::Box {
-            centre: [x + wx, (top - 0.04) / 2.0, z + wz],
-            half: [0.025, (top - 0.04) / 2.0, 0.025],
+            centre: V3::new(x + wx, (top - 0.04) / 2.0, z + wz),
+            half: V3::new(0.025, (top - 0.04) / 2.0, 0.025),
             yaw,
         });
     }
@@ -201,7 +201,8 @@ fn wall_decals(rng: &mut Rng, size: V3) -> Vec<Decal> {
 }
 
 /// A door, picture or window on a random wall, or `None` if it is wider than the wall.
-fn wall_decal(rng: &mut Rng, [sx, sy, sz]: V3) -> Option<Decal> {
+fn wall_decal(rng: &mut Rng, size: V3) -> Option<Decal> {
+    let (sx, sy, sz) = (size.x, size.y, size.z);
     use Pattern::*;
     let wall = rng.inclusive(0, 3);
     let len = if wall < 2 { sz } else { sx };
@@ -229,11 +230,11 @@ fn wall_decal(rng: &mut Rng, [sx, sy, sz]: V3) -> Option<Decal> {
         // A window: bright, bluish, cloudy.
         let mut m = Material::plain(mix(
             colour(rng, (0.05, 0.3), (0.8, 1.0)),
-            [0.8, 0.9, 1.0],
+            V3::new(0.8, 0.9, 1.0),
             0.5,
         ));
         m.pattern = Pattern::Noise;
-        m.alt = [0.9, 0.95, 1.0];
+        m.alt = V3::new(0.9, 0.95, 1.0);
         m.scale = 0.5;
         m.emit = uniform_f32(rng, 0.6, 1.2);
         let y0 = uniform_f32(rng, 0.8, 1.1);
@@ -256,21 +257,21 @@ fn wall_decal(rng: &mut Rng, [sx, sy, sz]: V3) -> Option<Decal> {
 }
 
 /// One to three ceiling lights, none inside a piece of furniture's footprint.
-fn ceiling_lights(rng: &mut Rng, [sx, sy, sz]: V3, objects: &[Object]) -> Vec<Light> {
+fn ceiling_lights(rng: &mut Rng, size: V3, objects: &[Object]) -> Vec<Light> {
     let mut lights = Vec::new();
     let n_lights = rng.inclusive(1, 3);
     for _ in 0..20 {
         if lights.len() == n_lights {
             break;
         }
-        let pos = [
-            uniform_f32(rng, 0.4, (sx - 0.4) as f64),
-            sy - 0.12,
-            uniform_f32(rng, 0.4, (sz - 0.4) as f64),
-        ];
+        let pos = V3::new(
+            uniform_f32(rng, 0.4, (size.x - 0.4) as f64),
+            size.y - 0.12,
+            uniform_f32(rng, 0.4, (size.z - 0.4) as f64),
+        );
         let inside = objects.iter().any(|o| {
             let (c, r) = o.shape.footprint();
-            (c[0] - pos[0]).hypot(c[1] - pos[2]) < r + 0.1
+            (c[0] - pos.x).hypot(c[1] - pos.z) < r + 0.1
         });
         if inside {
             continue;
@@ -279,7 +280,7 @@ fn ceiling_lights(rng: &mut Rng, [sx, sy, sz]: V3, objects: &[Object]) -> Vec<Li
         let power = uniform_f32(rng, 2.0, 6.0) / n_lights as f32;
         lights.push(Light {
             pos,
-            power: [power * (1.0 + warmth), power, power * (1.0 - warmth)],
+            power: V3::new(power * (1.0 + warmth), power, power * (1.0 - warmth)),
         });
     }
     lights
@@ -289,7 +290,7 @@ impl Shape {
     /// The footprint's centre and the radius of a circle around it (for placement checks).
     fn footprint(&self) -> ([f32; 2], f32) {
         match *self {
-            Shape::Box { centre, half, .. } => ([centre[0], centre[2]], half[0].hypot(half[2])),
+            Shape::Box { centre, half, .. } => ([centre.x, centre.z], half.x.hypot(half.z)),
             Shape::Cylinder { x, z, radius, .. } => ([x, z], radius),
         }
     }
@@ -299,14 +300,14 @@ fn count_pieces(objects: &[Object]) -> usize {
     // A table's top and legs count as one piece.
     objects
         .iter()
-        .filter(|o| !matches!(o.shape, Shape::Box { half, .. } if half[0] < 0.03 && half[2] < 0.03))
+        .filter(|o| !matches!(o.shape, Shape::Box { half, .. } if half.x < 0.03 && half.z < 0.03))
         .count()
 }
 
 /// A random footprint centre keeping a circle of `radius` inside the room (or, if
 /// `against_wall`, touching a random wall).
 fn place(rng: &mut Rng, size: V3, radius: f32, against_wall: bool) -> Option<(f32, f32)> {
-    let (sx, sz) = (size[0], size[2]);
+    let (sx, sz) = (size.x, size.z);
     let m = radius + 0.02;
     if 2.0 * m >= sx.min(sz) {
         return None;

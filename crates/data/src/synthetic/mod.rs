@@ -14,7 +14,7 @@
 //! light comes only from the ceiling lights and a uniform ambient term, never from the camera,
 //! and each scene gets a random exposure; a test bounds the brightness–depth correlation.
 
-use pano_geometry::{Erp, Image};
+use pano_geometry::{Erp, Image, Vec3};
 use rayon::prelude::*;
 
 use crate::rng::Rng;
@@ -25,17 +25,7 @@ mod trace;
 
 pub use generate::MAX_ROOM_DIAGONAL;
 
-type V3 = [f32; 3];
-
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn add_scaled(a: V3, d: V3, t: f32) -> V3 {
-    [a[0] + d[0] * t, a[1] + d[1] * t, a[2] + d[2] * t]
-}
-fn dot(a: V3, b: V3) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
+type V3 = Vec3<f32>;
 
 /// A procedural texture pattern, evaluated on surface coordinates in metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -168,17 +158,18 @@ fn uniform_f32(rng: &mut Rng, lo: f64, hi: f64) -> f32 {
 
 impl Scene {
     /// An empty room of `size` with plain grey surfaces, one light in the ceiling centre and
-    /// the camera at `camera` (for tests and examples).
-    pub fn empty_room(size: V3, camera: V3) -> Scene {
+    /// the camera at `camera` (for tests and examples; `[x, y, z]` arrays or [`Vec3`]s).
+    pub fn empty_room(size: impl Into<V3>, camera: impl Into<V3>) -> Scene {
+        let (size, camera) = (size.into(), camera.into());
         Scene {
             size,
             camera,
-            surfaces: [Material::plain([0.6; 3]); 6],
+            surfaces: [Material::plain(V3::splat(0.6)); 6],
             objects: Vec::new(),
             decals: Vec::new(),
             lights: vec![Light {
-                pos: [size[0] / 2.0, size[1] - 0.1, size[2] / 2.0],
-                power: [4.0; 3],
+                pos: V3::new(size.x / 2.0, size.y - 0.1, size.z / 2.0),
+                power: V3::splat(4.0),
             }],
             ambient: 0.2,
             exposure: 1.0,
@@ -203,7 +194,7 @@ impl Scene {
             .for_each(|(i, (rgb_row, depth_row))| {
                 let (sl, cl) = (erp.pixel_centre(i, 0).lat as f32).sin_cos();
                 for (j, &(so, co)) in cols.iter().enumerate() {
-                    let d = [cl * so, sl, cl * co];
+                    let d = V3::new(cl * so, sl, cl * co);
                     let (c, t) = self.shade(&tracer, d);
                     for k in 0..3 {
                         rgb_row[j * 3 + k] = c[k] * self.exposure;
@@ -231,7 +222,7 @@ impl Scene {
     /// RGB (as [`Scene::render`] makes it) and the ray length in metres along each of `dirs`
     /// (any length, not zero) from `origin` instead of the camera: other cameras in the same
     /// room, e.g. the perspective views and skybox faces of a Matterport3D-like rig.
-    pub fn render_rays(&self, origin: [f32; 3], dirs: &[[f32; 3]]) -> (Vec<[f32; 3]>, Vec<f32>) {
+    pub fn render_rays(&self, origin: V3, dirs: &[V3]) -> (Vec<V3>, Vec<f32>) {
         let scene = Scene {
             camera: origin,
             ..self.clone()
@@ -239,8 +230,7 @@ impl Scene {
         let tracer = scene.tracer();
         dirs.par_iter()
             .map(|&d| {
-                let n = dot(d, d).sqrt();
-                let (c, t) = scene.shade(&tracer, d.map(|x| x / n));
+                let (c, t) = scene.shade(&tracer, d.normalized());
                 (c.map(|v| display(v * scene.exposure)), t)
             })
             .unzip()
@@ -293,11 +283,11 @@ mod tests {
         let mut scene = scene;
         scene.objects.push(Object {
             shape: Shape::Box {
-                centre: [1.0, 1.5, 4.0],
-                half: [0.5, 0.5, 0.5],
+                centre: V3::new(1.0, 1.5, 4.0),
+                half: V3::splat(0.5),
                 yaw: 0.0,
             },
-            material: Material::plain([0.5; 3]),
+            material: Material::plain(V3::splat(0.5)),
         });
         let (_, depth) = scene.render(32, 64);
         assert!((depth.get(15, 32, 0) - 1.5 / (c * c)).abs() < 1e-4);
@@ -312,7 +302,7 @@ mod tests {
         let dirs: Vec<V3> = (0..16 * 32)
             .map(|k| {
                 let d = erp.pixel_centre(k / 32, k % 32).dir();
-                [d.x as f32, d.y as f32, d.z as f32]
+                d.map(|v| v as f32)
             })
             .collect();
         let (c, t) = scene.render_rays(scene.camera, &dirs);
@@ -335,11 +325,11 @@ mod tests {
                 y0: 0.0,
                 y1: 3.0,
             },
-            material: Material::plain([0.5; 3]),
+            material: Material::plain(V3::splat(0.5)),
         });
-        assert!((scene.ray_length([0.0, 0.0, 1.0]) - 1.5).abs() < 1e-5);
+        assert!((scene.ray_length(V3::new(0.0, 0.0, 1.0)) - 1.5).abs() < 1e-5);
         // Looking down from above onto a cap: camera at 1.5, cap at 1.0, straight down: 0.5.
-        scene.camera = [1.0, 1.5, 4.0];
+        scene.camera = V3::new(1.0, 1.5, 4.0);
         scene.objects[0].shape = Shape::Cylinder {
             x: 1.0,
             z: 4.0,
@@ -347,7 +337,7 @@ mod tests {
             y0: 0.0,
             y1: 1.0,
         };
-        assert!((scene.ray_length([0.0, -1.0, 0.0]) - 0.5).abs() < 1e-5);
+        assert!((scene.ray_length(V3::new(0.0, -1.0, 0.0)) - 0.5).abs() < 1e-5);
     }
 
     #[test]
@@ -356,7 +346,7 @@ mod tests {
         let mut previous: Option<Image> = None;
         for index in 0..12 {
             let scene = Scene::generate(3, index);
-            assert!(dot(scene.size, scene.size).sqrt() <= MAX_ROOM_DIAGONAL);
+            assert!(scene.size.norm() <= MAX_ROOM_DIAGONAL);
             let (rgb, depth) = scene.render(h, w);
             assert!(
                 depth.data.iter().all(|&d| is_valid_depth(d)),
@@ -412,7 +402,7 @@ mod tests {
             // The flaw, for contrast: a single light at the camera.
             scene.lights = vec![Light {
                 pos: scene.camera,
-                power: [4.0; 3],
+                power: V3::splat(4.0),
             }];
             scene.ambient = 0.0;
             let (rgb, depth) = scene.render(32, 64);

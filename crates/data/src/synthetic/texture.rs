@@ -29,11 +29,7 @@ fn value_noise(u: f32, v: f32, seed: u32) -> f32 {
 }
 
 pub(super) fn mix(a: V3, b: V3, t: f32) -> V3 {
-    [
-        a[0] + (b[0] - a[0]) * t,
-        a[1] + (b[1] - a[1]) * t,
-        a[2] + (b[2] - a[2]) * t,
-    ]
+    a + (b - a) * t
 }
 
 impl Material {
@@ -97,7 +93,7 @@ pub(super) fn colour(rng: &mut Rng, sat: (f64, f64), val: (f64, f64)) -> V3 {
         let k = (n + h * 6.0) % 6.0;
         v - v * s * k.min(4.0 - k).clamp(0.0, 1.0)
     };
-    [k(5.0), k(3.0), k(1.0)]
+    V3::new(k(5.0), k(3.0), k(1.0))
 }
 
 /// A random material of one of `patterns`, its colours' saturation and value in `sat`, `val`.

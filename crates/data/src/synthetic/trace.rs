@@ -31,7 +31,7 @@ struct Cull {
 impl Cull {
     /// Whether a ray along unit `d` can hit the sphere at `0 < t < t_max` (conservative).
     fn may_hit(&self, d: V3, t_max: f32) -> bool {
-        let tca = dot(self.oc, d);
+        let tca = self.oc.dot(d);
         let r2 = self.r * self.r;
         !(self.oc2 - tca * tca > r2 || (tca < 0.0 && self.oc2 > r2) || tca - self.r > t_max)
     }
@@ -59,7 +59,7 @@ struct Prim {
 impl Prim {
     fn new(shape: Shape) -> Prim {
         let (yaw, centre, radius) = match shape {
-            Shape::Box { centre, half, yaw } => (yaw, centre, dot(half, half).sqrt()),
+            Shape::Box { centre, half, yaw } => (yaw, centre, half.norm()),
             Shape::Cylinder {
                 x,
                 z,
@@ -68,7 +68,11 @@ impl Prim {
                 y1,
             } => {
                 let hh = (y1 - y0) / 2.0;
-                (0.0, [x, y0 + hh, z], (radius * radius + hh * hh).sqrt())
+                (
+                    0.0,
+                    V3::new(x, y0 + hh, z),
+                    (radius * radius + hh * hh).sqrt(),
+                )
             }
         };
         let (sin, cos) = yaw.sin_cos();
@@ -83,10 +87,10 @@ impl Prim {
 
     /// The bounding-sphere test data for rays from `o`.
     fn cull_from(&self, o: V3) -> Cull {
-        let oc = sub(self.centre, o);
+        let oc = self.centre - o;
         Cull {
             oc,
-            oc2: dot(oc, oc),
+            oc2: oc.dot(oc),
             r: self.radius,
         }
     }
@@ -110,9 +114,9 @@ impl Prim {
     fn intersect_box(&self, centre: V3, half: V3, o: V3, d: V3) -> Option<(f32, V3, (f32, f32))> {
         let (s, c) = (self.sin, self.cos);
         // World → box frame: rotate by −yaw about y.
-        let rel = sub(o, centre);
-        let lo = [c * rel[0] - s * rel[2], rel[1], s * rel[0] + c * rel[2]];
-        let ld = [c * d[0] - s * d[2], d[1], s * d[0] + c * d[2]];
+        let rel = o - centre;
+        let lo = V3::new(c * rel.x - s * rel.z, rel.y, s * rel.x + c * rel.z);
+        let ld = V3::new(c * d.x - s * d.z, d.y, s * d.x + c * d.z);
         let (mut tn, mut tf, mut axis) = (f32::NEG_INFINITY, f32::INFINITY, 0);
         for a in 0..3 {
             if ld[a].abs() < 1e-12 {
@@ -135,15 +139,15 @@ impl Prim {
         if tn > tf || tn <= EPS {
             return None; // missed, or the origin is inside
         }
-        let mut ln = [0.0; 3];
+        let mut ln = V3::ZERO;
         ln[axis] = -ld[axis].signum();
         // Box frame → world: rotate by +yaw.
-        let normal = [c * ln[0] + s * ln[2], ln[1], -s * ln[0] + c * ln[2]];
-        let p = add_scaled(lo, ld, tn);
+        let normal = V3::new(c * ln.x + s * ln.z, ln.y, -s * ln.x + c * ln.z);
+        let p = lo + ld * tn;
         let uv = match axis {
-            0 => (p[2] + half[2], p[1] + half[1]),
-            1 => (p[0] + half[0], p[2] + half[2]),
-            _ => (p[0] + half[0], p[1] + half[1]),
+            0 => (p.z + half.z, p.y + half.y),
+            1 => (p.x + half.x, p.z + half.z),
+            _ => (p.x + half.x, p.y + half.y),
         };
         Some((tn, normal, uv))
     }
@@ -158,33 +162,33 @@ fn intersect_cylinder(
     o: V3,
     d: V3,
 ) -> Option<(f32, V3, (f32, f32))> {
-    let (ox, oz) = (o[0] - x, o[2] - z);
+    let (ox, oz) = (o.x - x, o.z - z);
     let mut best: Option<(f32, V3, (f32, f32))> = None;
-    let a = d[0] * d[0] + d[2] * d[2];
+    let a = d.x * d.x + d.z * d.z;
     if a > 1e-12 {
-        let b = ox * d[0] + oz * d[2];
+        let b = ox * d.x + oz * d.z;
         let c = ox * ox + oz * oz - radius * radius;
         let disc = b * b - a * c;
         if disc >= 0.0 && c > 0.0 {
             let t = (-b - disc.sqrt()) / a;
-            let y = o[1] + t * d[1];
+            let y = o.y + t * d.y;
             if t > EPS && (y0..=y1).contains(&y) {
-                let (px, pz) = (ox + t * d[0], oz + t * d[2]);
-                let n = [px / radius, 0.0, pz / radius];
+                let (px, pz) = (ox + t * d.x, oz + t * d.z);
+                let n = V3::new(px / radius, 0.0, pz / radius);
                 best = Some((t, n, (pz.atan2(px) * radius, y)));
             }
         }
     }
-    if d[1].abs() > 1e-12 {
+    if d.y.abs() > 1e-12 {
         for (cap, ny) in [(y1, 1.0f32), (y0, -1.0)] {
             // Only the side facing the origin can be hit first.
-            if (o[1] - cap) * ny <= 0.0 {
+            if (o.y - cap) * ny <= 0.0 {
                 continue;
             }
-            let t = (cap - o[1]) / d[1];
-            let (px, pz) = (ox + t * d[0], oz + t * d[2]);
+            let t = (cap - o.y) / d.y;
+            let (px, pz) = (ox + t * d.x, oz + t * d.z);
             if t > EPS && px * px + pz * pz <= radius * radius && best.is_none_or(|b| t < b.0) {
-                best = Some((t, [0.0, ny, 0.0], (px, pz)));
+                best = Some((t, V3::new(0.0, ny, 0.0), (px, pz)));
             }
         }
     }
@@ -208,7 +212,7 @@ impl Scene {
         // The room: exit through the nearest of the three slabs.
         let mut hit = Hit {
             t: f32::INFINITY,
-            normal: [0.0; 3],
+            normal: V3::ZERO,
             surface: Surface::Room(0),
             uv: (0.0, 0.0),
         };
@@ -222,13 +226,13 @@ impl Scene {
                 (-o[a] / d[a], [0, 4, 2][a], 1.0)
             };
             if t < hit.t {
-                let mut normal = [0.0; 3];
+                let mut normal = V3::ZERO;
                 normal[a] = n;
-                let p = add_scaled(o, d, t);
+                let p = o + d * t;
                 let uv = match a {
-                    0 => (p[2], p[1]),
-                    1 => (p[0], p[2]),
-                    _ => (p[0], p[1]),
+                    0 => (p.z, p.y),
+                    1 => (p.x, p.z),
+                    _ => (p.x, p.y),
                 };
                 hit = Hit {
                     t,
@@ -258,8 +262,7 @@ impl Scene {
 
     /// The ray length in metres from the camera along direction `d` (any length, not zero).
     pub fn ray_length(&self, d: V3) -> f32 {
-        let n = dot(d, d).sqrt();
-        self.trace(&self.tracer(), d.map(|c| c / n)).t
+        self.trace(&self.tracer(), d.normalized()).t
     }
 
     /// Whether a shape blocks light `l` before it reaches distance `dist` along unit `d`
@@ -277,7 +280,7 @@ impl Scene {
     /// Linear radiance along `d` and the ray length.
     pub(super) fn shade(&self, tr: &Tracer, d: V3) -> (V3, f32) {
         let hit = self.trace(tr, d);
-        let p = add_scaled(self.camera, d, hit.t);
+        let p = self.camera + d * hit.t;
         let (u, v) = hit.uv;
         let (material, seed) = match hit.surface {
             Surface::Room(id) => {
@@ -294,37 +297,30 @@ impl Scene {
                     }
                 } else if id == 5
                     && self.lights.iter().any(|l| {
-                        let (dx, dz) = (l.pos[0] - p[0], l.pos[2] - p[2]);
+                        let (dx, dz) = (l.pos.x - p.x, l.pos.z - p.z);
                         dx * dx + dz * dz < 0.15 * 0.15
                     })
                 {
-                    return ([3.0; 3], hit.t); // the lamp itself
+                    return (V3::splat(3.0), hit.t); // the lamp itself
                 }
                 (m, id as u32)
             }
             Surface::Object(i) => (self.objects[i].material, 100 + i as u32),
         };
         let albedo = material.albedo(u, v, seed);
-        let mut light = [self.ambient; 3];
-        let q = add_scaled(p, hit.normal, 1e-3);
+        let mut light = V3::splat(self.ambient);
+        let q = p + hit.normal * 1e-3;
         for (li, l) in self.lights.iter().enumerate() {
-            let to = sub(l.pos, q);
-            let dist2 = dot(to, to);
+            let to = l.pos - q;
+            let dist2 = to.dot(to);
             let dist = dist2.sqrt();
-            let dir = to.map(|c| c / dist);
-            let cos = dot(hit.normal, dir);
-            if cos <= 0.0 || self.occluded(tr, li, dir.map(|c| -c), dist) {
+            let dir = to / dist;
+            let cos = hit.normal.dot(dir);
+            if cos <= 0.0 || self.occluded(tr, li, -dir, dist) {
                 continue;
             }
-            let f = cos / (1.0 + dist2 / 4.0);
-            for k in 0..3 {
-                light[k] += l.power[k] * f;
-            }
+            light += l.power * (cos / (1.0 + dist2 / 4.0));
         }
-        let mut c = [0.0; 3];
-        for k in 0..3 {
-            c[k] = albedo[k] * light[k] + material.emit * albedo[k];
-        }
-        (c, hit.t)
+        (albedo.mul_elem(light) + albedo * material.emit, hit.t)
     }
 }

@@ -15,30 +15,11 @@
 
 use std::f64::consts::PI;
 
-/// A 3-vector.
-pub type V3 = [f64; 3];
+use pano_geometry::Vec3;
+
+type V3 = Vec3<f64>;
 /// A 3×3 matrix, row-major.
 pub type M3 = [[f64; 3]; 3];
-
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-pub(crate) fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn scale(a: V3, s: f64) -> V3 {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-fn norm(a: V3) -> f64 {
-    dot(a, a).sqrt()
-}
 
 /// The rotation block of a 4×4 pose.
 pub fn rotation(pose: &[[f64; 4]; 4]) -> M3 {
@@ -47,7 +28,7 @@ pub fn rotation(pose: &[[f64; 4]; 4]) -> M3 {
 
 /// The translation column of a 4×4 pose (the camera centre, for camera-to-world).
 pub fn centre(pose: &[[f64; 4]; 4]) -> V3 {
-    [pose[0][3], pose[1][3], pose[2][3]]
+    V3::new(pose[0][3], pose[1][3], pose[2][3])
 }
 
 /// Why a 4×4 pose is not a rigid transform (rotation block orthonormal to `tol` with
@@ -57,15 +38,15 @@ pub fn rigid_error(pose: &[[f64; 4]; 4], tol: f64) -> Option<String> {
         return Some(format!("its last row is {:?}, not [0, 0, 0, 1]", pose[3]));
     }
     let r = rotation(pose);
-    let col = |c: usize| [r[0][c], r[1][c], r[2][c]];
+    let col = |c: usize| V3::new(r[0][c], r[1][c], r[2][c]);
     let mut worst: f64 = 0.0;
     for i in 0..3 {
         for j in 0..3 {
             let want = if i == j { 1.0 } else { 0.0 };
-            worst = worst.max((dot(col(i), col(j)) - want).abs());
+            worst = worst.max((col(i).dot(col(j)) - want).abs());
         }
     }
-    let det = dot(col(0), cross(col(1), col(2)));
+    let det = col(0).dot(col(1).cross(col(2)));
     if worst > tol {
         Some(format!(
             "its 3×3 block is not a rotation (RᵀR differs from I by {worst:.3})"
@@ -79,7 +60,7 @@ pub fn rigid_error(pose: &[[f64; 4]; 4], tol: f64) -> Option<String> {
 
 /// Eigenvalues and unit eigenvectors (as columns, in the same order) of a symmetric 3×3
 /// matrix, by cyclic Jacobi rotations (Golub & Van Loan, "Matrix Computations", §8.5).
-fn symmetric_eigen(mut a: M3) -> (V3, M3) {
+fn symmetric_eigen(mut a: M3) -> ([f64; 3], M3) {
     let mut v: M3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     for _sweep in 0..50 {
         let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
@@ -124,13 +105,10 @@ fn symmetric_eigen(mut a: M3) -> (V3, M3) {
 /// positive. `None` if the points do not spread (all equal).
 pub fn first_principal_axis(points: &[V3]) -> Option<V3> {
     let n = points.len() as f64;
-    let mean = points.iter().fold([0.0; 3], |acc, p| {
-        [acc[0] + p[0], acc[1] + p[1], acc[2] + p[2]]
-    });
-    let mean = scale(mean, 1.0 / n);
+    let mean = points.iter().fold(V3::ZERO, |acc, p| acc + *p) * (1.0 / n);
     let mut cov = [[0.0; 3]; 3];
     for p in points {
-        let d = sub(*p, mean);
+        let d = *p - mean;
         for i in 0..3 {
             for j in 0..3 {
                 cov[i][j] += d[i] * d[j];
@@ -142,7 +120,7 @@ pub fn first_principal_axis(points: &[V3]) -> Option<V3> {
     if values[best] <= 0.0 {
         return None;
     }
-    let mut axis = [vectors[0][best], vectors[1][best], vectors[2][best]];
+    let mut axis = V3::new(vectors[0][best], vectors[1][best], vectors[2][best]);
     // MATLAB's `max` returns the first of tied maxima.
     let mut largest = 0;
     for k in 1..3 {
@@ -151,7 +129,7 @@ pub fn first_principal_axis(points: &[V3]) -> Option<V3> {
         }
     }
     if axis[largest] < 0.0 {
-        axis = scale(axis, -1.0);
+        axis = -axis;
     }
     Some(axis)
 }
@@ -172,26 +150,21 @@ impl Frame {
     pub fn from_centres(centres: &[V3]) -> Option<Frame> {
         assert_eq!(centres.len(), 18, "a panorama has 18 views");
         let n = centres.len() as f64;
-        let origin = scale(
-            centres.iter().fold([0.0; 3], |acc, p| {
-                [acc[0] + p[0], acc[1] + p[1], acc[2] + p[2]]
-            }),
-            1.0 / n,
-        );
-        let to7 = sub(centres[6], origin);
-        let len = norm(to7);
+        let origin = centres.iter().fold(V3::ZERO, |acc, p| acc + *p) * (1.0 / n);
+        let to7 = centres[6] - origin;
+        let len = to7.norm();
         let u = first_principal_axis(centres)?;
         if len == 0.0 {
             return None;
         }
-        let a = scale(to7, 1.0 / len);
-        let vy = cross(u, a);
-        let s = norm(vy);
+        let a = to7 * (1.0 / len);
+        let vy = u.cross(a);
+        let s = vy.norm();
         if s < 1e-9 {
             return None;
         }
-        let vy = scale(vy, 1.0 / s);
-        let vx = cross(vy, u);
+        let vy = vy * (1.0 / s);
+        let vx = vy.cross(u);
         Some(Frame {
             origin,
             axes: [vx, vy, u],
@@ -200,19 +173,19 @@ impl Frame {
 
     /// A world direction in this frame's coordinates (`P⁻¹` applied to a direction).
     pub fn to_local(&self, d: V3) -> V3 {
-        [
-            dot(self.axes[0], d),
-            dot(self.axes[1], d),
-            dot(self.axes[2], d),
-        ]
+        V3::new(
+            self.axes[0].dot(d),
+            self.axes[1].dot(d),
+            self.axes[2].dot(d),
+        )
     }
 
     /// `(vx, vy)` of a view with world rotation `r` (camera-to-world), as `stitch.m` computes
     /// them from the camera's +z axis in this frame.
     pub fn view_angles(&self, r: &M3) -> (f64, f64) {
-        let v = self.to_local([r[0][2], r[1][2], r[2][2]]);
-        let vx = 5.0 * PI / 6.0 + (-v[1]).atan2(v[0]);
-        let vy = -(v[2] / norm(v)).clamp(-1.0, 1.0).asin();
+        let v = self.to_local(V3::new(r[0][2], r[1][2], r[2][2]));
+        let vx = 5.0 * PI / 6.0 + (-v.y).atan2(v.x);
+        let vy = -(v.z / v.norm()).clamp(-1.0, 1.0).asin();
         (vx, vy)
     }
 }
@@ -221,7 +194,7 @@ impl Frame {
 mod tests {
     use super::*;
 
-    fn close(a: V3, b: V3, tol: f64) -> bool {
+    fn close(a: V3, b: [f64; 3], tol: f64) -> bool {
         (0..3).all(|k| (a[k] - b[k]).abs() < tol)
     }
 
@@ -230,11 +203,10 @@ mod tests {
     #[test]
     fn principal_axis_and_matlab_sign_rule() {
         let n = 14f64.sqrt();
-        let dir = [1.0 / n, 2.0 / n, -3.0 / n];
+        let dir = V3::new(1.0 / n, 2.0 / n, -3.0 / n);
         let pts: Vec<V3> = [-1.7, -0.2, 0.4, 1.1, 2.9]
             .iter()
-            .map(|&k| scale(dir, k))
-            .map(|p| [p[0] + 0.5, p[1] - 3.0, p[2] + 1.0])
+            .map(|&k| dir * k + V3::new(0.5, -3.0, 1.0))
             .collect();
         let u = first_principal_axis(&pts).unwrap();
         assert!(close(u, [-1.0 / n, -2.0 / n, 3.0 / n], 1e-9), "{u:?}");
@@ -244,10 +216,11 @@ mod tests {
             [0.1, 0.0, 1.0],
             [0.0, 0.1, 0.0],
             [0.0, 0.0, 0.3],
-        ];
+        ]
+        .map(V3::from);
         let u = first_principal_axis(&pts).unwrap();
         assert!(u[2] > 0.99, "{u:?}");
-        assert_eq!(first_principal_axis(&[[1.0, 2.0, 3.0]; 4]), None);
+        assert_eq!(first_principal_axis(&[V3::new(1.0, 2.0, 3.0); 4]), None);
     }
 
     /// The eigen decomposition of a hand-made matrix: diag(3, 1, 2) turned by 30° about z has
@@ -263,14 +236,14 @@ mod tests {
         ];
         let (values, vectors) = symmetric_eigen(a);
         let k = (0..3).find(|&k| (values[k] - 3.0).abs() < 1e-12).unwrap();
-        let v = [vectors[0][k], vectors[1][k], vectors[2][k]];
+        let v = V3::new(vectors[0][k], vectors[1][k], vectors[2][k]);
         assert!(
             close(v, [c, s, 0.0], 1e-12) || close(v, [-c, -s, 0.0], 1e-12),
             "{v:?}"
         );
         let mut sorted = values;
         sorted.sort_by(f64::total_cmp);
-        assert!(close(sorted, [1.0, 2.0, 3.0], 1e-12), "{values:?}");
+        assert!(close(sorted.into(), [1.0, 2.0, 3.0], 1e-12), "{values:?}");
     }
 
     /// 18 centres on three rings (heights +0.1, 0, −0.1 about (1, 2, 3)), camera `_1_0` at
@@ -283,7 +256,7 @@ mod tests {
         for h in [0.1, 0.0, -0.1] {
             for k in 0..6 {
                 let b = -(k as f64) * PI / 3.0;
-                centres.push([1.0 + 0.02 * b.cos(), 2.0 + 0.02 * b.sin(), 3.0 + h]);
+                centres.push(V3::new(1.0 + 0.02 * b.cos(), 2.0 + 0.02 * b.sin(), 3.0 + h));
             }
         }
         let f = Frame::from_centres(&centres).unwrap();

@@ -16,25 +16,14 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use image::{ImageBuffer, Luma};
-use pano_geometry::{Erp, Image};
+use pano_geometry::{Erp, Image, Vec3};
 
 use super::project::panobasic;
 use pano_data::DataError;
 use pano_data::io::write_rgb;
 use pano_data::synthetic::Scene;
 
-type V3 = [f64; 3];
-
-fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn combine(basis: &[V3; 3], v: V3) -> V3 {
-    std::array::from_fn(|k| basis[0][k] * v[0] + basis[1][k] * v[1] + basis[2][k] * v[2])
-}
+type V3 = Vec3<f64>;
 
 /// Image sizes and intrinsics of the synthetic views.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -120,10 +109,9 @@ impl Rig {
         let (sy, cy) = self.yaw.sin_cos();
         let (sl, cl) = self.lean.sin_cos();
         // Rotate about world z by yaw, then about the rig's own x by lean.
-        let x = [cy, sy, 0.0];
-        let y0 = [-sy, cy, 0.0];
-        let y = [y0[0] * cl, y0[1] * cl, sl];
-        let z = cross(x, y);
+        let x = V3::new(cy, sy, 0.0);
+        let y = V3::new(-sy * cl, cy * cl, sl);
+        let z = x.cross(y);
         [x, y, z]
     }
 
@@ -135,26 +123,23 @@ impl Rig {
         let (sb, cb) = beta.sin_cos();
         let (st, ct) = tilt.sin_cos();
         let axes = self.axes();
-        let look = combine(&axes, [ct * cb, ct * sb, st]);
-        let right = combine(&axes, [sb, -cb, 0.0]);
-        let up = cross(right, look);
-        let back = look.map(|v| -v);
-        let offset = combine(&axes, [self.radius * cb, self.radius * sb, height]);
-        let centre = std::array::from_fn(|k| self.centre[k] + offset[k]);
-        ([right, up, back], centre)
+        let look = V3::new(ct * cb, ct * sb, st).in_basis(&axes);
+        let right = V3::new(sb, -cb, 0.0).in_basis(&axes);
+        let up = right.cross(look);
+        let offset = V3::new(self.radius * cb, self.radius * sb, height).in_basis(&axes);
+        ([right, up, -look], self.centre + offset)
     }
 
     /// Camera-to-world rotation (columns) of skybox face `k`.
     pub fn skybox_face(&self, k: usize) -> [V3; 3] {
         let ([x, y, z], _) = self.view(1, 5);
-        let neg = |v: V3| v.map(|c| -c);
         match k {
-            0 => [x, z, neg(y)],
+            0 => [x, z, -y],
             1 => [x, y, z],
-            2 => [z, y, neg(x)],
-            3 => [neg(x), y, neg(z)],
-            4 => [neg(z), y, x],
-            5 => [x, neg(z), y],
+            2 => [z, y, -x],
+            3 => [-x, y, -z],
+            4 => [-z, y, x],
+            5 => [x, -z, y],
             _ => panic!("skybox faces are 0..5, got {k}"),
         }
     }
@@ -165,13 +150,12 @@ impl Rig {
     /// `vx = 5π/6 + atan2(−v_y, v_x)`).
     pub fn panobasic_to_world(&self, r: V3) -> V3 {
         let (s, c) = (-120f64).to_radians().sin_cos();
-        let local = [c * r[0] - s * r[1], s * r[0] + c * r[1], r[2]];
-        combine(&self.axes(), local)
+        V3::new(c * r.x - s * r.y, s * r.x + c * r.y, r.z).in_basis(&self.axes())
     }
 }
 
-fn to_scene(v: V3) -> [f32; 3] {
-    [v[0] as f32, v[2] as f32, v[1] as f32]
+fn to_scene(v: V3) -> Vec3<f32> {
+    Vec3::new(v.x as f32, v.z as f32, v.y as f32)
 }
 
 /// Pixel rays of a pinhole camera with rotation `rot` (columns right, up, back), in scene
@@ -181,21 +165,26 @@ fn pinhole_rays(
     w: usize,
     h: usize,
     (fx, fy, cx, cy): (f64, f64, f64, f64),
-) -> (Vec<[f32; 3]>, Vec<f64>) {
+) -> (Vec<Vec3<f32>>, Vec<f64>) {
     let mut dirs = Vec::with_capacity(w * h);
     let mut per_z = Vec::with_capacity(w * h);
     for y in 0..h {
         for x in 0..w {
-            let cam = [(x as f64 - cx) / fx, -(y as f64 - cy) / fy, -1.0];
-            dirs.push(to_scene(combine(rot, cam)));
-            per_z.push((cam[0] * cam[0] + cam[1] * cam[1] + 1.0).sqrt());
+            let cam = V3::new((x as f64 - cx) / fx, -(y as f64 - cy) / fy, -1.0);
+            dirs.push(to_scene(cam.in_basis(rot)));
+            per_z.push((cam.x * cam.x + cam.y * cam.y + 1.0).sqrt());
         }
     }
     (dirs, per_z)
 }
 
-fn rgb_image(h: usize, w: usize, rgb: Vec<[f32; 3]>) -> Image {
-    Image::new(h, w, 3, rgb.into_iter().flatten().collect())
+fn rgb_image(h: usize, w: usize, rgb: Vec<Vec3<f32>>) -> Image {
+    Image::new(
+        h,
+        w,
+        3,
+        rgb.into_iter().flat_map(<[f32; 3]>::from).collect(),
+    )
 }
 
 fn create_dir(dir: &Path) -> Result<(), DataError> {
@@ -289,7 +278,7 @@ pub fn write_scan(
 /// stitching the scan's views should reproduce).
 pub fn render_panorama(scene: &Scene, rig: &Rig, height: usize) -> (Image, Image) {
     let erp = Erp::new(height, 2 * height);
-    let dirs: Vec<[f32; 3]> = (0..height * 2 * height)
+    let dirs: Vec<Vec3<f32>> = (0..height * 2 * height)
         .map(|k| {
             let d = erp.pixel_centre(k / erp.width, k % erp.width).dir();
             to_scene(rig.panobasic_to_world(panobasic(d)))

@@ -9,14 +9,14 @@
 //! sin vy)`, image x axis `e_x = (cos vx, −sin vx, 0)` and y axis `e_y = n × e_x`; a ray `r`
 //! lands at the 1-based pixel `P = f·(r·e)/(r·n) + (size+1)/2`, `f = (imW/2)/tan(fov/2)`.
 
-use pano_geometry::{Dir, Erp};
+use pano_geometry::{Dir, Erp, Vec3};
 use rayon::prelude::*;
 
-use super::frame::{V3, cross};
+type V3 = Vec3<f64>;
 
 /// A `pano-geometry` direction in PanoBasic's frame.
 pub fn panobasic(d: Dir) -> V3 {
-    [d.x, d.z, d.y]
+    V3::new(d.x, d.z, d.y)
 }
 
 /// A perspective view placed on the sphere as `im2Sphere` places it.
@@ -32,10 +32,6 @@ pub struct Placement {
     cos_reach: f64,
 }
 
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
 impl Placement {
     /// A `width × height` view looking at longitude `vx`, latitude `vy` (PanoBasic's angles)
     /// with horizontal field of view `fov`.
@@ -46,9 +42,9 @@ impl Placement {
         );
         let (sx, cx) = vx.sin_cos();
         let (sy, cy) = vy.sin_cos();
-        let n = [cy * sx, cy * cx, sy];
-        let ex = [cx, -sx, 0.0];
-        let ey = cross(n, ex);
+        let n = V3::new(cy * sx, cy * cx, sy);
+        let ex = V3::new(cx, -sx, 0.0);
+        let ey = n.cross(ex);
         let f = (width as f64 / 2.0) / (fov / 2.0).tan();
         // The farthest in-view ray is at a corner, half the size (plus one pixel) from the
         // centre.
@@ -70,12 +66,12 @@ impl Placement {
     /// (MATLAB `interp2` gives NaN outside).
     #[inline]
     pub fn project(&self, r: V3) -> Option<(f64, f64)> {
-        let d = dot(r, self.n);
+        let d = r.dot(self.n);
         if d < self.cos_reach {
             return None;
         }
-        let px = self.f * dot(r, self.ex) / d + (self.width as f64 + 1.0) / 2.0;
-        let py = self.f * dot(r, self.ey) / d + (self.height as f64 + 1.0) / 2.0;
+        let px = self.f * r.dot(self.ex) / d + (self.width as f64 + 1.0) / 2.0;
+        let py = self.f * r.dot(self.ey) / d + (self.height as f64 + 1.0) / 2.0;
         let inside =
             (1.0..=self.width as f64).contains(&px) && (1.0..=self.height as f64).contains(&py);
         inside.then_some((px, py))
@@ -320,19 +316,19 @@ mod tests {
     fn pixel_of_a_ray_by_hand() {
         let p = Placement::new(0.0, 0.0, PI / 2.0, 100, 80);
         let n = (1.0f64 + 0.01 + 0.04).sqrt();
-        let (px, py) = p.project([0.1 / n, 1.0 / n, -0.2 / n]).unwrap();
+        let (px, py) = p.project(V3::new(0.1 / n, 1.0 / n, -0.2 / n)).unwrap();
         assert!(
             (px - 55.5).abs() < 1e-12 && (py - 50.5).abs() < 1e-12,
             "{px} {py}"
         );
         // Behind the view, or outside it: nothing.
-        assert_eq!(p.project([0.0, -1.0, 0.0]), None);
-        assert_eq!(p.project([0.8f64.sqrt(), 0.2f64.sqrt(), 0.0]), None); // Px = 50·2 + 50.5
+        assert_eq!(p.project(V3::new(0.0, -1.0, 0.0)), None);
+        assert_eq!(p.project(V3::new(0.8f64.sqrt(), 0.2f64.sqrt(), 0.0)), None); // Px = 50·2 + 50.5
         // Looking at vx = π/2 (PanoBasic +x = geometry right): e_x = (0, −1, 0), so a ray a
         // little towards the front (+y) lands left of the centre.
         let p = Placement::new(PI / 2.0, 0.0, PI / 2.0, 100, 80);
         let n = (1.0f64 + 0.01).sqrt();
-        let (px, _) = p.project([1.0 / n, 0.1 / n, 0.0]).unwrap();
+        let (px, _) = p.project(V3::new(1.0 / n, 0.1 / n, 0.0)).unwrap();
         assert!((px - (50.5 - 5.0)).abs() < 1e-12, "{px}");
     }
 

@@ -7,7 +7,8 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use pano_geometry::Image;
+use pano_geometry::{Image, Vec3};
+use pano_testkit::{TempDir, temp_dir};
 
 use super::mock::{Rig, Sizes, render_panorama, write_scan};
 use super::*;
@@ -19,13 +20,6 @@ const SCAN: &str = "synthScan01";
 const REDUCE: usize = 4;
 const WIDTH: usize = 512;
 
-fn temp_dir(tag: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("pano-mp3d-{tag}-"))
-        .tempdir()
-        .expect("a temporary folder")
-}
-
 /// A large room (10 m cube; walls, floor and ceiling textured as a generated room's) with the
 /// rigs near its middle. The views' centres are up to 2 cm above or below the rig's and 1.5 cm
 /// off its axis, which moves a hit on a plane at distance `D` from the rig by up to
@@ -35,17 +29,17 @@ fn temp_dir(tag: &str) -> tempfile::TempDir {
 /// grazing angles.
 fn scene() -> Scene {
     let g = Scene::generate(7, 3);
-    let mut s = Scene::empty_room([10.0, 10.0, 10.0], [5.0, 5.0, 5.0]);
+    let mut s = Scene::empty_room(Vec3::splat(10.0), Vec3::splat(5.0));
     s.surfaces = g.surfaces;
     s.decals = g.decals;
     s.lights = vec![
         Light {
-            pos: [3.0, 9.8, 4.0],
-            power: [30.0; 3],
+            pos: Vec3::new(3.0, 9.8, 4.0),
+            power: Vec3::splat(30.0),
         },
         Light {
-            pos: [7.0, 9.8, 6.5],
-            power: [25.0, 22.0, 18.0],
+            pos: Vec3::new(7.0, 9.8, 6.5),
+            power: Vec3::new(25.0, 22.0, 18.0),
         },
     ];
     s.ambient = 0.25;
@@ -56,11 +50,11 @@ fn rigs() -> Vec<(String, Rig)> {
     vec![
         (
             "0a1b2c3d4e5f60718293a4b5c6d7e8f9".into(),
-            Rig::at([5.0, 5.0, 5.0], 0.4, 0.03),
+            Rig::at(Vec3::new(5.0, 5.0, 5.0), 0.4, 0.03),
         ),
         (
             "ffeeddccbbaa99887766554433221100".into(),
-            Rig::at([5.3, 4.7, 5.2], -2.0, -0.02),
+            Rig::at(Vec3::new(5.3, 4.7, 5.2), -2.0, -0.02),
         ),
     ]
 }
@@ -78,7 +72,7 @@ fn raw_root() -> &'static Path {
 }
 
 /// A private copy of the raw scan that a test may damage.
-fn copy_of_raw(tag: &str) -> tempfile::TempDir {
+fn copy_of_raw(tag: &str) -> TempDir {
     let dst = temp_dir(tag);
     copy_tree(raw_root(), dst.path());
     dst
@@ -240,30 +234,27 @@ fn both_depth_conversions_match_their_formulas() {
     assert_eq!(crop(sizes.view_width, sizes.cx), Some((0, cw)));
     assert_eq!(crop(sizes.view_height, sizes.cy), Some((0, ch)));
     let axes = rig.axes();
-    let to_rig = |v: [f64; 3]| -> [f64; 3] {
-        std::array::from_fn(|k| axes[k].iter().zip(&v).map(|(a, b)| a * b).sum())
-    };
+    let to_rig = |v: Vec3<f64>| Vec3::new(axes[0].dot(v), axes[1].dot(v), axes[2].dot(v));
     struct V {
-        n: [f64; 3],
-        ex: [f64; 3],
-        ey: [f64; 3],
+        n: Vec3<f64>,
+        ex: Vec3<f64>,
+        ey: Vec3<f64>,
         raw: Vec<u16>,
     }
     let views: Vec<V> = (0..18)
         .map(|k| {
             let (rot, _) = rig.view(k / 6, k % 6);
             let v = to_rig(rot[2]);
-            let vx = 5.0 * PI / 6.0 + (-v[1]).atan2(v[0]);
-            let vy = -v[2].asin();
-            let n = [vy.cos() * vx.sin(), vy.cos() * vx.cos(), vy.sin()];
-            let ex = [vx.cos(), -vx.sin(), 0.0];
-            let ey = frame::cross(n, ex);
+            let vx = 5.0 * PI / 6.0 + (-v.y).atan2(v.x);
+            let vy = -v.z.asin();
+            let n = Vec3::new(vy.cos() * vx.sin(), vy.cos() * vx.cos(), vy.sin());
+            let ex = Vec3::new(vx.cos(), -vx.sin(), 0.0);
+            let ey = n.cross(ex);
             let file = raw_dir.join(format!("{uuid}_d{}_{}.png", k / 6, k % 6));
             let raw = image::open(file).unwrap().into_luma16().into_raw();
             V { n, ex, ey, raw }
         })
         .collect();
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
     let (h, w) = (WIDTH / 2, WIDTH);
     let mut checked = 0;
     for row in 0..h {
@@ -271,14 +262,14 @@ fn both_depth_conversions_match_their_formulas() {
             // 1-based TX, TY of `im2Sphere`.
             let lam = ((col + 1) as f64 - w as f64 / 2.0 - 0.5) / w as f64 * 2.0 * PI;
             let phi = -((row + 1) as f64 - h as f64 / 2.0 - 0.5) / h as f64 * PI;
-            let r = [phi.cos() * lam.sin(), phi.cos() * lam.cos(), phi.sin()];
+            let r = Vec3::new(phi.cos() * lam.sin(), phi.cos() * lam.cos(), phi.sin());
             let hits: Vec<(usize, f64, f64)> = views
                 .iter()
                 .enumerate()
                 .filter_map(|(k, v)| {
-                    let d = dot(r, v.n);
-                    let px = sizes.fx * dot(r, v.ex) / d + (cw as f64 + 1.0) / 2.0;
-                    let py = sizes.fx * dot(r, v.ey) / d + (ch as f64 + 1.0) / 2.0;
+                    let d = r.dot(v.n);
+                    let px = sizes.fx * r.dot(v.ex) / d + (cw as f64 + 1.0) / 2.0;
+                    let py = sizes.fx * r.dot(v.ey) / d + (ch as f64 + 1.0) / 2.0;
                     let inside = d >= 0.0
                         && (1.0..=cw as f64).contains(&px)
                         && (1.0..=ch as f64).contains(&py);
@@ -290,9 +281,9 @@ fn both_depth_conversions_match_their_formulas() {
             // every view's border, where the poses' six printed digits could move a sample in
             // or out.
             let near_border = views.iter().any(|v| {
-                let d = dot(r, v.n);
-                let px = sizes.fx * dot(r, v.ex) / d + (cw as f64 + 1.0) / 2.0;
-                let py = sizes.fx * dot(r, v.ey) / d + (ch as f64 + 1.0) / 2.0;
+                let d = r.dot(v.n);
+                let px = sizes.fx * r.dot(v.ex) / d + (cw as f64 + 1.0) / 2.0;
+                let py = sizes.fx * r.dot(v.ey) / d + (ch as f64 + 1.0) / 2.0;
                 let close =
                     |p: f64, n: usize| (p - 1.0).abs() < 0.02 || (p - n as f64).abs() < 0.02;
                 d > 0.0 && (close(px, cw) || close(py, ch))
@@ -541,7 +532,7 @@ fn a_conf_out_of_order_names_the_line() {
 fn write_doc_picture() {
     let scene = Scene::generate(21, 4);
     let c = scene.camera.map(f64::from);
-    let rig = Rig::at([c[0], c[2], c[1]], 0.7, 0.02);
+    let rig = Rig::at(Vec3::new(c.x, c.z, c.y), 0.7, 0.02);
     let uuid = "0123456789abcdef0123456789abcdef";
     let raw_tmp = temp_dir("doc-raw");
     let raw = raw_tmp.path().to_path_buf();
