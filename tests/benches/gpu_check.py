@@ -12,6 +12,11 @@ prepared (no Rust, no network needed; Python 3 with PyTorch for the PyTorch rows
    `golden/pano_ref.py`), side by side in this run. Peak GPU memory is the largest
    `nvidia-smi` reading for the row's process (the same measure on every side), polled every
    0.2 s.
+3. The encoder test (`encoder_gradients_match_flex`, ten runs in one process) in several
+   processes on each GPU backend, then once more with a cubecl.toml decisions sink: the build
+   has Burn's `autotune-checks`, so every autotuned call runs every candidate kernel on the same
+   inputs and the report lists the candidates that ran and disagreed with the first (none is
+   the expected outcome).
 
 It prints a markdown report and writes it with the raw outputs to `report/` next to this file.
 A section that would not finish within the budget is skipped and named as skipped. On a machine
@@ -106,11 +111,12 @@ def gpu_memory_mib(pid):
     return 0
 
 
-def run(cmd, env, timeout):
-    """Run `cmd`; (exit code or 'timeout', combined output, peak GPU MiB, seconds)."""
+def run(cmd, env, timeout, cwd=None):
+    """Run `cmd` (in `cwd`); (exit code or 'timeout', combined output, peak GPU MiB, seconds)."""
     start = time.time()
     log = open(os.path.join(REPORT, "current.log"), "w+")
-    proc = subprocess.Popen(cmd, env={**os.environ, **env}, stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, env={**os.environ, **env}, stdout=log, stderr=subprocess.STDOUT,
+                            cwd=cwd)
     peak = None
     while proc.poll() is None:
         if time.time() - start > timeout:
@@ -126,6 +132,73 @@ def run(cmd, env, timeout):
     log.close()
     code = "timeout" if proc.returncode == -9 and time.time() - start > timeout else proc.returncode
     return code, output, peak, time.time() - start
+
+
+def disagreements(log):
+    """(decisions, checks of candidates that ran, [(operation, candidate) that disagreed]) in the
+    autotune decisions a cubecl.toml sink wrote to `log`."""
+    decisions = checked = 0
+    wrong = []
+    for line in log.splitlines():
+        line = line.strip()
+        if not line.startswith("{") or '"checks"' not in line:
+            continue
+        try:
+            d = json.loads(line)
+        except ValueError:
+            continue
+        if d.get("checks") is None:
+            continue
+        decisions += 1
+        ran = {r["outcome"]["Ok"]["name"] for r in d.get("results", []) if "Ok" in r["outcome"]}
+        operation = next(iter(d["key"])) if isinstance(d["key"], dict) else str(d["key"])
+        for c in d["checks"]:
+            if c["name"] in ran:
+                checked += 1
+                if not c["passed"]:
+                    wrong.append((operation, c["name"]))
+    return decisions, checked, wrong
+
+
+def encoder_repeats(why, env, deadline, processes=4):
+    """Section 3: the encoder test in `processes` processes per backend, then with checks."""
+    lines = ["", f"## Encoder gradients in {processes} processes, then with autotune checks", ""]
+    test = [os.path.join(BIN, "gpu-tests"), "--exact", "encoder_gradients_match_flex",
+            "--nocapture", "--test-threads", "1"]
+    sink = os.path.join(REPORT, "checks")
+    os.makedirs(sink, exist_ok=True)
+    with open(os.path.join(sink, "cubecl.toml"), "w") as f:
+        f.write("[autotune.decisions]\nstderr = true\n")
+    for backend in ("cuda", "wgpu"):
+        if why[f"pano {backend}"]:
+            lines.append(f"- {backend}: no GPU: {why[f'pano {backend}']}")
+            continue
+        side = {**env, "PANO_GPU_BACKEND": backend}
+        passed, worst = 0, 0.0
+        for k in range(processes):
+            left = deadline - time.time()
+            if left < 40:
+                lines.append(f"- {backend}: process {k + 1} skipped ({left:.0f} s left)")
+                break
+            code, out, _, _ = run(test, side, min(left - 20, 120))
+            passed += code == 0
+            figures = [float(l.rsplit(":", 1)[1].split()[0]) for l in out.splitlines()
+                       if l.startswith("parity encoder parameter gradients")]
+            worst = max([worst] + figures)
+        lines.append(f"- {backend}: {passed} of {processes} processes passed, worst parameter "
+                     f"gradient {worst:.1e}")
+        left = deadline - time.time()
+        if left < 40:
+            lines.append(f"- {backend}: checks skipped ({left:.0f} s left)")
+            continue
+        code, out, _, _ = run(test, side, min(left - 20, 180), cwd=sink)
+        with open(os.path.join(REPORT, f"checks-{backend}.log"), "w") as f:
+            f.write(out)
+        decisions, checked, wrong = disagreements(out)
+        lines.append(f"- {backend} with checks: exit {code}; {decisions} tuned decisions, "
+                     f"{checked} checks of candidates that ran, disagreeing: "
+                     f"{', '.join(f'{o} {c}' for o, c in wrong) or 'none'}")
+    return lines
 
 
 def main():
@@ -209,6 +282,7 @@ def main():
             lines.append(f"| {label} | {side} | {secs * 1000:.1f} ms | {batch / secs:.2f} | {peak} |")
     with open(os.path.join(REPORT, "timings.json"), "w") as f:
         json.dump(raw, f, indent=1)
+    lines += encoder_repeats(why, env, deadline)
     text = "\n".join(lines) + "\n"
     with open(os.path.join(REPORT, "report.md"), "w") as f:
         f.write(text)

@@ -15,9 +15,10 @@ use serde_json::Value;
 /// suite rather than in the default one (README, "Backends").
 const FEATURES: &str = "wgpu,ndarray";
 
-/// The features of the GPU check's build: the suite's and cuda (which links the LLVM of
-/// `cargo xtask cuda-llvm`).
-const CHECK_FEATURES: &str = "wgpu,ndarray,cuda";
+/// The features of the GPU check's build: the suite's, cuda (which links the LLVM of
+/// `cargo xtask cuda-llvm`) and Burn's `autotune-checks`, which changes nothing until a
+/// `cubecl.toml` decisions sink asks for the checks (the check's section 3 does).
+const CHECK_FEATURES: &str = "wgpu,ndarray,cuda,burn/autotune-checks";
 
 /// The folder `gpu-check` writes, at the workspace root (ignored by git).
 const FOLDER: &str = "gpu-check";
