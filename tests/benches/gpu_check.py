@@ -37,6 +37,10 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 BIN = os.path.join(HERE, "bin")
 REPORT = os.path.join(HERE, "report")
+# The build has Burn's `autotune-checks`, which runs every candidate kernel of every autotuned
+# call whenever autotune logging is on, and cubecl's default level ("minimal") is on: every
+# process runs in a folder whose cubecl.toml turns the logging off, except the checks run.
+QUIET = os.path.join(REPORT, "quiet")
 ROWS = [
     ("forward:unifuse:1x512", "forward, 1×3×512×1024"),
     ("train:unifuse:6x512", "training step, batch 6 at 512×1024"),
@@ -89,7 +93,7 @@ def side_check(side, env):
     backend = side.split()[-1]
     out = subprocess.run([os.path.join(BIN, "pano"), "info", "--height", "64", "--measure",
                           "--backend", backend], capture_output=True, text=True,
-                         env={**os.environ, **env}, timeout=300)
+                         env={**os.environ, **env}, timeout=300, cwd=QUIET)
     if out.returncode != 0:
         return (out.stderr.strip().splitlines() or [f"exit {out.returncode}"])[-1]
     return None
@@ -111,7 +115,19 @@ def gpu_memory_mib(pid):
     return 0
 
 
-def run(cmd, env, timeout, cwd=None):
+def config_folder(path, decisions):
+    """`path`, made, holding a cubecl.toml: autotune logging off, and a decisions sink on
+    stderr if `decisions` (every autotuned call then checks all its candidates)."""
+    os.makedirs(path, exist_ok=True)
+    text = '[autotune.logger]\nlevel = "disabled"\n'
+    if decisions:
+        text += "[autotune.decisions]\nstderr = true\n"
+    with open(os.path.join(path, "cubecl.toml"), "w") as f:
+        f.write(text)
+    return path
+
+
+def run(cmd, env, timeout, cwd=QUIET):
     """Run `cmd` (in `cwd`); (exit code or 'timeout', combined output, peak GPU MiB, seconds)."""
     start = time.time()
     log = open(os.path.join(REPORT, "current.log"), "w+")
@@ -165,10 +181,7 @@ def encoder_repeats(why, env, deadline, processes=4):
     lines = ["", f"## Encoder gradients in {processes} processes, then with autotune checks", ""]
     test = [os.path.join(BIN, "gpu-tests"), "--exact", "encoder_gradients_match_flex",
             "--nocapture", "--test-threads", "1"]
-    sink = os.path.join(REPORT, "checks")
-    os.makedirs(sink, exist_ok=True)
-    with open(os.path.join(sink, "cubecl.toml"), "w") as f:
-        f.write("[autotune.decisions]\nstderr = true\n")
+    sink = config_folder(os.path.join(REPORT, "checks"), decisions=True)
     for backend in ("cuda", "wgpu"):
         if why[f"pano {backend}"]:
             lines.append(f"- {backend}: no GPU: {why[f'pano {backend}']}")
@@ -207,6 +220,7 @@ def main():
         budget = float(sys.argv[sys.argv.index("--budget") + 1])
     deadline = time.time() + budget
     os.makedirs(REPORT, exist_ok=True)
+    config_folder(QUIET, decisions=False)
     unpack()
     lines = ["# pano GPU check", ""]
     try:

@@ -16,8 +16,9 @@ use serde_json::Value;
 const FEATURES: &str = "wgpu,ndarray";
 
 /// The features of the GPU check's build: the suite's, cuda (which links the LLVM of
-/// `cargo xtask cuda-llvm`) and Burn's `autotune-checks`, which changes nothing until a
-/// `cubecl.toml` decisions sink asks for the checks (the check's section 3 does).
+/// `cargo xtask cuda-llvm`) and Burn's `autotune-checks` (every autotuned call runs all its
+/// candidates while autotune logging is on; `gpu_check.py` turns the logging off in a
+/// `cubecl.toml` except for its checks run).
 const CHECK_FEATURES: &str = "wgpu,ndarray,cuda,burn/autotune-checks";
 
 /// The folder `gpu-check` writes, at the workspace root (ignored by git).
