@@ -23,7 +23,7 @@ use burn::optim::GradientsParams;
 use burn::prelude::*;
 use pano_data::{Batch, CubeStrip, HostBatch, Rng, Split, Targets};
 use pano_geometry::tensor::Resampler;
-use pano_model::{Backbone, DepthNet, FusionKind, NetConfig, NetKind};
+use pano_model::{Backbone, DepthNet, ErpPadding, FusionKind, NetConfig, NetKind};
 use pano_train::backward;
 use pano_train::config::ExperimentConfig;
 use pano_train::loaders::loader;
@@ -160,6 +160,13 @@ fn forward_matches_flex() {
         (
             tiny(NetKind::Equi, Backbone::ResNet18, FusionKind::Cee),
             "Equi R18",
+        ),
+        (
+            NetConfig {
+                erp_padding: ErpPadding::Circular,
+                ..tiny(NetKind::UniFuse, Backbone::ResNet18, FusionKind::Cee)
+            },
+            "UniFuse R18 CEE+SE, circular ERP padding",
         ),
     ];
     for (config, name) in &nets {
