@@ -15,9 +15,11 @@ use serde_json::Value;
 /// suite rather than in the default one (README, "Backends").
 const FEATURES: &str = "wgpu,ndarray";
 
-/// The features of the GPU check's build: the suite's and cuda (which links the LLVM of
-/// `cargo xtask cuda-llvm`).
-const CHECK_FEATURES: &str = "wgpu,ndarray,cuda";
+/// The features of the GPU check's build: the suite's, cuda (which links the LLVM of
+/// `cargo xtask cuda-llvm`) and Burn's `autotune-checks` (every autotuned call runs all its
+/// candidates while autotune logging is on; `gpu_check.py` turns the logging off in a
+/// `cubecl.toml` except for its checks run).
+const CHECK_FEATURES: &str = "wgpu,ndarray,cuda,burn/autotune-checks";
 
 /// The folder `gpu-check` writes, at the workspace root (ignored by git).
 const FOLDER: &str = "gpu-check";
