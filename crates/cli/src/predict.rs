@@ -562,6 +562,7 @@ mod tests {
     use super::*;
     use pano_data::ply::read_ply;
     use pano_data::synthetic::Scene;
+    use pano_geometry::Vec3;
     use pano_testkit::temp_dir;
 
     #[test]
@@ -685,7 +686,7 @@ mod tests {
             );
         }
         for p in &cloud.points {
-            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            let r = Vec3::from(*p).norm();
             assert!((r - 2.5).abs() < 1e-5);
         }
     }

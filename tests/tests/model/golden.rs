@@ -13,10 +13,10 @@ use pano_model::mobilenet::InvertedResidualConfig;
 use pano_model::resnet::{BlockConfig, BlockKind};
 use pano_model::weights::{load_net, load_net_or_state_dict, load_state_dict, load_torch_module};
 use pano_model::{Backbone, NetConfig, NetKind};
+use pano_testkit::temp_dir;
 
 use super::{
-    Fixture, formula_state_dict, golden_path, max_abs_diff, temp_dir, write_plain_pth,
-    write_safetensors,
+    Fixture, formula_state_dict, golden_path, max_abs_diff, write_plain_pth, write_safetensors,
 };
 
 /// Modules and C2E: README "Tolerances" (outputs are O(1)).

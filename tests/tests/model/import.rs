@@ -13,8 +13,9 @@ use pano_model::weights::{
     read_reference_config, trained_on,
 };
 use pano_model::{Backbone, DepthNet, NetConfig, NetKind};
+use pano_testkit::temp_dir;
 
-use super::{Entry, formula_state_dict, formula_value, golden_path, temp_dir, write_safetensors};
+use super::{Entry, formula_state_dict, formula_value, golden_path, write_safetensors};
 
 const CONTAINERS: [&str; 3] = ["legacy.pth", "legacy_cuda.pth", "zip.pth"];
 

@@ -12,7 +12,6 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-pub use pano_testkit::temp_dir;
 
 /// The repository root (the `tests` crate sits in it).
 pub fn repo_root() -> PathBuf {
