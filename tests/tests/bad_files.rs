@@ -544,7 +544,7 @@ fn config(path: &Path) -> Result<String, String> {
 /// One of our checkpoints or a reference `.pth`, as `eval`, `predict` and `info` read them.
 fn checkpoint(path: &Path) -> Result<String, String> {
     let plain = pano_model::NetConfig::unifuse_resnet18();
-    pano_train::checkpoint::load_model(path, &Device::flex(), &plain)
+    pano_model::checkpoint::load_model(path, &Device::flex(), &plain)
         .map(|(c, _, _)| format!("{}×{}", c.height, c.width))
         .map_err(|e| describe(&e))
 }

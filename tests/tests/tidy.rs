@@ -165,17 +165,15 @@ fn no_split_list_is_committed() {
 }
 
 /// Architecture invariant: geometry, kernels and model do no file IO, except the model's
-/// checkpoints in `weights.rs`.
+/// weights and checkpoints in `weights.rs` and `checkpoint.rs`.
 #[test]
 fn only_the_model_weights_do_file_io_in_the_pure_crates() {
     let mut files = Vec::new();
     for (name, src) in library_sources() {
         if ["geometry", "kernels", "model"].contains(&name.as_str()) {
-            files.extend(
-                rust_files(&src)
-                    .into_iter()
-                    .filter(|f| !f.ends_with("model/src/weights.rs")),
-            );
+            files.extend(rust_files(&src).into_iter().filter(|f| {
+                !f.ends_with("model/src/weights.rs") && !f.ends_with("model/src/checkpoint.rs")
+            }));
         }
     }
     assert!(files.len() > 10, "found only {} files", files.len());
@@ -190,7 +188,7 @@ fn only_the_model_weights_do_file_io_in_the_pure_crates() {
     let found = violations(&files, library_lines, |l| io.iter().any(|p| l.contains(p)));
     assert_none(
         &found,
-        "file IO outside pano-model's weights.rs in geometry, kernels or model",
+        "file IO outside pano-model's weights.rs and checkpoint.rs in geometry, kernels or model",
     );
 }
 

@@ -3,9 +3,10 @@
 //! and in its error for a wrong value.
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
+use pano_data::prediction::PredKind;
 use pano_data::{DatasetKind, Split};
 use pano_model::NetKind;
-use pano_train::protocol::{PredKind, Protocol, Weight};
+use pano_train::protocol::{Protocol, Weight};
 
 /// `--dataset`: one of [`DatasetKind::ALL`] by name.
 pub fn dataset() -> impl TypedValueParser<Value = DatasetKind> {

@@ -12,15 +12,14 @@ use burn::prelude::*;
 use clap::{Args, Subcommand};
 use pano_data::MAX_IMAGE_HEIGHT;
 use pano_data::io::write_rgb;
+use pano_data::picture::{DepthScale, depth_picture, masked};
 use pano_data::{
     Augment, DatasetKind, Loader, LoaderConfig, OpenOptions, Split, SplitSpec, chw_image,
     denormalised, open,
 };
 use pano_geometry::Image;
 use pano_geometry::depth::mask_is_valid;
-use pano_train::picture::{DepthScale, depth_picture};
 use pano_train::progress::Progress;
-use pano_train::samples::masked;
 
 use crate::choice;
 use crate::output::create_folder;

@@ -6,8 +6,8 @@ use anyhow::Result;
 use burn::prelude::{Device, Tensor};
 use burn::tensor::Distribution;
 use clap::Args;
+use pano_model::checkpoint::load_model;
 use pano_model::{Backbone, FusionKind, NetConfig, NetKind};
-use pano_train::checkpoint::load_model;
 
 use crate::backend::Backend;
 use crate::choice;

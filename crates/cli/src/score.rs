@@ -11,15 +11,14 @@ use clap::Args;
 use pano_data::io::write_atomic;
 use pano_data::io::{DepthFormat, read_depth};
 use pano_data::npy::read_npy;
+use pano_data::prediction::PredKind;
 use pano_data::resize::{Filter, resize};
 use pano_data::{Batch, Dataset};
 use pano_geometry::depth::is_valid_depth;
 use pano_geometry::{Erp, Image};
 use pano_train::metrics::DepthMetrics;
 use pano_train::progress::Progress;
-use pano_train::protocol::{
-    Breakdown, ImageScore, ImageView, PredKind, Protocol, Scoring, Summary, Weight,
-};
+use pano_train::protocol::{Breakdown, ImageScore, ImageView, Protocol, Scoring, Summary, Weight};
 
 use crate::choice;
 

@@ -32,13 +32,18 @@
 //! - [`init`]: random initial weights drawn on the host.
 //! - [`weights`]: PyTorch import (reference checkpoints, torchvision ImageNet weights) and our
 //!   burnpack checkpoints.
+//! - [`checkpoint`]: a training run's checkpoint folders as inference reads them
+//!   ([`checkpoint::load_model`]: the network a `--checkpoint` argument names, verified).
+//! - [`finite`]: finiteness checks of a network's parameters and of a step's gradients.
 
 // Variants are Burn enum modules (`Encoder`, `Block`, `Fusion`, `DepthNet`, ...), built once and
 // moved only when a model is loaded; their sizes do not matter.
 #![allow(clippy::large_enum_variant)]
 
+pub mod checkpoint;
 pub mod decoder;
 pub mod encoder;
+pub mod finite;
 pub mod fusion;
 pub mod init;
 pub mod layers;

@@ -156,6 +156,36 @@ pub enum WeightsError {
         /// The CRC-32 of the weights read.
         found: String,
     },
+    /// A file of a run's checkpoint (or a network file) that is damaged, not finite, or not of
+    /// its run, and what to use instead.
+    #[error("{path}: {reason}; {advice}")]
+    Unusable {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+        /// What to do: the previous checkpoint, with its path.
+        advice: String,
+    },
+    /// A Burn record (the network or optimiser state of a run's checkpoint) cannot be written,
+    /// or is damaged or of another network.
+    #[error("{path}")]
+    Record {
+        /// The file.
+        path: PathBuf,
+        /// Burn's report.
+        #[source]
+        source: burn::store::RecordError,
+    },
+    /// A checkpoint's `state.json` (or its run's `config.json`) is not what it should hold.
+    #[error("{path}")]
+    State {
+        /// The file.
+        path: PathBuf,
+        /// The JSON error.
+        #[source]
+        source: serde_json::Error,
+    },
     /// Writing a checkpoint failed.
     #[error("{path}: cannot write the checkpoint")]
     Write {

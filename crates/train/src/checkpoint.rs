@@ -3,7 +3,9 @@
 //! disk) never leaves a broken checkpoint behind: at worst the last one is missing. A
 //! checkpoint's `state.json` holds the CRC-32 of its `model.bpk` and `optim.bpk`, and every
 //! reader verifies them, the weights' and Adam moments' finiteness, and that the optimiser
-//! state is the network's, before using a checkpoint.
+//! state is the network's, before using a checkpoint. The names, the checksums and the
+//! network's checks are [`pano_model::checkpoint`]'s (inference reads checkpoints there); this
+//! file writes checkpoints and resumes from them (the optimiser and training state, the lock).
 //!
 //! ```text
 //! RUN_DIR/
@@ -24,16 +26,16 @@ use std::path::{Path, PathBuf};
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
-use burn::store::ModuleRecord;
 use burn::store::burn_pack::{self, DType};
 use pano_data::io::write_atomic;
-use pano_model::weights::load_net_or_state_dict;
-use pano_model::{DepthNet, NetConfig};
+use pano_model::WeightsError;
+use pano_model::checkpoint::{
+    CHECKPOINT_PREFIX, Checksums, MODEL_FILE, STATE_FILE, complete_checkpoints, crc32,
+    load_verified_model, read_json, unusable,
+};
 use serde::{Deserialize, Serialize};
 
-use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError, io_error};
-use crate::finite::module_is_finite;
 
 /// Where a run stands; saved with every checkpoint.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -71,21 +73,12 @@ pub struct EpochProgress {
 struct StateFile {
     #[serde(flatten)]
     state: TrainState,
-    /// CRC-32 (8 hex digits) of `model.bpk` and `optim.bpk` by name; empty in checkpoints of
-    /// versions before it, which load unchecked.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    crc32: BTreeMap<String, String>,
+    #[serde(flatten)]
+    sums: Checksums,
 }
 
-/// The CRC-32 of a file's bytes, as `state.json` records it.
-fn crc32(bytes: &[u8]) -> String {
-    format!("{:08x}", crc32fast::hash(bytes))
-}
-
-/// The files of a checkpoint folder.
-const MODEL_FILE: &str = "model.bpk";
+/// The Adam state of a checkpoint folder (beside [`MODEL_FILE`] and [`STATE_FILE`]).
 const OPTIM_FILE: &str = "optim.bpk";
-const STATE_FILE: &str = "state.json";
 
 /// A claim on a run folder while a process trains in it: the OS's advisory lock on the file
 /// `RUN/lock` (holding the owner's process id). The lock ends with the process, however it
@@ -168,14 +161,15 @@ impl RunLock {
 /// right after a training step the live module's running statistics are one step stale
 /// (as measured with Burn 0.22.1).
 pub fn module_bytes<M: Module>(model: &M) -> Result<Vec<u8>> {
-    let bytes = model
-        .valid()
-        .into_record()
-        .into_bytes()
-        .map_err(|source| TrainError::Record {
-            path: PathBuf::from("<model>"),
-            source,
-        })?;
+    let bytes =
+        model
+            .valid()
+            .into_record()
+            .into_bytes()
+            .map_err(|source| WeightsError::Record {
+                path: PathBuf::from("<model>"),
+                source,
+            })?;
     Ok(bytes.to_vec())
 }
 
@@ -232,17 +226,19 @@ fn write_checkpoint_files<M: Module>(
 ) -> Result<()> {
     let model_bytes = module_bytes(model)?;
     write_atomic(&dir.join(MODEL_FILE), &model_bytes)?;
-    let optim_bytes = optim.into_bytes().map_err(|source| TrainError::Record {
+    let optim_bytes = optim.into_bytes().map_err(|source| WeightsError::Record {
         path: dir.join(OPTIM_FILE),
         source,
     })?;
     write_atomic(&dir.join(OPTIM_FILE), &optim_bytes)?;
     let file = StateFile {
         state: state.clone(),
-        crc32: BTreeMap::from([
-            (MODEL_FILE.to_string(), crc32(&model_bytes)),
-            (OPTIM_FILE.to_string(), crc32(&optim_bytes)),
-        ]),
+        sums: Checksums {
+            crc32: BTreeMap::from([
+                (MODEL_FILE.to_string(), crc32(&model_bytes)),
+                (OPTIM_FILE.to_string(), crc32(&optim_bytes)),
+            ]),
+        },
     };
     let json = serde_json::to_vec_pretty(&file).expect("a state file serialises");
     Ok(write_atomic(&dir.join(STATE_FILE), &json)?)
@@ -272,32 +268,6 @@ pub fn remove_partial_checkpoints(run: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Checkpoint folders are named `epoch-NNNN` (at least four digits).
-const CHECKPOINT_PREFIX: &str = "epoch-";
-
-/// The complete checkpoint folders in `dir` (renamed into place, so holding `state.json`) with
-/// their epoch, parsed as a number: `epoch-10000` is newer than `epoch-9999`.
-fn complete_checkpoints(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
-    if !dir.is_dir() {
-        return Ok(Vec::new());
-    }
-    let mut found = Vec::new();
-    for entry in std::fs::read_dir(dir).map_err(io_error(dir))? {
-        let path = entry.map_err(io_error(dir))?.path();
-        let epoch = path
-            .file_name()
-            .and_then(|n| n.to_str())
-            .and_then(|n| n.strip_prefix(CHECKPOINT_PREFIX))
-            .and_then(|n| n.parse::<usize>().ok());
-        if let Some(epoch) = epoch
-            && path.join("state.json").is_file()
-        {
-            found.push((epoch, path));
-        }
-    }
-    Ok(found)
-}
-
 /// The newest complete checkpoint of a run, if any: the one `checkpoints/latest` names, or, when
 /// that file is missing or names a folder that is gone, the complete checkpoint of the highest
 /// epoch (with a warning).
@@ -320,92 +290,6 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
         .into_iter()
         .max_by_key(|(epoch, _)| *epoch)
         .map(|(_, path)| path))
-}
-
-/// What to do about a checkpoint that cannot be used: its previous one, if the run keeps one.
-fn advice(dir: &Path) -> String {
-    let this = dir
-        .file_name()
-        .and_then(|n| n.to_str())
-        .and_then(|n| n.strip_prefix(CHECKPOINT_PREFIX))
-        .and_then(|n| n.parse::<usize>().ok());
-    let parent = dir.parent().unwrap_or(Path::new("."));
-    let previous = complete_checkpoints(parent)
-        .unwrap_or_default()
-        .into_iter()
-        .filter(|(epoch, _)| this.is_some_and(|t| *epoch < t))
-        .max_by_key(|(epoch, _)| *epoch);
-    match previous {
-        Some((_, prev)) => format!(
-            "the previous checkpoint is {}: move {} out of {} to resume from it",
-            prev.display(),
-            dir.display(),
-            parent.display()
-        ),
-        None => format!(
-            "the run keeps no earlier checkpoint: move {} out of {} and start the run again \
-             without --resume",
-            dir.display(),
-            parent.display()
-        ),
-    }
-}
-
-/// The error for a file of checkpoint `dir` that cannot be used.
-fn damaged(dir: &Path, file: &str, reason: String) -> TrainError {
-    TrainError::Damaged {
-        path: dir.join(file),
-        reason,
-        advice: advice(dir),
-    }
-}
-
-/// A checkpoint's state, with the CRC-32 of its files.
-fn read_state(dir: &Path) -> Result<StateFile> {
-    let path = dir.join(STATE_FILE);
-    let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
-    serde_json::from_str(&text).map_err(|source| TrainError::State { path, source })
-}
-
-/// The bytes of `file` in checkpoint `dir`, refused if they are not those `state` recorded.
-fn read_verified(dir: &Path, file: &str, state: &StateFile) -> Result<Vec<u8>> {
-    let path = dir.join(file);
-    let bytes = std::fs::read(&path).map_err(io_error(&path))?;
-    if let Some(expected) = state.crc32.get(file) {
-        let found = crc32(&bytes);
-        if found != *expected {
-            return Err(damaged(
-                dir,
-                file,
-                format!(
-                    "damaged: its checksum is {found}, {STATE_FILE} recorded {expected} when it \
-                     was written"
-                ),
-            ));
-        }
-    }
-    Ok(bytes)
-}
-
-/// The verified model of checkpoint `dir` loaded into `model`: checksum, architecture and
-/// finiteness.
-fn load_verified_model<M: Module>(dir: &Path, model: M, state: &StateFile) -> Result<M> {
-    let bytes = read_verified(dir, MODEL_FILE, state)?;
-    let record = ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes));
-    let model = record
-        .and_then(|r| model.try_load_record(r))
-        .map_err(|source| TrainError::Record {
-            path: dir.join(MODEL_FILE),
-            source,
-        })?;
-    if !module_is_finite(&model) {
-        return Err(damaged(
-            dir,
-            MODEL_FILE,
-            "holds a NaN or infinite weight or BatchNorm statistic".into(),
-        ));
-    }
-    Ok(model)
 }
 
 /// The trainable parameters of a module: id and shape.
@@ -505,90 +389,19 @@ pub fn load_run_checkpoint<M: Module>(
     model: M,
     optim: ModuleOptimizer,
 ) -> Result<(M, ModuleOptimizer, TrainState)> {
-    let state = read_state(dir)?;
-    let model = load_verified_model(dir, model, &state)?;
-    let bytes = read_verified(dir, OPTIM_FILE, &state)?;
+    let state: StateFile = read_json(&dir.join(STATE_FILE))?;
+    let model = load_verified_model(dir, model, &state.sums)?;
+    let bytes = state.sums.verified_bytes(dir, OPTIM_FILE)?;
     if let Some(reason) = optim_mismatch(bytes.clone(), &model, state.state.step) {
-        return Err(damaged(dir, OPTIM_FILE, reason));
+        return Err(unusable(dir, OPTIM_FILE, reason).into());
     }
     let optim = optim
         .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-        .map_err(|source| TrainError::Record {
+        .map_err(|source| WeightsError::Record {
             path: dir.join(OPTIM_FILE),
             source,
         })?;
     Ok((model, optim, state.state))
-}
-
-/// Where the network of a `--checkpoint` argument is: a network file that carries its
-/// configuration, or a checkpoint folder of a run.
-enum Source {
-    Net(PathBuf),
-    Checkpoint(PathBuf),
-}
-
-/// Resolve a `--checkpoint` argument: a checkpoint folder (`RUN/checkpoints/epoch-N`, or its
-/// `model.bpk`, or `RUN/checkpoints/latest`), a run folder (its `best/model.bpk`), or a network
-/// file (`best/model.bpk`, a reference `model.pth`).
-fn resolve(path: &Path) -> Result<Source> {
-    let is_checkpoint =
-        |dir: &Path| dir.join(STATE_FILE).is_file() && dir.join(MODEL_FILE).is_file();
-    if path.is_dir() {
-        return Ok(if is_checkpoint(path) {
-            Source::Checkpoint(path.to_path_buf())
-        } else {
-            Source::Net(path.join("best").join(MODEL_FILE))
-        });
-    }
-    let parent = path.parent().unwrap_or(Path::new("."));
-    let name = path.file_name().and_then(|n| n.to_str());
-    if name == Some("latest") && parent.file_name().is_some_and(|n| n == "checkpoints") {
-        let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-        return Ok(Source::Checkpoint(parent.join(text.trim())));
-    }
-    if name == Some(MODEL_FILE) && is_checkpoint(parent) {
-        return Ok(Source::Checkpoint(parent.to_path_buf()));
-    }
-    Ok(Source::Net(path.to_path_buf()))
-}
-
-/// The network to evaluate or predict with, named by a `--checkpoint` argument (see
-/// [`resolve`]), verified: a network file's checksum
-/// ([`load_net`](pano_model::weights::load_net)), a checkpoint's checksum with its run's
-/// `config.json` for the architecture, and finiteness; a plain state dict (a PyTorch file without the reference's settings) goes into a network of `plain`
-/// ([`load_net_or_state_dict`]). Returns the configuration, the network and the file it came
-/// from.
-pub fn load_model(
-    path: &Path,
-    device: &Device,
-    plain: &NetConfig,
-) -> Result<(NetConfig, DepthNet, PathBuf)> {
-    match resolve(path)? {
-        Source::Net(file) => {
-            let (config, net) = load_net_or_state_dict(&file, device, plain)?;
-            if !module_is_finite(&net) {
-                return Err(TrainError::Damaged {
-                    path: file,
-                    reason: "holds a NaN or infinite weight or BatchNorm statistic".into(),
-                    advice: "use another copy, or a checkpoint of its run".into(),
-                });
-            }
-            Ok((config, net, file))
-        }
-        Source::Checkpoint(dir) => {
-            let run = dir
-                .parent()
-                .and_then(Path::parent)
-                .unwrap_or(Path::new("."));
-            let config = ExperimentConfig::load(&run.join("config.json"))?.model;
-            let net = config.init(device).map_err(|source| TrainError::Model {
-                source_name: run.join("config.json").display().to_string(),
-                source,
-            })?;
-            let net = load_verified_model(&dir, net, &read_state(&dir)?)?;
-            Ok((config, net, dir.join(MODEL_FILE)))
-        }
-    }
 }
 
 #[cfg(test)]
@@ -644,7 +457,10 @@ mod tests {
         else {
             panic!("a truncated checkpoint loaded");
         };
-        assert!(matches!(err, TrainError::Damaged { .. }), "{err}");
+        assert!(
+            matches!(err, TrainError::Weights(WeightsError::Unusable { .. })),
+            "{err}"
+        );
         assert!(err.to_string().contains("model.bpk: damaged"), "{err}");
     }
 
@@ -779,7 +595,7 @@ mod tests {
             let path = into.join("state.json");
             let mut state: StateFile =
                 serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-            state.crc32.insert("optim.bpk".into(), crc32(&bytes));
+            state.sums.crc32.insert("optim.bpk".into(), crc32(&bytes));
             std::fs::write(&path, serde_json::to_vec(&state).unwrap()).unwrap();
         };
         swap(&b, &a);

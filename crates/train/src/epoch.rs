@@ -8,6 +8,7 @@ use burn::prelude::*;
 use pano_data::Loader;
 use pano_data::io::write_through;
 use pano_model::DepthNet;
+use pano_model::finite::{grads_are_finite, module_is_finite};
 use pano_model::weights::save_net;
 
 use crate::checkpoint::{EpochProgress, TrainState, checkpoints_dir, save_run_checkpoint};
@@ -15,7 +16,6 @@ use crate::config::ExperimentConfig;
 use crate::distill::{PseudoFeed, StepLoss};
 use crate::error::{Result, TrainError};
 use crate::evaluate::validate;
-use crate::finite::{grads_are_finite, module_is_finite};
 use crate::metrics::DepthMetrics;
 use crate::progress::Progress;
 use crate::report::{Estimate, write_figure};

@@ -14,38 +14,9 @@ pub enum TrainError {
         #[source]
         cause: std::io::Error,
     },
-    /// A Burn record (a model or optimizer state of a checkpoint) cannot be written, or is
-    /// damaged or of another model.
-    #[error("{path}")]
-    Record {
-        /// The file.
-        path: PathBuf,
-        /// Burn's report.
-        #[source]
-        source: burn::store::RecordError,
-    },
-    /// A file of a checkpoint (or a network file) that is damaged, not finite, or not of this
-    /// run, and what to use instead.
-    #[error("{path}: {reason}; {advice}")]
-    Damaged {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
-        /// What to do: the previous checkpoint, with its path.
-        advice: String,
-    },
-    /// A checkpoint's `state.json` is not a training state.
-    #[error("{path}")]
-    State {
-        /// The file.
-        path: PathBuf,
-        /// The JSON error.
-        #[source]
-        source: serde_json::Error,
-    },
-    /// Reading or writing network weights (a best model, pretrained weights) failed; the error
-    /// names the file.
+    /// Reading or writing network weights (a best model, pretrained weights, a checkpoint's
+    /// network, optimiser state and `state.json`) failed, or a checkpoint's file cannot be used;
+    /// the error names the file.
     #[error(transparent)]
     Weights(#[from] pano_model::WeightsError),
     /// The configured network cannot be built.

@@ -1,33 +1,16 @@
 //! The training figure of a run (`training.png`): a title, the training loss per step (and its
 //! epoch means) on top, the validation AbsRel after each epoch below, both against the training
-//! step. Drawn with plotters' in-memory bitmap backend and an embedded DejaVu Sans, so no
-//! system font or library is needed.
+//! step. Drawn with [`pano_data::picture::render`] (plotters' in-memory bitmap backend and an
+//! embedded DejaVu Sans, so no system font or library is needed).
 
 use std::ops::Range;
-use std::sync::Once;
 
+use pano_data::picture::{Area, FONT, render, tick_label};
 use pano_geometry::Image;
 use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
-
-/// The font family name the figure's text asks for.
-pub(crate) const FONT: &str = "sans-serif";
-
-fn register_fonts() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        for (style, bytes) in [
-            (FontStyle::Normal, dejavu::sans::regular()),
-            (FontStyle::Bold, dejavu::sans::bold()),
-        ] {
-            if register_font(FONT, style, bytes).is_err() {
-                panic!("the embedded DejaVu Sans is a valid TrueType font");
-            }
-        }
-    });
-}
+use plotters::style::FontStyle;
 
 /// What [`training_figure`] draws.
 #[derive(Clone, Copy, Debug)]
@@ -86,8 +69,6 @@ struct Series<'a> {
     colour: RGBColor,
     marked: bool,
 }
-
-pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
 fn panel<Y>(area: &Area<'_>, x: Range<f64>, y: Y, y_desc: &str, series: &[Series<'_>])
 where
@@ -193,12 +174,6 @@ fn axes_and_panel(area: &Area<'_>, x: Range<f64>, y_desc: &str, series: &[Series
     }
 }
 
-/// A tick value with at most three decimals and no trailing zeros.
-pub(crate) fn tick_label(v: f64) -> String {
-    let s = format!("{v:.3}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
-}
-
 /// The training figure, `width × height` pixels, RGB in `[0, 1]`. The loss panel has a log axis
 /// when the losses span a decade or more.
 pub fn training_figure(
@@ -260,25 +235,6 @@ pub fn training_figure(
         }];
         axes_and_panel(&bottom, x, "validation AbsRel", &abs_rel);
     })
-}
-
-/// A `width × height` picture (RGB in `[0, 1]`) that `draw` draws on a white drawing area
-/// with the embedded font registered.
-pub(crate) fn render(width: usize, height: usize, draw: impl FnOnce(&Area<'_>)) -> Image {
-    register_fonts();
-    let mut buf = vec![255u8; width * height * 3];
-    {
-        let root =
-            BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
-        draw(&root);
-        root.present().expect("drawing into a memory buffer");
-    }
-    Image::new(
-        height,
-        width,
-        3,
-        buf.into_iter().map(|v| v as f32 / 255.0).collect(),
-    )
 }
 
 #[cfg(test)]

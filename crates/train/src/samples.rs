@@ -1,42 +1,37 @@
-//! Pictures and point clouds of predictions: the sample figure ([`crate::picture`]: RGB,
-//! ground truth, prediction and absolute error with their colour bars and the image's AbsRel)
-//! and coloured PLY point clouds ([`pano_data::ply`], the reference's `saver.py`).
+//! Pictures and point clouds of predictions: the sample figure ([`pano_data::picture`]: RGB,
+//! ground truth, prediction and absolute error with their colour bars, titled with the image's
+//! AbsRel) and coloured PLY point clouds ([`pano_data::ply`], the reference's `saver.py`).
 
 use std::path::Path;
 
 use pano_data::io::write_rgb;
+use pano_data::picture::{Sample, masked, sample_figure};
 use pano_data::{Batch, chw_image};
 use pano_geometry::Image;
-use pano_geometry::depth::mask_is_valid;
 
 use crate::error::{Result, io_error};
-use crate::picture::{Sample, sample_figure};
+use crate::protocol::Protocol;
 use pano_data::ply::{PointCloud, write_ply};
 
-/// Depth pictures with the invalid pixels of `mask` shown black.
-pub fn masked(depth: &Image, mask: &Image) -> Image {
-    let data = depth
-        .data
-        .iter()
-        .zip(&mask.data)
-        .map(|(&d, &m)| if mask_is_valid(m) { d } else { 0.0 })
-        .collect();
-    Image::new(depth.height, depth.width, 1, data)
-}
-
-/// The sample figure of image `i` of a batch, titled `title`; `pred` is the batch's
-/// prediction on the host (`b·h·w` metres).
+/// The sample figure of image `i` of a batch, titled `title` and the image's AbsRel; `pred` is
+/// the batch's prediction on the host (`b·h·w` metres).
 fn figure(title: &str, batch: &Batch, pred: &[f32], i: usize) -> Image {
     let host = &batch.host;
     let (rgb, gt, mask) = (host.rgb_image(i), host.depth_image(i), host.mask_image(i));
     let pred = chw_image(pred, 1, host.size, i);
+    let abs_rel = Protocol::UNIFUSE
+        .metrics(&gt.data, &pred.data, &mask.data)
+        .map_or("no valid pixel".into(), |m| {
+            format!("AbsRel {:.3}", m.abs_rel)
+        });
+    let title = format!("{title}: {abs_rel}");
     let sample = Sample {
         rgb: &rgb,
         gt: &gt,
         mask: &mask,
         pred: &pred,
     };
-    sample_figure(title, sample)
+    sample_figure(&title, sample)
 }
 
 /// The files `eval --save-samples` writes for each image, into its own folder.

@@ -3,9 +3,10 @@
 //! median, `np.average` for the metrics) on three small images, and against the figures of
 //! DA²'s own alignment functions on the same images.
 
+use pano_data::prediction::PredKind;
 use pano_geometry::Erp;
 use pano_train::metrics::DepthMetrics;
-use pano_train::protocol::{ImageView, PredKind, Protocol, Scoring, Weight};
+use pano_train::protocol::{ImageView, Protocol, Scoring, Weight};
 use serde_json::Value;
 
 const FIXTURE: &str = include_str!("protocols/fixture.json");

@@ -123,7 +123,7 @@ fn diverging_config() -> ExperimentConfig {
 fn best_is_finite(run: &Path) -> bool {
     let (_, best) =
         pano_model::weights::load_net(&run.join("best/model.bpk"), &Device::flex()).unwrap();
-    pano_train::finite::module_is_finite(&best)
+    pano_model::finite::module_is_finite(&best)
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Finiteness checks of a model's parameters and of a step's gradients: the training loop stops
 //! (or skips the step) on a NaN or infinity instead of stepping with it, and never saves a
-//! model holding one.
+//! model holding one; inference refuses to load one ([`crate::checkpoint`]).
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;

@@ -1,24 +1,83 @@
 //! Depth pictures as pano writes them everywhere (predict, eval samples, training samples, data
-//! preview): Turbo colours ([`pano_data::colormap`]) shown at a readable size, with one colour
+//! preview): Turbo colours ([`crate::colormap`]) shown at a readable size, with one colour
 //! bar under them that names the range in metres and how it was chosen. The bar is drawn by
 //! [`colour_bar`] alone, so every picture reads the same way.
 //!
 //! A sample figure ([`sample_figure`]) stacks RGB, ground truth, prediction (one shared colour
-//! bar) and the absolute-error map (its own bar), titled with the image's AbsRel.
+//! bar) and the absolute-error map (its own bar) under a title (the caller's, e.g. with the
+//! image's AbsRel).
+//!
+//! Text is drawn with plotters' in-memory bitmap backend ([`render`]) and an embedded DejaVu
+//! Sans, so no system font or library is needed; the training figure of `pano-train` draws
+//! with the same.
 
 use std::fmt;
 use std::str::FromStr;
+use std::sync::Once;
 
-use pano_data::colormap::{ROBUST_PERCENTILES, colorize, robust_range, turbo};
-use pano_data::resize::{Filter, resize};
 use pano_geometry::Image;
 use pano_geometry::depth::{MAX_DEPTH, mask_is_valid};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
+use plotters::style::{FontStyle, register_font};
 
-use crate::plot::{FONT, render, tick_label};
-use crate::protocol::Protocol;
-use crate::samples::masked;
+use crate::colormap::{ROBUST_PERCENTILES, colorize, robust_range, turbo};
+use crate::resize::{Filter, resize};
+
+/// The font family name every picture's text asks for.
+pub const FONT: &str = "sans-serif";
+
+fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        for (style, bytes) in [
+            (FontStyle::Normal, dejavu::sans::regular()),
+            (FontStyle::Bold, dejavu::sans::bold()),
+        ] {
+            if register_font(FONT, style, bytes).is_err() {
+                panic!("the embedded DejaVu Sans is a valid TrueType font");
+            }
+        }
+    });
+}
+
+/// The drawing area [`render`] hands to its drawing function.
+pub type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// A `width × height` picture (RGB in `[0, 1]`) that `draw` draws on a white drawing area
+/// with the embedded font registered.
+pub fn render(width: usize, height: usize, draw: impl FnOnce(&Area<'_>)) -> Image {
+    register_fonts();
+    let mut buf = vec![255u8; width * height * 3];
+    {
+        let root =
+            BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
+        draw(&root);
+        root.present().expect("drawing into a memory buffer");
+    }
+    Image::new(
+        height,
+        width,
+        3,
+        buf.into_iter().map(|v| v as f32 / 255.0).collect(),
+    )
+}
+
+/// A tick value with at most three decimals and no trailing zeros.
+pub fn tick_label(v: f64) -> String {
+    let s = format!("{v:.3}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// Depth pictures with the invalid pixels of `mask` shown black.
+pub fn masked(depth: &Image, mask: &Image) -> Image {
+    let data = depth
+        .data
+        .iter()
+        .zip(&mask.data)
+        .map(|(&d, &m)| if mask_is_valid(m) { d } else { 0.0 })
+        .collect();
+    Image::new(depth.height, depth.width, 1, data)
+}
 
 /// Pictures narrower than this many pixels are enlarged (each pixel repeated) until they are not.
 pub const READABLE_WIDTH: usize = 512;
@@ -202,17 +261,12 @@ pub struct Sample<'a> {
     pub pred: &'a Image,
 }
 
-/// The sample figure: a title (`title` and the image's AbsRel), then RGB, ground truth
-/// (black: no depth) and prediction over the ground truth's [`DepthScale::Auto`] range with one
-/// colour bar for both, then `|prediction − ground truth|` over valid pixels from 0 to its 98th
-/// percentile with its own bar; all at a [`readable`] size.
+/// The sample figure: the title `title` (bold), then RGB, ground truth (black: no depth) and
+/// prediction over the ground truth's [`DepthScale::Auto`] range with one colour bar for both,
+/// then `|prediction − ground truth|` over valid pixels from 0 to its 98th percentile with its
+/// own bar; all at a [`readable`] size.
 pub fn sample_figure(title: &str, s: Sample<'_>) -> Image {
     let gt = masked(s.gt, s.mask);
-    let abs_rel = Protocol::UNIFUSE
-        .metrics(&s.gt.data, &s.pred.data, &s.mask.data)
-        .map_or("no valid pixel".into(), |m| {
-            format!("AbsRel {:.3}", m.abs_rel)
-        });
     let (range, how) = DepthScale::Auto.range(&gt.data);
     let how = format!("ground truth's {how}");
     let error = Image::new(
@@ -234,7 +288,7 @@ pub fn sample_figure(title: &str, s: Sample<'_>) -> Image {
     let w = rgb.width;
     let map = |d: &Image, (lo, hi): (f32, f32)| readable(&colorize(d, lo, hi));
     stack(&[
-        text_line(w, &format!("{title}: {abs_rel}"), true),
+        text_line(w, title, true),
         text_line(w, "RGB", false),
         rgb,
         text_line(w, "ground truth (black: no depth)", false),
