@@ -194,7 +194,7 @@ fn data_check_reports_missing_and_corrupt_files_with_lines() {
     std::fs::write(&list, lines.join("\n")).unwrap();
     let written =
         write_synthetic_copy(DatasetKind::Matterport3d, &root, &list, 16, 0, false).unwrap();
-    assert_eq!(written, 5);
+    assert_eq!(written.samples, 5);
     let clean = check(DatasetKind::Matterport3d, &root, &list, &|| {}).unwrap();
     assert!(!clean.has_problems(), "{clean}");
     assert_eq!((clean.lines, clean.ok), (5, 5));

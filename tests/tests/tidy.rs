@@ -193,19 +193,13 @@ fn only_the_model_weights_do_file_io_in_the_pure_crates() {
 }
 
 /// Architecture invariant: libraries do not print. Allowed: the binaries (`crates/cli`,
-/// `xtask`), test code, examples and benches, the training loop (`crates/train`, whose long runs
-/// report progress and warnings on stderr) and `crates/data/src/io.rs` (the notice that stale
-/// temporary files were removed).
+/// `xtask`), test code, examples and benches.
 #[test]
 fn libraries_do_not_print() {
     let mut files = Vec::new();
     for (name, src) in library_sources() {
-        if !["cli", "train"].contains(&name.as_str()) {
-            files.extend(
-                rust_files(&src)
-                    .into_iter()
-                    .filter(|f| !f.ends_with("data/src/io.rs")),
-            );
+        if name != "cli" {
+            files.extend(rust_files(&src));
         }
     }
     let printing = ["print!(", "println!(", "dbg!("];

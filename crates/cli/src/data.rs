@@ -19,10 +19,10 @@ use pano_data::{
 };
 use pano_geometry::Image;
 use pano_geometry::depth::mask_is_valid;
-use pano_train::progress::Progress;
 
 use crate::choice;
 use crate::output::create_folder;
+use crate::progress::Progress;
 
 /// Arguments of `pano data`.
 #[derive(Args, Debug)]
@@ -293,7 +293,7 @@ pub fn run(args: DataArgs) -> Result<()> {
                 "--height must be even, from 2 to {MAX_IMAGE_HEIGHT}, got {}",
                 a.height
             );
-            let n = pano_data::mock::write_synthetic_copy(
+            let copy = pano_data::mock::write_synthetic_copy(
                 a.dataset,
                 &a.data_path,
                 &a.list,
@@ -301,9 +301,13 @@ pub fn run(args: DataArgs) -> Result<()> {
                 a.seed,
                 a.force,
             )?;
+            for notice in copy.stale.iter().filter_map(|s| s.notice()) {
+                writeln!(std::io::stderr(), "{notice}")?;
+            }
             writeln!(
                 std::io::stderr(),
-                "wrote {n} {} samples under {}",
+                "wrote {} {} samples under {}",
+                copy.samples,
                 a.dataset,
                 a.data_path.display()
             )?;

@@ -10,6 +10,7 @@ mod info;
 mod output;
 mod panorama;
 mod predict;
+mod progress;
 mod render;
 mod score;
 mod train;

@@ -29,11 +29,11 @@ use pano_model::checkpoint::load_model;
 use pano_model::seam::HalfTurn;
 use pano_model::weights::trained_on;
 use pano_model::{DepthNet, NetConfig};
-use pano_train::progress::Progress;
 
 use crate::backend::Backend;
 use crate::choice;
 use crate::panorama::read_panorama;
+use crate::progress::Progress;
 
 /// The size of the written depth and point cloud.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
@@ -522,7 +522,9 @@ pub fn run(args: PredictArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating output folder {}", args.output.display()))?;
-    pano_data::io::remove_stale_temps(&args.output)?;
+    if let Some(notice) = pano_data::io::remove_stale_temps(&args.output)?.notice() {
+        eprintln!("{notice}");
+    }
     let turn = args.roll.then(|| HalfTurn::new(&net, &device));
     let t = run_pipeline(&files, &plan, |input| {
         forward(&net, input, turn.as_ref(), args.output_kind, &device)

@@ -17,10 +17,10 @@ use pano_data::{Batch, Dataset};
 use pano_geometry::depth::is_valid_depth;
 use pano_geometry::{Erp, Image};
 use pano_train::metrics::DepthMetrics;
-use pano_train::progress::Progress;
 use pano_train::protocol::{Breakdown, ImageScore, ImageView, Protocol, Scoring, Summary, Weight};
 
 use crate::choice;
+use crate::progress::Progress;
 
 /// The scoring flags of `pano eval`.
 #[derive(Args, Debug)]

@@ -18,6 +18,7 @@ use pano_train::samples::{SAMPLE_FILES, save_sample};
 
 use crate::backend::Backend;
 use crate::choice;
+use crate::progress::Stderr;
 use crate::score::{ScoreArgs, Scores, score_files};
 
 /// The embedded recipes: `configs/<name>.json`.
@@ -335,7 +336,7 @@ pub fn run_train(args: TrainArgs) -> Result<()> {
     let run = run_dir(&args, cfg.data.dataset);
     let start = std::time::Instant::now();
     let cube_strip = args.data.backend.cube_strip();
-    let summary = train_with(&cfg, &run, args.resume, &devices, cube_strip)?;
+    let summary = train_with(&cfg, &run, args.resume, &devices, cube_strip, &Stderr)?;
     if let Some(initial) = summary.initial {
         eprintln!(
             "validation AbsRel {:.4} before training, {:.4} after ({:.0}% of it)",
@@ -414,7 +415,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut scores = Scores::new(protocols, args.score.scoring());
     let mut index = 0;
-    evaluate(&net, &loader, args.roll, |_, batch, pred| {
+    evaluate(&net, &loader, args.roll, &Stderr, |_, batch, pred| {
         let name = |i: usize| loader.dataset().sample_name(batch.indices[i]);
         scores.add_batch(batch, pred, name);
         if args.save_samples {

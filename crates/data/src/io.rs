@@ -1,7 +1,7 @@
 //! Reading and writing images as [`Image`]s: PNG, JPEG (8 or 16 bit) and EXR (float), and the
 //! three depth formats of the datasets ([`DepthFormat`], UniFuse `datasets/*.py`, `__getitem__`).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use exr::prelude::{
     AnyChannel, AnyChannels, FlatSamples, ReadChannels, ReadLayers, SmallVec, WritableImage,
@@ -93,14 +93,41 @@ fn process_runs(pid: u32) -> bool {
     !cfg!(target_os = "linux") || Path::new("/proc").join(pid.to_string()).exists()
 }
 
+/// What [`remove_stale_temps`] removed from a folder.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StaleTemps {
+    /// The folder.
+    pub dir: PathBuf,
+    /// How many temporary files were removed.
+    pub removed: usize,
+}
+
+impl StaleTemps {
+    /// The notice to give the user, if any file was removed.
+    pub fn notice(&self) -> Option<String> {
+        (self.removed > 0).then(|| {
+            format!(
+                "removed {} temporary file{} left in {} by pano processes that were stopped \
+                 while writing",
+                self.removed,
+                if self.removed == 1 { "" } else { "s" },
+                self.dir.display()
+            )
+        })
+    }
+}
+
 /// Remove the temporary files of [`write_through`] in `dir` that processes which have ended
-/// left behind (killed while writing), saying so; files of running processes stay. Returns
-/// how many were removed. A missing folder has none.
-pub fn remove_stale_temps(dir: &Path) -> Result<usize, DataError> {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return Ok(0);
+/// left behind (killed while writing); files of running processes stay. Returns how many were
+/// removed, with the notice for the user ([`StaleTemps::notice`]). A missing folder has none.
+pub fn remove_stale_temps(dir: &Path) -> Result<StaleTemps, DataError> {
+    let mut removed = StaleTemps {
+        dir: dir.to_path_buf(),
+        removed: 0,
     };
-    let mut removed = 0;
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(removed);
+    };
     for entry in entries {
         let path = entry.map_err(|e| io_error(dir, e))?.path();
         let stale = path
@@ -110,16 +137,8 @@ pub fn remove_stale_temps(dir: &Path) -> Result<usize, DataError> {
             .is_some_and(|pid| pid != std::process::id() && !process_runs(pid));
         if stale && path.is_file() {
             std::fs::remove_file(&path).map_err(|e| io_error(&path, e))?;
-            removed += 1;
+            removed.removed += 1;
         }
-    }
-    if removed > 0 {
-        eprintln!(
-            "removed {removed} temporary file{} left in {} by pano processes that were stopped \
-             while writing",
-            if removed == 1 { "" } else { "s" },
-            dir.display()
-        );
     }
     Ok(removed)
 }
@@ -520,7 +539,7 @@ mod tests {
         for name in keep.iter().map(String::as_str).chain([dead]) {
             std::fs::write(dir.join(name), b"").unwrap();
         }
-        assert_eq!(remove_stale_temps(dir).unwrap(), 1);
+        assert_eq!(remove_stale_temps(dir).unwrap().removed, 1);
         let mut left: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().into_string().unwrap())
@@ -529,7 +548,7 @@ mod tests {
         let mut want = keep.to_vec();
         want.sort();
         assert_eq!(left, want);
-        assert_eq!(remove_stale_temps(&dir.join("missing")).unwrap(), 0);
+        assert_eq!(remove_stale_temps(&dir.join("missing")).unwrap().removed, 0);
     }
 
     #[test]

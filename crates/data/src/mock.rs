@@ -31,7 +31,8 @@ fn fnv1a(text: &str) -> u64 {
 /// (3D60: the un-rotated `_0.0` render that the loader reads). Line `i` gets
 /// `Scene::generate(list_seed(seed, name), i)` with `name` the list's file name, so the train,
 /// val and test lists of a copy never share a room. Existing files are an error before anything
-/// is written, unless `overwrite`. Returns the number of samples written.
+/// is written, unless `overwrite`. Returns the number of samples written and the temporary files
+/// of earlier copies killed while writing that were removed.
 pub fn write_synthetic_copy(
     kind: DatasetKind,
     data_path: &Path,
@@ -39,7 +40,7 @@ pub fn write_synthetic_copy(
     height: usize,
     seed: u64,
     overwrite: bool,
-) -> Result<usize, DataError> {
+) -> Result<SyntheticCopy, DataError> {
     let spec = kind.spec();
     let Some(format) = spec.depth else {
         return Err(DataError::Config(
@@ -67,9 +68,10 @@ pub fn write_synthetic_copy(
         .flat_map(|e| [e.rgb.parent(), e.depth.parent()])
         .flatten()
         .collect();
-    for folder in folders {
-        crate::io::remove_stale_temps(folder)?;
-    }
+    let stale = folders
+        .into_iter()
+        .map(crate::io::remove_stale_temps)
+        .collect::<Result<Vec<_>, _>>()?;
     let n = entries.len();
     let name = list
         .file_name()
@@ -81,7 +83,16 @@ pub fn write_synthetic_copy(
         write_through(&e.rgb, |tmp| write_rgb(tmp, &rgb))?;
         write_through(&e.depth, |tmp| write_depth(tmp, &depth, format))?;
     }
-    Ok(n)
+    Ok(SyntheticCopy { samples: n, stale })
+}
+
+/// What [`write_synthetic_copy`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SyntheticCopy {
+    /// Samples written.
+    pub samples: usize,
+    /// The temporary files removed, per folder written.
+    pub stale: Vec<crate::io::StaleTemps>,
 }
 
 #[cfg(test)]

@@ -36,6 +36,7 @@ use pano_model::checkpoint::{
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError, io_error};
+use crate::reporter::Reporter;
 
 /// Where a run stands; saved with every checkpoint.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -245,9 +246,9 @@ fn write_checkpoint_files<M: Module>(
 }
 
 /// Remove the checkpoint folders left half-written (`checkpoints/.epoch-NNNN.tmp`) by a run
-/// that was stopped while writing one, saying so; called by the process holding the run's
-/// [`RunLock`], so no other process is writing them.
-pub fn remove_partial_checkpoints(run: &Path) -> Result<()> {
+/// that was stopped while writing one, saying so to `report`; called by the process holding the
+/// run's [`RunLock`], so no other process is writing them.
+pub fn remove_partial_checkpoints(run: &Path, report: &dyn Reporter) -> Result<()> {
     let dir = checkpoints_dir(run);
     let Ok(entries) = std::fs::read_dir(&dir) else {
         return Ok(());
@@ -259,10 +260,10 @@ pub fn remove_partial_checkpoints(run: &Path) -> Result<()> {
         });
         if partial && path.is_dir() {
             std::fs::remove_dir_all(&path).map_err(io_error(&path))?;
-            eprintln!(
+            report.line(&format!(
                 "removed {}: a checkpoint that a stopped run left half-written",
                 path.display()
-            );
+            ));
         }
     }
     Ok(())
@@ -270,8 +271,8 @@ pub fn remove_partial_checkpoints(run: &Path) -> Result<()> {
 
 /// The newest complete checkpoint of a run, if any: the one `checkpoints/latest` names, or, when
 /// that file is missing or names a folder that is gone, the complete checkpoint of the highest
-/// epoch (with a warning).
-pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
+/// epoch (with a warning to `report`).
+pub fn latest_checkpoint(run: &Path, report: &dyn Reporter) -> Result<Option<PathBuf>> {
     let dir = checkpoints_dir(run);
     let latest = dir.join("latest");
     if latest.exists() {
@@ -280,11 +281,11 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
         if !name.trim().is_empty() && named.join("state.json").is_file() {
             return Ok(Some(named));
         }
-        eprintln!(
+        report.line(&format!(
             "warning: {} names {}, which is not a complete checkpoint; using the newest one there is",
             latest.display(),
             named.display()
-        );
+        ));
     }
     Ok(complete_checkpoints(&dir)?
         .into_iter()
@@ -410,6 +411,7 @@ mod tests {
     use burn::prelude::*;
 
     use super::*;
+    use crate::reporter::Quiet;
 
     fn temp_dir(name: &str) -> tempfile::TempDir {
         tempfile::Builder::new()
@@ -440,7 +442,7 @@ mod tests {
             save_run_checkpoint(&dir, &model, &optim, &later, 2).unwrap();
         }
         assert!(!saved.exists(), "only the newest two checkpoints are kept");
-        let saved = latest_checkpoint(&dir).unwrap().unwrap();
+        let saved = latest_checkpoint(&dir, &Quiet).unwrap().unwrap();
         assert!(saved.ends_with("epoch-0005") && dir.join("checkpoints/epoch-0004").exists());
         let fresh: Linear = LinearConfig::new(3, 2).init(&device);
         let (loaded, _, back) =
@@ -484,11 +486,11 @@ mod tests {
         assert!(!ckpts.join("epoch-9998").exists());
         // `latest` naming a folder that is gone: the newest complete one is used.
         std::fs::write(ckpts.join("latest"), "epoch-12345").unwrap();
-        let found = latest_checkpoint(&dir).unwrap().unwrap();
+        let found = latest_checkpoint(&dir, &Quiet).unwrap().unwrap();
         assert!(found.ends_with("epoch-10000"), "{}", found.display());
         // An incomplete folder (no state.json) is never taken.
         std::fs::remove_file(ckpts.join("epoch-10000/state.json")).unwrap();
-        let found = latest_checkpoint(&dir).unwrap().unwrap();
+        let found = latest_checkpoint(&dir, &Quiet).unwrap().unwrap();
         assert!(found.ends_with("epoch-9999"), "{}", found.display());
     }
 
@@ -622,7 +624,7 @@ mod tests {
         std::fs::create_dir_all(&partial).unwrap();
         std::fs::write(partial.join("model.bpk"), b"half").unwrap();
         std::fs::create_dir_all(run.join("checkpoints/epoch-0001")).unwrap();
-        remove_partial_checkpoints(run).unwrap();
+        remove_partial_checkpoints(run, &Quiet).unwrap();
         assert!(!partial.exists() && run.join("checkpoints/epoch-0001").is_dir());
     }
 }

@@ -17,8 +17,8 @@ use crate::distill::{PseudoFeed, StepLoss};
 use crate::error::{Result, TrainError};
 use crate::evaluate::validate;
 use crate::metrics::DepthMetrics;
-use crate::progress::Progress;
 use crate::report::{Estimate, write_figure};
+use crate::reporter::Reporter;
 use crate::run::stop_requested;
 use crate::runlog::RunLog;
 
@@ -29,12 +29,13 @@ pub(crate) fn validate_first(
     run: &Path,
     cfg: &ExperimentConfig,
     estimate: &mut Estimate,
+    report: &dyn Reporter,
 ) -> Result<DepthMetrics> {
     let start = std::time::Instant::now();
-    let m = validate(&net.valid(), val, run, 0, cfg.pictures)?;
+    let m = validate(&net.valid(), val, run, 0, cfg.pictures, report)?;
     estimate.validation = Some(start.elapsed().as_secs_f64());
     RunLog::epochs(run).append(&[RunLog::epoch_row(0, 0, None, &m, 0)])?;
-    eprintln!("epoch 0: validation AbsRel {:.4}", m.abs_rel);
+    report.line(&format!("epoch 0: validation AbsRel {:.4}", m.abs_rel));
     Ok(m)
 }
 
@@ -97,6 +98,7 @@ impl EpochStats {
 
 /// One epoch of optimiser steps at learning rate `lr`; a non-finite loss or gradient stops the
 /// run (or, with `skip_nonfinite`, skips the step).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn train_epoch(
     mut net: DepthNet,
     optim: &mut ModuleOptimizer,
@@ -105,10 +107,11 @@ pub(crate) fn train_epoch(
     (epoch, lr): (usize, f64),
     cfg: &ExperimentConfig,
     estimate: &mut Estimate,
+    report: &dyn Reporter,
 ) -> Result<(DepthNet, EpochStats)> {
     // A run stopped inside this epoch goes on from its batch, with its sums.
     let from = state.in_epoch.take().unwrap_or_default();
-    let mut progress = Progress::new(
+    let mut progress = report.progress(
         &format!("epoch {epoch}/{}", cfg.epochs),
         loader.len().saturating_sub(from.batches) as u64,
     );
@@ -123,7 +126,7 @@ pub(crate) fn train_epoch(
     for (k, batch) in (&mut batches).enumerate().skip(from.batches) {
         if stop_requested() {
             stats.stopped_at = Some(stats.progress(k));
-            progress.println("stopping: writing a checkpoint of where the run is");
+            progress.line("stopping: writing a checkpoint of where the run is");
             break;
         }
         let batch = batch?;
@@ -151,7 +154,7 @@ pub(crate) fn train_epoch(
             Ok(grads) => grads,
             Err(e) if cfg.skip_nonfinite => {
                 stats.nonfinite += 1;
-                progress.println(&format!("skipped: {e}"));
+                progress.line(&format!("skipped: {e}"));
                 progress.inc("non-finite step skipped");
                 continue;
             }
@@ -169,7 +172,7 @@ pub(crate) fn train_epoch(
         }
         progress.inc(&format!("loss {value:.4}"));
         if let Some(line) = estimate.step_done() {
-            progress.println(&line);
+            progress.line(&line);
         }
     }
     stats.unreadable = batches.skipped();
@@ -189,17 +192,18 @@ pub(crate) fn end_epoch(
     val_loader: &Loader,
     (epoch, lr): (usize, f64),
     stats: &EpochStats,
+    report: &dyn Reporter,
 ) -> Result<DepthMetrics> {
     let train_loss = stats.mean_loss();
     if stats.skipped() > 0 {
-        eprintln!(
+        report.line(&format!(
             "epoch {epoch}: skipped {} batches without valid depth, {} with a non-finite loss or \
              gradient, and {} unreadable samples",
             stats.empty, stats.nonfinite, stats.unreadable
-        );
+        ));
     }
     stats.append_logs(run)?;
-    let m = validate(&net.valid(), val_loader, run, epoch, cfg.pictures)?;
+    let m = validate(&net.valid(), val_loader, run, epoch, cfg.pictures, report)?;
     let row = RunLog::epoch_row(
         epoch,
         state.step,
@@ -208,10 +212,10 @@ pub(crate) fn end_epoch(
         stats.skipped(),
     );
     RunLog::epochs(run).append(&[row])?;
-    eprintln!(
+    report.line(&format!(
         "epoch {epoch}: train loss {train_loss:.4}, validation AbsRel {:.4}, δ1 {:.4}",
         m.abs_rel, m.a1
-    );
+    ));
     state.epoch = epoch;
     // A NaN AbsRel is never best (and `x < NaN` never replaces it).
     if m.abs_rel.is_finite() && state.best.is_none_or(|(b, _)| m.abs_rel < b) {

@@ -8,8 +8,8 @@ use pano_model::DepthNet;
 
 use crate::error::{Result, TrainError};
 use crate::metrics::{DepthMetrics, MetricMean};
-use crate::progress::Progress;
 use crate::protocol::Protocol;
+use crate::reporter::Reporter;
 use crate::samples::save_batch_pictures;
 use pano_model::seam::HalfTurn;
 
@@ -17,15 +17,16 @@ use pano_model::seam::HalfTurn;
 /// batch and its prediction read back to the host (`b·h·w` metres, for pictures). `net` and
 /// `loader` share a device without autodiff. Only the prediction comes back from the device:
 /// ground truth and mask are the batch's host copies. With `roll`, each prediction is the blend
-/// of the panorama's and its half turn's ([`HalfTurn`]).
+/// of the panorama's and its half turn's ([`HalfTurn`]). The progress goes to `report`.
 pub fn evaluate(
     net: &DepthNet,
     loader: &Loader,
     roll: bool,
+    report: &dyn Reporter,
     mut each: impl FnMut(usize, &Batch, &[f32]) -> Result<()>,
 ) -> Result<MetricMean> {
     let mut mean = MetricMean::default();
-    let mut progress = Progress::new("eval", loader.len() as u64);
+    let mut progress = report.progress("eval", loader.len() as u64);
     let mut turn = None;
     for (k, batch) in loader.epoch(0).enumerate() {
         let batch = batch?;
@@ -64,10 +65,11 @@ pub(crate) fn validate(
     run: &Path,
     epoch: usize,
     pictures: usize,
+    report: &dyn Reporter,
 ) -> Result<DepthMetrics> {
     let samples = run.join("samples");
     let mut left = pictures;
-    let mean = evaluate(net, val, false, |k, batch, pred| {
+    let mean = evaluate(net, val, false, report, |k, batch, pred| {
         if left == 0 {
             return Ok(());
         }

@@ -30,21 +30,21 @@ fn count(n: usize, noun: &str) -> String {
 
 /// What a run is about to do, before its first (long) step: network, data, schedule, backend,
 /// run folder.
-pub(crate) fn print_header(
+pub(crate) fn header(
     cfg: &ExperimentConfig,
     run: &Path,
     train: &Loader,
     val: &Loader,
     devices: &[Device],
     done: usize,
-) {
+) -> String {
     let steps = train.len();
     let resumed = if done > 0 {
         format!(", resuming after epoch {done}")
     } else {
         String::new()
     };
-    eprintln!(
+    format!(
         "pano train  {}\n  data      {} training and {} validation panoramas{}\n  schedule  \
          {} × {} = {}{resumed}; validation before training and after each epoch\n  backend   {}\n  run       {} ({FIGURE}, samples/, best/model.bpk)\n  \
          time      estimated after the first steps",
@@ -67,7 +67,7 @@ pub(crate) fn print_header(
             ),
         },
         run.display(),
-    );
+    )
 }
 
 /// The remaining time of a run, printed once from the first timed training steps.

@@ -21,7 +21,8 @@ use crate::epoch::{end_epoch, stop, train_epoch, validate_first};
 use crate::error::Result;
 use crate::loaders::loader;
 use crate::metrics::DepthMetrics;
-use crate::report::{Estimate, print_header};
+use crate::report::{Estimate, header};
+use crate::reporter::{Quiet, Reporter};
 use crate::start::{
     check_one_batch, check_split, prepare_folder, remove_leftovers, run_config, starting_point,
 };
@@ -67,23 +68,27 @@ pub(crate) fn stop_requested() -> bool {
 ///
 /// `devices[0]` is the main device: it holds the network, the optimiser and the validation
 /// passes; every training batch is split across all of `devices` ([`crate::shard::ShardedLoss`]).
+///
+/// Nothing is reported ([`Quiet`]); [`train_with`] sends the header, the progress and each
+/// epoch's results to a [`Reporter`].
 pub fn train(
     cfg: &ExperimentConfig,
     run: &Path,
     resume: bool,
     devices: &[Device],
 ) -> Result<TrainSummary> {
-    train_with(cfg, run, resume, devices, CubeStrip::default())
+    train_with(cfg, run, resume, devices, CubeStrip::default(), &Quiet)
 }
 
 /// [`train`], with the cube strip computed where `cube_strip` says (the binary chooses
-/// [`CubeStrip::Device`] on a GPU backend).
+/// [`CubeStrip::Device`] on a GPU backend), telling `report` what the run does as it goes.
 pub fn train_with(
     cfg: &ExperimentConfig,
     run: &Path,
     resume: bool,
     devices: &[Device],
     cube_strip: CubeStrip,
+    report: &dyn Reporter,
 ) -> Result<TrainSummary> {
     let config_path = run.join("config.json");
     // A fresh start's config.json does not exist yet: errors name what was given.
@@ -94,22 +99,37 @@ pub fn train_with(
     };
     cfg.validate(GIVEN)?;
     let _lock = RunLock::claim(run)?;
-    let cfg = run_config(cfg, run, resume, &config_path, &source_name)?;
-    remove_leftovers(run)?;
+    let cfg = run_config(cfg, run, resume, &config_path, &source_name, report)?;
+    remove_leftovers(run, report)?;
     let device = devices.first().expect("at least one device");
     let ad: Vec<Device> = devices.iter().map(|d| d.clone().autodiff()).collect();
     check_split(&cfg, devices.len(), &source_name)?;
-    let (mut net, mut optim, mut state) = starting_point(&cfg, run, resume, &ad[0], &source_name)?;
+    let (mut net, mut optim, mut state) =
+        starting_point(&cfg, run, resume, &ad[0], &source_name, report)?;
     let train_loader = loader(&cfg, Split::Train, &ad[0], cube_strip)?;
     let val_loader = loader(&cfg, Split::Val, device, cube_strip)?;
     check_one_batch(&cfg, &train_loader)?;
     let pseudo = pseudo_feed(&cfg, &ad, &source_name)?;
     // Nothing failed: now the folder's files change.
-    prepare_folder(&cfg, run, resume, &state, &config_path)?;
-    print_header(&cfg, run, &train_loader, &val_loader, devices, state.epoch);
+    prepare_folder(&cfg, run, resume, &state, &config_path, report)?;
+    report.line(&header(
+        &cfg,
+        run,
+        &train_loader,
+        &val_loader,
+        devices,
+        state.epoch,
+    ));
     let mut estimate = Estimate::new(&cfg, state.epoch, train_loader.len());
     let initial = if state.epoch == 0 && state.in_epoch.is_none() {
-        Some(validate_first(&net, &val_loader, run, &cfg, &mut estimate)?)
+        Some(validate_first(
+            &net,
+            &val_loader,
+            run,
+            &cfg,
+            &mut estimate,
+            report,
+        )?)
     } else {
         None
     };
@@ -126,6 +146,7 @@ pub fn train_with(
             (epoch, lr),
             &cfg,
             &mut estimate,
+            report,
         )?;
         if let Some(progress) = stats.stopped_at {
             return Err(stop(&cfg, run, &net, &optim, &mut state, &stats, progress));
@@ -140,6 +161,7 @@ pub fn train_with(
             &val_loader,
             (epoch, lr),
             &stats,
+            report,
         )?;
         last = Some(m);
     }

@@ -13,24 +13,25 @@ use pano_model::weights::{Encoders, load_imagenet};
 use crate::checkpoint::{TrainState, checkpoints_dir, latest_checkpoint, load_run_checkpoint};
 use crate::config::ExperimentConfig;
 use crate::error::{Result, TrainError};
+use crate::reporter::Reporter;
 use crate::runlog::RunLog;
 
 /// Whether a run folder holds a run that can go on: a complete checkpoint. A folder without
 /// one (`config.json` and logs, perhaps `best/` and a half-written checkpoint) is a start that
 /// failed before its first checkpoint was written (killed, or the disk full), which only a
 /// fresh start can continue; it says so when that replaces a best model.
-pub(crate) fn holds_progress(run: &Path) -> Result<bool> {
-    if latest_checkpoint(run)?.is_some() {
+pub(crate) fn holds_progress(run: &Path, report: &dyn Reporter) -> Result<bool> {
+    if latest_checkpoint(run, report)?.is_some() {
         return Ok(true);
     }
     let best = run.join("best").join("model.bpk");
     if best.exists() {
-        eprintln!(
+        report.line(&format!(
             "{}: holds no complete checkpoint (its first one was never written), so it cannot \
              be resumed: starting it again; {} is replaced after the first epoch",
             run.display(),
             best.display()
-        );
+        ));
     }
     Ok(false)
 }
@@ -43,6 +44,7 @@ pub(crate) fn run_config(
     resume: bool,
     config_path: &Path,
     source_name: &str,
+    report: &dyn Reporter,
 ) -> Result<ExperimentConfig> {
     if resume {
         if !config_path.exists() {
@@ -54,7 +56,7 @@ pub(crate) fn run_config(
         cfg.validate(source_name)?;
         Ok(cfg)
     } else {
-        if config_path.exists() && holds_progress(run)? {
+        if config_path.exists() && holds_progress(run, report)? {
             return Err(TrainError::RunExists {
                 path: run.to_path_buf(),
             });
@@ -72,6 +74,7 @@ pub(crate) fn starting_point(
     resume: bool,
     device: &Device,
     source_name: &str,
+    report: &dyn Reporter,
 ) -> Result<(DepthNet, ModuleOptimizer, TrainState)> {
     let mut net = init_net(cfg, device).map_err(|source| TrainError::Model {
         source_name: source_name.into(),
@@ -84,7 +87,7 @@ pub(crate) fn starting_point(
         }
         return Ok((net, optim, TrainState::default()));
     }
-    let ckpt = latest_checkpoint(run)?.ok_or_else(|| TrainError::NoCheckpoint {
+    let ckpt = latest_checkpoint(run, report)?.ok_or_else(|| TrainError::NoCheckpoint {
         path: run.to_path_buf(),
     })?;
     let (net, optim, state) = load_run_checkpoint(&ckpt, net, optim)?;
@@ -98,16 +101,18 @@ pub(crate) fn starting_point(
 }
 
 /// Remove what processes stopped while writing in `run` left: half-written checkpoints and the
-/// temporary files of the folders a run writes.
-pub(crate) fn remove_leftovers(run: &Path) -> Result<()> {
-    crate::checkpoint::remove_partial_checkpoints(run)?;
+/// temporary files of the folders a run writes, saying so to `report`.
+pub(crate) fn remove_leftovers(run: &Path, report: &dyn Reporter) -> Result<()> {
+    crate::checkpoint::remove_partial_checkpoints(run, report)?;
     for dir in [
         run.to_path_buf(),
         run.join("best"),
         run.join("samples"),
         checkpoints_dir(run),
     ] {
-        pano_data::io::remove_stale_temps(&dir)?;
+        if let Some(notice) = pano_data::io::remove_stale_temps(&dir)?.notice() {
+            report.line(&notice);
+        }
     }
     Ok(())
 }
@@ -151,6 +156,7 @@ pub(crate) fn prepare_folder(
     resume: bool,
     state: &TrainState,
     config_path: &Path,
+    report: &dyn Reporter,
 ) -> Result<()> {
     let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
     let (steps_log, epochs_log) = (RunLog::steps(run), RunLog::epochs(run));
@@ -159,12 +165,12 @@ pub(crate) fn prepare_folder(
         steps_log.truncate(state.step)?;
         parts_log.truncate(state.step)?;
         epochs_log.truncate(state.epoch as u64)?;
-        eprintln!(
+        report.line(&format!(
             "resuming {} after epoch {} (step {})",
             run.display(),
             state.epoch,
             state.step
-        );
+        ));
     } else {
         steps_log.remove()?;
         parts_log.remove()?;

@@ -1,11 +1,15 @@
 //! Whole training runs at 64×128 on the synthetic rooms: the loss falls, and a run resumed from
 //! its checkpoint takes exactly the steps the uninterrupted run took.
 
+use std::cell::RefCell;
 use std::path::Path;
+use std::rc::Rc;
 
 use burn::prelude::*;
+use pano_data::CubeStrip;
 use pano_train::config::ExperimentConfig;
-use pano_train::run::train;
+use pano_train::reporter::{LoopReport, Reporter};
+use pano_train::run::{train, train_with};
 
 fn tiny_config(epochs: usize) -> ExperimentConfig {
     let mut cfg: ExperimentConfig =
@@ -45,6 +49,52 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
+/// What a run reported, in order: `line TEXT` for its lines, and for each loop, when it
+/// finished, `LABEL: DONE/LEN MSG` (lines inside a loop are left out).
+#[derive(Default)]
+struct Recorder(Rc<RefCell<Vec<String>>>);
+
+struct LoopRecorder {
+    events: Rc<RefCell<Vec<String>>>,
+    label: String,
+    len: u64,
+    done: u64,
+}
+
+impl Reporter for Recorder {
+    fn line(&self, text: &str) {
+        self.0.borrow_mut().push(format!("line {text}"));
+    }
+
+    fn progress(&self, label: &str, len: u64) -> Box<dyn LoopReport> {
+        Box::new(LoopRecorder {
+            events: self.0.clone(),
+            label: label.into(),
+            len,
+            done: 0,
+        })
+    }
+}
+
+impl LoopReport for LoopRecorder {
+    fn inc(&mut self, _: &str) {
+        self.done += 1;
+    }
+
+    fn line(&self, _: &str) {}
+
+    fn finish(self: Box<Self>, msg: &str) {
+        let event = format!("{}: {}/{} {msg}", self.label, self.done, self.len);
+        self.events.borrow_mut().push(event);
+    }
+}
+
+/// The training loss an `epoch N: train loss X, ...` line reports.
+fn reported_loss(line: &str) -> f64 {
+    let rest = line.split("train loss ").nth(1).expect("a train loss");
+    rest.split(',').next().unwrap().parse().unwrap()
+}
+
 /// In `resumed`, what a crash after `full`'s epoch-1 checkpoint leaves: the config, that
 /// checkpoint, and the first `rows` rows of each of `logs` (rows past the checkpoint's step
 /// must be discarded on resume).
@@ -68,13 +118,59 @@ fn loss_falls_and_resume_continues_exactly() {
     let device = Device::flex();
     let full_tmp = tempfile::tempdir().unwrap();
     let full = full_tmp.path().join("full");
-    let summary = train(&tiny_config(2), &full, false, std::slice::from_ref(&device)).unwrap();
+    let report = Recorder::default();
+    let devices = std::slice::from_ref(&device);
+    let summary = train_with(
+        &tiny_config(2),
+        &full,
+        false,
+        devices,
+        CubeStrip::default(),
+        &report,
+    )
+    .unwrap();
     let losses = step_losses(&full);
     assert_eq!(losses.len(), 12, "6 steps per epoch, 2 epochs");
     let first: f64 = losses[..3].iter().map(|l| l.1).sum();
     let last: f64 = losses[9..].iter().map(|l| l.1).sum();
     assert!(last < first, "loss did not fall: {losses:?}");
     assert!(summary.initial.is_some() && summary.last.abs_rel.is_finite());
+    // What the run reported: the header, then each validation and epoch with its result line.
+    let events = report.0.borrow();
+    assert!(
+        events[0].starts_with("line pano train  UniFuse mobilenetv2 (cat fusion), 64×128"),
+        "{events:#?}"
+    );
+    let shape: Vec<&str> = events
+        .iter()
+        .map(|e| e.split([':', ',']).next().unwrap())
+        .collect();
+    let want = [
+        "line pano train  UniFuse mobilenetv2 (cat fusion)",
+        "eval",
+        "line epoch 0",
+        "epoch 1/2",
+        "eval",
+        "line epoch 1",
+        "epoch 2/2",
+        "eval",
+        "line epoch 2",
+    ];
+    assert_eq!(shape, want, "{events:#?}");
+    assert!(
+        events[3].starts_with("epoch 1/2: 6/6 mean loss"),
+        "{}",
+        events[3]
+    );
+    assert!(events[1].starts_with("eval: 1/1 2 images"), "{}", events[1]);
+    for (line, steps) in [(&events[5], &losses[..6]), (&events[8], &losses[6..])] {
+        let mean = steps.iter().map(|l| l.1).sum::<f64>() / 6.0;
+        assert!(
+            (reported_loss(line) - mean).abs() < 2e-4,
+            "{line}: mean {mean}"
+        );
+    }
+    drop(events);
 
     // Interrupt after epoch 1: keep what a crash after that checkpoint leaves (the config, the
     // checkpoint, and step rows up to some later step that must be discarded).
@@ -148,7 +244,7 @@ fn divergence_stops_the_run_and_keeps_the_last_finite_model() {
         "{msg}"
     );
     // Epoch 1's checkpoint (the only one kept) and best model survive, and are finite.
-    let ckpt = pano_train::checkpoint::latest_checkpoint(&run)
+    let ckpt = pano_train::checkpoint::latest_checkpoint(&run, &pano_train::reporter::Quiet)
         .unwrap()
         .unwrap();
     assert!(ckpt.ends_with("epoch-0001"), "{}", ckpt.display());
@@ -180,7 +276,7 @@ fn skipping_non_finite_steps_counts_them_and_never_saves_a_nan_model() {
         "6 steps in epoch 1, 1 in epoch 2"
     );
     assert!(best_is_finite(&run));
-    let ckpt = pano_train::checkpoint::latest_checkpoint(&run)
+    let ckpt = pano_train::checkpoint::latest_checkpoint(&run, &pano_train::reporter::Quiet)
         .unwrap()
         .unwrap();
     assert!(ckpt.ends_with("epoch-0001"), "{}", ckpt.display());

@@ -1,10 +1,12 @@
 //! Progress for long loops: an indicatif bar on a terminal, periodic plain lines elsewhere (CI
-//! logs), so a run always shows where it is.
+//! logs), so a run always shows where it is; and [`Stderr`], the [`Reporter`] that shows a
+//! training or evaluation run's lines and loops this way.
 
 use std::io::IsTerminal;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use pano_train::reporter::{LoopReport, Reporter};
 
 /// A progress display for `len` units of work.
 pub struct Progress {
@@ -79,5 +81,32 @@ impl Progress {
                 self.start.elapsed().as_secs_f64()
             ),
         }
+    }
+}
+
+impl LoopReport for Progress {
+    fn inc(&mut self, msg: &str) {
+        Progress::inc(self, msg);
+    }
+
+    fn line(&self, text: &str) {
+        self.println(text);
+    }
+
+    fn finish(self: Box<Self>, msg: &str) {
+        Progress::finish(*self, msg);
+    }
+}
+
+/// A run's lines on stderr and its loops as [`Progress`] displays.
+pub struct Stderr;
+
+impl Reporter for Stderr {
+    fn line(&self, text: &str) {
+        eprintln!("{text}");
+    }
+
+    fn progress(&self, label: &str, len: u64) -> Box<dyn LoopReport> {
+        Box::new(Progress::new(label, len))
     }
 }
