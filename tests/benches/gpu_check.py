@@ -12,6 +12,11 @@ prepared (no Rust, no network needed; Python 3 with PyTorch for the PyTorch rows
    `golden/pano_ref.py`), side by side in this run. Peak GPU memory is the largest
    `nvidia-smi` reading for the row's process (the same measure on every side), polled every
    0.2 s.
+3. The encoder test (`encoder_gradients_match_flex`, ten runs in one process) in several
+   processes on each GPU backend, then once more with a cubecl.toml decisions sink: the build
+   has Burn's `autotune-checks`, so every autotuned call runs every candidate kernel on the same
+   inputs and the report lists the candidates that ran and disagreed with the first (none is
+   the expected outcome).
 
 It prints a markdown report and writes it with the raw outputs to `report/` next to this file.
 A section that would not finish within the budget is skipped and named as skipped. On a machine
@@ -32,6 +37,10 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 BIN = os.path.join(HERE, "bin")
 REPORT = os.path.join(HERE, "report")
+# The build has Burn's `autotune-checks`, which runs every candidate kernel of every autotuned
+# call whenever autotune logging is on, and cubecl's default level ("minimal") is on: every
+# process runs in a folder whose cubecl.toml turns the logging off, except the checks run.
+QUIET = os.path.join(REPORT, "quiet")
 ROWS = [
     ("forward:unifuse:1x512", "forward, 1×3×512×1024"),
     ("train:unifuse:6x512", "training step, batch 6 at 512×1024"),
@@ -84,7 +93,7 @@ def side_check(side, env):
     backend = side.split()[-1]
     out = subprocess.run([os.path.join(BIN, "pano"), "info", "--height", "64", "--measure",
                           "--backend", backend], capture_output=True, text=True,
-                         env={**os.environ, **env}, timeout=300)
+                         env={**os.environ, **env}, timeout=300, cwd=QUIET)
     if out.returncode != 0:
         return (out.stderr.strip().splitlines() or [f"exit {out.returncode}"])[-1]
     return None
@@ -106,11 +115,24 @@ def gpu_memory_mib(pid):
     return 0
 
 
-def run(cmd, env, timeout):
-    """Run `cmd`; (exit code or 'timeout', combined output, peak GPU MiB, seconds)."""
+def config_folder(path, decisions):
+    """`path`, made, holding a cubecl.toml: autotune logging off, and a decisions sink on
+    stderr if `decisions` (every autotuned call then checks all its candidates)."""
+    os.makedirs(path, exist_ok=True)
+    text = '[autotune.logger]\nlevel = "disabled"\n'
+    if decisions:
+        text += "[autotune.decisions]\nstderr = true\n"
+    with open(os.path.join(path, "cubecl.toml"), "w") as f:
+        f.write(text)
+    return path
+
+
+def run(cmd, env, timeout, cwd=QUIET):
+    """Run `cmd` (in `cwd`); (exit code or 'timeout', combined output, peak GPU MiB, seconds)."""
     start = time.time()
     log = open(os.path.join(REPORT, "current.log"), "w+")
-    proc = subprocess.Popen(cmd, env={**os.environ, **env}, stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, env={**os.environ, **env}, stdout=log, stderr=subprocess.STDOUT,
+                            cwd=cwd)
     peak = None
     while proc.poll() is None:
         if time.time() - start > timeout:
@@ -128,12 +150,77 @@ def run(cmd, env, timeout):
     return code, output, peak, time.time() - start
 
 
+def disagreements(log):
+    """(decisions, checks of candidates that ran, [(operation, candidate) that disagreed]) in the
+    autotune decisions a cubecl.toml sink wrote to `log`."""
+    decisions = checked = 0
+    wrong = []
+    for line in log.splitlines():
+        line = line.strip()
+        if not line.startswith("{") or '"checks"' not in line:
+            continue
+        try:
+            d = json.loads(line)
+        except ValueError:
+            continue
+        if d.get("checks") is None:
+            continue
+        decisions += 1
+        ran = {r["outcome"]["Ok"]["name"] for r in d.get("results", []) if "Ok" in r["outcome"]}
+        operation = next(iter(d["key"])) if isinstance(d["key"], dict) else str(d["key"])
+        for c in d["checks"]:
+            if c["name"] in ran:
+                checked += 1
+                if not c["passed"]:
+                    wrong.append((operation, c["name"]))
+    return decisions, checked, wrong
+
+
+def encoder_repeats(why, env, deadline, processes=4):
+    """Section 3: the encoder test in `processes` processes per backend, then with checks."""
+    lines = ["", f"## Encoder gradients in {processes} processes, then with autotune checks", ""]
+    test = [os.path.join(BIN, "gpu-tests"), "--exact", "encoder_gradients_match_flex",
+            "--nocapture", "--test-threads", "1"]
+    sink = config_folder(os.path.join(REPORT, "checks"), decisions=True)
+    for backend in ("cuda", "wgpu"):
+        if why[f"pano {backend}"]:
+            lines.append(f"- {backend}: no GPU: {why[f'pano {backend}']}")
+            continue
+        side = {**env, "PANO_GPU_BACKEND": backend}
+        passed, worst = 0, 0.0
+        for k in range(processes):
+            left = deadline - time.time()
+            if left < 40:
+                lines.append(f"- {backend}: process {k + 1} skipped ({left:.0f} s left)")
+                break
+            code, out, _, _ = run(test, side, min(left - 20, 120))
+            passed += code == 0
+            figures = [float(l.rsplit(":", 1)[1].split()[0]) for l in out.splitlines()
+                       if l.startswith("parity encoder parameter gradients")]
+            worst = max([worst] + figures)
+        lines.append(f"- {backend}: {passed} of {processes} processes passed, worst parameter "
+                     f"gradient {worst:.1e}")
+        left = deadline - time.time()
+        if left < 40:
+            lines.append(f"- {backend}: checks skipped ({left:.0f} s left)")
+            continue
+        code, out, _, _ = run(test, side, min(left - 20, 180), cwd=sink)
+        with open(os.path.join(REPORT, f"checks-{backend}.log"), "w") as f:
+            f.write(out)
+        decisions, checked, wrong = disagreements(out)
+        lines.append(f"- {backend} with checks: exit {code}; {decisions} tuned decisions, "
+                     f"{checked} checks of candidates that ran, disagreeing: "
+                     f"{', '.join(f'{o} {c}' for o, c in wrong) or 'none'}")
+    return lines
+
+
 def main():
     budget = 570.0
     if "--budget" in sys.argv:
         budget = float(sys.argv[sys.argv.index("--budget") + 1])
     deadline = time.time() + budget
     os.makedirs(REPORT, exist_ok=True)
+    config_folder(QUIET, decisions=False)
     unpack()
     lines = ["# pano GPU check", ""]
     try:
@@ -209,6 +296,7 @@ def main():
             lines.append(f"| {label} | {side} | {secs * 1000:.1f} ms | {batch / secs:.2f} | {peak} |")
     with open(os.path.join(REPORT, "timings.json"), "w") as f:
         json.dump(raw, f, indent=1)
+    lines += encoder_repeats(why, env, deadline)
     text = "\n".join(lines) + "\n"
     with open(os.path.join(REPORT, "report.md"), "w") as f:
         f.write(text)

@@ -409,16 +409,10 @@ pub fn load_run_checkpoint<M: Module>(
 mod tests {
     use burn::nn::{Linear, LinearConfig};
     use burn::prelude::*;
+    use pano_testkit::temp_dir;
 
     use super::*;
     use crate::reporter::Quiet;
-
-    fn temp_dir(name: &str) -> tempfile::TempDir {
-        tempfile::Builder::new()
-            .prefix(&format!("pano-ckpt-{name}-"))
-            .tempdir()
-            .expect("a temporary folder")
-    }
 
     #[test]
     fn checkpoint_round_trip_and_truncated_file_is_refused() {

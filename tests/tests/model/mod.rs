@@ -26,14 +26,6 @@ pub fn golden_path(case: &str, file: &str) -> PathBuf {
     repo_root().join("tests/golden").join(case).join(file)
 }
 
-/// A fresh temporary folder for one test.
-pub fn temp_dir(name: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("pano-model-{name}-"))
-        .tempdir()
-        .expect("a temporary folder")
-}
-
 /// The float32 tensors of a safetensors file, by name.
 pub struct Fixture {
     path: PathBuf,
