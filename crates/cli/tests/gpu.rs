@@ -15,8 +15,10 @@
 //! the twin of `tests/benches/compare.py ROW` with `PANO_BENCH_DEVICE=cuda`.
 #![cfg(any(feature = "wgpu", feature = "cuda"))]
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
@@ -24,11 +26,14 @@ use burn::prelude::*;
 use pano_data::{Batch, CubeStrip, HostBatch, Rng, Split, Targets};
 use pano_geometry::tensor::Resampler;
 use pano_model::{Backbone, DepthNet, ErpPadding, FusionKind, NetConfig, NetKind};
+use pano_testkit::temp_dir;
 use pano_train::backward;
 use pano_train::config::ExperimentConfig;
 use pano_train::loaders::loader;
 use pano_train::shard::ShardedLoss;
 use pano_train::start::init_net;
+
+use common::s;
 
 /// The backend under test, as named on `pano`'s command line.
 fn backend() -> String {
@@ -664,31 +669,15 @@ fn ndarray_forward_and_training_step_match_flex() {
 
 // ---- the `pano` binary with `--backend <gpu>` ----
 
-/// The binary under test: `PANO_BIN` (the gpu-check folder's copy) or the one cargo built.
+/// Run `pano` (`PANO_BIN`, the gpu-check folder's copy, or the one cargo built) to a success.
 fn pano(args: &[&str]) -> Output {
-    let bin = std::env::var("PANO_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_pano").into());
-    let out = Command::new(bin)
-        .args(args)
-        .output()
-        .expect("the pano binary runs");
+    let out = common::pano(args);
     assert!(
         out.status.success(),
         "pano {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
+        common::stderr(&out)
     );
     out
-}
-
-/// A fresh temporary folder, removed when dropped (also when a test panics).
-fn temp_dir(name: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("pano-gpu-{name}-"))
-        .tempdir()
-        .unwrap()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// A column of a run's CSV log.
@@ -737,7 +726,7 @@ fn npy(path: &Path) -> Vec<f32> {
 #[test]
 fn cli_train_eval_predict_and_checkpoints_across_backends() {
     let gpu = backend();
-    let tmp = temp_dir("cli");
+    let tmp = temp_dir("gpu-cli");
     let dir = tmp.path();
     let config = dir.join("tiny.json");
     let mut cfg = train_config();

@@ -4,9 +4,10 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-/// The `pano` binary Cargo built for these tests, as a command to add arguments to.
+/// The `pano` binary under test, as a command to add arguments to: the one Cargo built for
+/// these tests, or the one `PANO_BIN` names (the GPU check runs the suite's copy that way).
 pub fn pano_command() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pano"))
+    Command::new(std::env::var_os("PANO_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_pano").into()))
 }
 
 /// Run `pano` with `args` to its end.
