@@ -221,6 +221,19 @@ fn to_device(b: &Batch, device: &Device) -> Batch {
 
 /// The largest relative error over parameters (each against its own scale), skipping the
 /// parameters whose reference is empty or all zero.
+/// Print each parameter (visiting order, size) whose gradient is off by more than `limit`.
+fn name_the_wrong(what: &str, a: &[Vec<f32>], b: &[Vec<f32>], limit: f64) {
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        let err = rel(x, y);
+        if y.iter().any(|&v| v != 0.0) && err > limit {
+            eprintln!(
+                "{what}: parameter {k} ({} values) gradient off by {err:.2e}",
+                y.len()
+            );
+        }
+    }
+}
+
 fn worst(a: &[Vec<f32>], b: &[Vec<f32>]) -> f64 {
     a.iter()
         .zip(b)
@@ -592,6 +605,9 @@ fn encoder_gradients_match_flex() {
         let x = run(&flex);
         for repeat in 1..=10 {
             let y = run(&gpu().autodiff());
+            if repeat == 1 {
+                name_the_wrong(&format!("encoder at {b}×3×{h}×{w}"), &y.1, &x.1, 1e-4);
+            }
             figures.push((
                 format!("encoder features at {b}×3×{h}×{w}, run {repeat} (worst)"),
                 worst(&y.0, &x.0),
