@@ -219,21 +219,28 @@ fn to_device(b: &Batch, device: &Device) -> Batch {
     }
 }
 
-/// The largest relative error over parameters (each against its own scale), skipping the
-/// parameters whose reference is empty or all zero.
-/// Print each parameter (visiting order, size) whose gradient is off by more than `limit`.
-fn name_the_wrong(what: &str, a: &[Vec<f32>], b: &[Vec<f32>], limit: f64) {
-    for (k, (x, y)) in a.iter().zip(b).enumerate() {
-        let err = rel(x, y);
-        if y.iter().any(|&v| v != 0.0) && err > limit {
-            eprintln!(
-                "{what}: parameter {k} ({} values) gradient off by {err:.2e}",
-                y.len()
-            );
-        }
+/// Print the three parameters whose gradients disagree most (`gpu` against `flex`, visiting
+/// order), for the record.
+fn print_worst_parameters(gpu: &[Vec<f32>], flex: &[Vec<f32>]) {
+    let mut errors: Vec<(f64, usize)> = gpu
+        .iter()
+        .zip(flex)
+        .enumerate()
+        .filter(|(_, (_, y))| y.iter().any(|&v| v != 0.0))
+        .map(|(i, (x, y))| (rel(x, y), i))
+        .collect();
+    errors.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for &(err, i) in errors.iter().take(3) {
+        let scale = flex[i].iter().fold(0f32, |m, v| m.max(v.abs()));
+        eprintln!(
+            "gradient of parameter {i} ({} values, flex's largest {scale:.3e}): {err:.2e}",
+            flex[i].len()
+        );
     }
 }
 
+/// The largest relative error over parameters (each against its own scale), skipping the
+/// parameters whose reference is empty or all zero.
 fn worst(a: &[Vec<f32>], b: &[Vec<f32>]) -> f64 {
     a.iter()
         .zip(b)
@@ -265,22 +272,7 @@ fn step_parity(device: &Device, h: usize, steps: usize) {
         }
         let (before_a, before_b) = (weights(&na), weights(&nb));
         let (ga_host, gb_host) = (gradients(&na, &gra), gradients(&nb, &grb));
-        // Which parameters disagree, for the record: the three worst, in visiting order.
-        let mut errors: Vec<(f64, usize)> = gb_host
-            .iter()
-            .zip(&ga_host)
-            .enumerate()
-            .filter(|(_, (_, y))| y.iter().any(|&v| v != 0.0))
-            .map(|(i, (x, y))| (rel(x, y), i))
-            .collect();
-        errors.sort_by(|a, b| b.0.total_cmp(&a.0));
-        for &(err, i) in errors.iter().take(3) {
-            let scale = ga_host[i].iter().fold(0f32, |m, v| m.max(v.abs()));
-            eprintln!(
-                "gradient of parameter {i} ({} values, flex's largest {scale:.3e}): {err:.2e}",
-                ga_host[i].len()
-            );
-        }
+        print_worst_parameters(&gb_host, &ga_host);
         let at = format!("at 2×3×{h}×{}", 2 * h);
         report(
             &format!("first step loss {at}"),
@@ -606,7 +598,8 @@ fn encoder_gradients_match_flex() {
         for repeat in 1..=10 {
             let y = run(&gpu().autodiff());
             if repeat == 1 {
-                name_the_wrong(&format!("encoder at {b}×3×{h}×{w}"), &y.1, &x.1, 1e-4);
+                eprintln!("encoder at {b}×3×{h}×{w}, run 1:");
+                print_worst_parameters(&y.1, &x.1);
             }
             figures.push((
                 format!("encoder features at {b}×3×{h}×{w}, run {repeat} (worst)"),
